@@ -1,0 +1,1 @@
+"""Agents: the inversion expert and residual SB3 policies."""

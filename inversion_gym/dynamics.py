@@ -1,0 +1,195 @@
+"""The aircraft model, Eq. (1): x' = f(x) + B(x) u.
+
+State ``x = [p, q, r, alpha, beta, phi, theta]`` (rad/s, rad), input ``u = [da, dr, de]`` (rad).
+
+The kernels (``*_kernel``) are numba-compiled scalar code taking the parameter vector
+``AircraftParams.array``; the public functions accept ``AircraftParams`` and both single ``(7,)``/``(3,)``
+and batched ``(N, 7)``/``(N, 3)`` arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .aircraft import AircraftParams
+
+__all__ = ["f", "B", "state_derivative", "rk4_step", "STATE_NAMES", "INPUT_NAMES"]
+
+STATE_NAMES = ("p", "q", "r", "alpha", "beta", "phi", "theta")
+INPUT_NAMES = ("da", "dr", "de")
+
+# Indices into AircraftParams.array (the dataclass field order; tests check it).
+L_BETA, L_Q, L_R, L_BETAALPHA, L_RALPHA, L_P, I1 = 0, 1, 2, 3, 4, 5, 6
+MBAR_ALPHA, MBAR_Q, I2, M_ALPHADOT = 7, 8, 9, 10
+N_BETA, N_R, N_P, N_PALPHA, I3, N_Q = 11, 12, 13, 14, 15, 16
+Z_ALPHA, Y_BETA = 17, 18
+L_DA, L_ALPHADA, L_DR, MBAR_DE, N_DA, N_ALPHADA, N_DR = 19, 20, 21, 22, 23, 24, 25
+Z_DE, Y_DA, Y_DR, G_OVER_V, ALPHA0, THETA0 = 26, 27, 28, 29, 30, 31
+
+
+@njit(cache=True, fastmath=False)
+def drift_kernel(x, P, out):
+    """f(x) of Eq. (1) into ``out`` (7,)."""
+    p, q, r, alpha, beta, phi, theta = x[0], x[1], x[2], x[3], x[4], x[5], x[6]
+    dalpha = alpha - P[ALPHA0]
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    tth = sth / cth
+    gv = P[G_OVER_V]
+    grav = gv * (cth * cphi - math.cos(P[THETA0]))
+    out[0] = (
+        P[L_BETA] * beta + P[L_Q] * q + P[L_R] * r
+        + (P[L_BETAALPHA] * beta + P[L_RALPHA] * r) * dalpha + P[L_P] * p - P[I1] * q * r
+    )  # fmt: skip
+    out[1] = (
+        P[MBAR_ALPHA] * dalpha + P[MBAR_Q] * q + P[I2] * p * r
+        - P[M_ALPHADOT] * p * beta + P[M_ALPHADOT] * grav
+    )  # fmt: skip
+    out[2] = (
+        P[N_BETA] * beta + P[N_R] * r + P[N_P] * p + P[N_PALPHA] * p * dalpha
+        - P[I3] * p * q + P[N_Q] * q
+    )  # fmt: skip
+    out[3] = q - p * beta + P[Z_ALPHA] * dalpha + grav
+    out[4] = P[Y_BETA] * beta + p * (math.sin(P[ALPHA0]) + dalpha) - r * math.cos(P[ALPHA0]) + gv * cth * sphi
+    out[5] = p + q * tth * sphi + r * tth * cphi
+    out[6] = q * cphi - r * sphi
+
+
+@njit(cache=True)
+def input_matrix_kernel(x, P, out):
+    """B(x) of Eq. (1) into ``out`` (7, 3)."""
+    dalpha = x[3] - P[ALPHA0]
+    out[:] = 0.0
+    out[0, 0] = P[L_DA] + P[L_ALPHADA] * dalpha
+    out[0, 1] = P[L_DR]
+    out[1, 2] = P[MBAR_DE]
+    out[2, 0] = P[N_DA] + P[N_ALPHADA] * dalpha
+    out[2, 1] = P[N_DR]
+    out[3, 2] = P[Z_DE]
+    out[4, 0] = P[Y_DA]
+    out[4, 1] = P[Y_DR]
+
+
+@njit(cache=True)
+def xdot_kernel(x, u, P, out):
+    """x' = f(x) + B(x) u into ``out`` (7,)."""
+    drift_kernel(x, P, out)
+    dalpha = x[3] - P[ALPHA0]
+    out[0] += (P[L_DA] + P[L_ALPHADA] * dalpha) * u[0] + P[L_DR] * u[1]
+    out[1] += P[MBAR_DE] * u[2]
+    out[2] += (P[N_DA] + P[N_ALPHADA] * dalpha) * u[0] + P[N_DR] * u[1]
+    out[3] += P[Z_DE] * u[2]
+    out[4] += P[Y_DA] * u[0] + P[Y_DR] * u[1]
+
+
+@njit(cache=True)
+def rk4_kernel(x, u, dt, P, out):
+    """One classical RK4 step of Eq. (1) with u held, from x into ``out`` (out may alias x)."""
+    k1 = np.empty(7)
+    k2 = np.empty(7)
+    k3 = np.empty(7)
+    k4 = np.empty(7)
+    xs = np.empty(7)
+    xdot_kernel(x, u, P, k1)
+    for i in range(7):
+        xs[i] = x[i] + 0.5 * dt * k1[i]
+    xdot_kernel(xs, u, P, k2)
+    for i in range(7):
+        xs[i] = x[i] + 0.5 * dt * k2[i]
+    xdot_kernel(xs, u, P, k3)
+    for i in range(7):
+        xs[i] = x[i] + dt * k3[i]
+    xdot_kernel(xs, u, P, k4)
+    for i in range(7):
+        out[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True)
+def _batched_xdot(X, U, P, out):
+    for n in range(X.shape[0]):
+        xdot_kernel(X[n], U[n], P, out[n])
+
+
+@njit(cache=True)
+def _batched_drift(X, P, out):
+    for n in range(X.shape[0]):
+        drift_kernel(X[n], P, out[n])
+
+
+@njit(cache=True)
+def _batched_B(X, P, out):
+    for n in range(X.shape[0]):
+        input_matrix_kernel(X[n], P, out[n])
+
+
+@njit(cache=True)
+def _batched_rk4(X, U, dt, P, substeps, out):
+    h = dt / substeps
+    for n in range(X.shape[0]):
+        out[n] = X[n]
+        for _ in range(substeps):
+            rk4_kernel(out[n], U[n], h, P, out[n])
+
+
+def _as_states(x) -> tuple[np.ndarray, bool]:
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 1 and x.shape[0] == 7:
+        return x[None, :], True
+    if x.ndim == 2 and x.shape[1] == 7:
+        return np.ascontiguousarray(x), False
+    raise ValueError(f"state x must have shape (7,) or (N, 7), got {x.shape}")
+
+
+def _as_inputs(u, n: int, single: bool) -> np.ndarray:
+    u = np.asarray(u, dtype=np.float64)
+    want = (3,) if single else (n, 3)
+    if u.shape == want:
+        return u[None, :] if single else np.ascontiguousarray(u)
+    raise ValueError(f"input u must have shape {want} to match x, got {u.shape}")
+
+
+def _params_array(params: AircraftParams) -> np.ndarray:
+    if not isinstance(params, AircraftParams):
+        raise ValueError(f"params must be an AircraftParams, got {type(params).__name__}")
+    return params.array
+
+
+def f(x, params: AircraftParams) -> np.ndarray:
+    """The drift f(x) of Eq. (1): shape (7,) or (N, 7)."""
+    X, single = _as_states(x)
+    out = np.empty_like(X)
+    _batched_drift(X, _params_array(params), out)
+    return out[0] if single else out
+
+
+def B(x, params: AircraftParams) -> np.ndarray:
+    """The input matrix B(x) of Eq. (1): shape (7, 3) or (N, 7, 3)."""
+    X, single = _as_states(x)
+    out = np.empty((X.shape[0], 7, 3))
+    _batched_B(X, _params_array(params), out)
+    return out[0] if single else out
+
+
+def state_derivative(x, u, params: AircraftParams) -> np.ndarray:
+    """x' = f(x) + B(x) u, Eq. (1), for x (7,) with u (3,), or x (N, 7) with u (N, 3)."""
+    X, single = _as_states(x)
+    U = _as_inputs(u, X.shape[0], single)
+    out = np.empty_like(X)
+    _batched_xdot(X, U, _params_array(params), out)
+    return out[0] if single else out
+
+
+def rk4_step(x, u, dt: float, params: AircraftParams, substeps: int = 1) -> np.ndarray:
+    """Advance Eq. (1) by ``dt`` with u held, in ``substeps`` classical RK4 steps."""
+    X, single = _as_states(x)
+    U = _as_inputs(u, X.shape[0], single)
+    if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+        raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive finite number, got {dt!r}")
+    out = np.empty_like(X)
+    _batched_rk4(X, U, float(dt), _params_array(params), int(substeps), out)
+    return out[0] if single else out

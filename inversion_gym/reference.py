@@ -1,0 +1,138 @@
+"""Reference generators of Sec. V: the command filter of Eq. (40) and the roll-rate profile.
+
+Eq. (40): each reference gamma_c obeys ``Pi(s)[gamma_c - gamma*] = 0`` with
+``Pi(s) = (s + lambda_c)(s^2 + 2 zeta_c wn_c s + wn_c^2)``, ``wn_c = lambda_c / zeta_c``, started at rest.
+Because ``zeta_c * wn_c = lambda_c``, all three poles share the real part ``-lambda_c`` and the solution
+from rest is, with ``e0 = gamma_c(0) - gamma*`` and ``wd = wn_c sqrt(1 - zeta_c^2)``,
+
+    gamma_c(t) = gamma* + e0 exp(-lambda_c t) [A + B cos(wd t) + C sin(wd t)],
+    A = 1 + k, B = -k, C = lambda_c / wd, k = lambda_c^2 / wd^2,
+
+which gives the value, first and second derivative in closed form (no integration needed).
+
+Roll-rate profile of Sec. V.B: ``p_c(t) = p* (1 - exp(-1.5 t))``; in general
+``p_c(t) = p* + (p0 - p*) exp(-a (t - t0))``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["Reference", "command_filter", "roll_rate_profile", "reference_kernel", "ZETA_C", "ROLL_RATE"]
+
+ZETA_C = 0.707
+ROLL_RATE = 1.5
+
+# Layout of the packed reference vector read by reference_kernel.
+_INITIAL, _TERMINAL, _LAMBDA, _ZETA, _T0, _ROLL = 0, 3, 6, 7, 8, 9
+PACKED_SIZE = 10
+
+
+@njit(cache=True)
+def _filter_slot(e0, terminal, lam, zeta, tau, out, j):
+    wn = lam / zeta
+    wd = wn * math.sqrt(1.0 - zeta * zeta)
+    k = (lam / wd) ** 2
+    a, b, c = 1.0 + k, -k, lam / wd
+    cs, sn = math.cos(wd * tau), math.sin(wd * tau)
+    g = a + b * cs + c * sn
+    g1 = wd * (-b * sn + c * cs)
+    g2 = -wd * wd * (b * cs + c * sn)
+    ex = math.exp(-lam * tau)
+    out[0, j] = terminal + e0 * ex * g
+    out[1, j] = e0 * ex * (g1 - lam * g)
+    out[2, j] = e0 * ex * (g2 - 2.0 * lam * g1 + lam * lam * g)
+
+
+@njit(cache=True)
+def reference_kernel(refp, t, out):
+    """Evaluate a packed reference at time t into ``out`` (3, 3): rows value, first, second derivative.
+
+    Before ``t0`` the reference rests at its initial value.
+    """
+    tau = t - refp[_T0]
+    if tau < 0.0:
+        tau = 0.0
+    lam, zeta, rate = refp[_LAMBDA], refp[_ZETA], refp[_ROLL]
+    for j in range(3):
+        e0 = refp[_INITIAL + j] - refp[_TERMINAL + j]
+        if j == 0 and rate > 0.0:
+            ex = math.exp(-rate * tau)
+            out[0, 0] = refp[_TERMINAL] + e0 * ex
+            out[1, 0] = -rate * e0 * ex
+            out[2, 0] = rate * rate * e0 * ex
+        else:
+            _filter_slot(e0, refp[_TERMINAL + j], lam, zeta, tau, out, j)
+
+
+def _check_triplet(name: str, value) -> tuple[float, float, float]:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (3,):
+        raise ValueError(f"Reference.{name} must have 3 entries, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"Reference.{name} must be finite, got {arr.tolist()}")
+    return tuple(float(v) for v in arr)
+
+
+@dataclasses.dataclass(frozen=True)
+class Reference:
+    """Reference trajectories for the three outputs of one outer loop (rad, rad/s).
+
+    Slots follow the task's outputs: (phi, alpha, beta), (phi, theta, beta) or (p, alpha, beta).
+    Each slot is an Eq. (40) filter from ``initial`` to ``terminal`` started at rest at ``t0``, except that
+    with ``roll_rate > 0`` slot 0 is the roll-rate profile ``p* + (p0 - p*) exp(-roll_rate (t - t0))``.
+    """
+
+    initial: tuple[float, float, float]
+    terminal: tuple[float, float, float]
+    lambda_c: float
+    zeta_c: float = ZETA_C
+    t0: float = 0.0
+    roll_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "initial", _check_triplet("initial", self.initial))
+        object.__setattr__(self, "terminal", _check_triplet("terminal", self.terminal))
+        for name in ("lambda_c", "zeta_c", "t0", "roll_rate"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float, np.floating)) or not math.isfinite(value):
+                raise ValueError(f"Reference.{name} must be a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if self.lambda_c <= 0:
+            raise ValueError(f"Reference.lambda_c must be > 0, got {self.lambda_c}")
+        if not 0.0 < self.zeta_c < 1.0:
+            raise ValueError(f"Reference.zeta_c must lie in (0, 1), got {self.zeta_c}")
+        if self.roll_rate < 0:
+            raise ValueError(f"Reference.roll_rate must be >= 0, got {self.roll_rate}")
+
+    @property
+    def packed(self) -> np.ndarray:
+        """The vector read by ``reference_kernel``."""
+        return np.array(
+            [*self.initial, *self.terminal, self.lambda_c, self.zeta_c, self.t0, self.roll_rate], dtype=np.float64
+        )
+
+    def __call__(self, t) -> np.ndarray:
+        """(value, first, second derivative) at t: shape (3, 3), or (len(t), 3, 3) for an array of times."""
+        packed = self.packed
+        times = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        out = np.empty((times.size, 3, 3))
+        for i, ti in enumerate(times):
+            reference_kernel(packed, ti, out[i])
+        return out[0] if np.ndim(t) == 0 else out
+
+
+def command_filter(initial, terminal, lambda_c: float, zeta_c: float = ZETA_C, t0: float = 0.0) -> Reference:
+    """Three Eq. (40) filters started at rest."""
+    return Reference(initial, terminal, lambda_c, zeta_c, t0)
+
+
+def roll_rate_profile(p_star: float, t, rate: float = ROLL_RATE, p0: float = 0.0, t0: float = 0.0):
+    """p_c(t), p_c'(t) of Sec. V.B: ``p* + (p0 - p*) exp(-rate (t - t0))`` (paper: p0 = 0, rate 1.5)."""
+    tau = np.maximum(np.asarray(t, dtype=np.float64) - t0, 0.0)
+    ex = np.exp(-rate * tau)
+    return p_star + (p0 - p_star) * ex, -rate * (p0 - p_star) * ex
