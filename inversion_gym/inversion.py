@@ -121,12 +121,12 @@ class Gains:
 # Kernels
 # ---------------------------------------------------------------------------------------------------
 @njit(cache=True)
-def outer_kernel(task, x, xi, t, refp, P, gains, fd, yc, ycd, xid):
+def outer_kernel(task, x, xi, t, refp, P, gains, fd, ref, yc, ycd, xid):
     """Outer loop: (yc, yc_dot, xi_dot) into the output arrays; returns (status, nearness of G).
 
-    ``fd`` is the design-model drift f(x) (its kinematic rows are x' along the design model).
+    ``fd`` is the design-model drift f(x) (its kinematic rows are x' along the design model); ``ref``
+    (9,) receives the reference at t. Scalar code, no allocation.
     """
-    ref = np.empty((3, 3))
     reference_kernel(refp, t, ref)
     p, alpha, beta, phi, theta = x[0], x[3], x[4], x[5], x[6]
     dalpha = alpha - P[ALPHA0]
@@ -139,9 +139,9 @@ def outer_kernel(task, x, xi, t, refp, P, gains, fd, yc, ycd, xid):
     alphad, betad, phid, thetad = fd[3], fd[4], fd[5], fd[6]
 
     if task == 2:  # (p, alpha, beta): Eqs. (35), (39); G3 = diag(1, -cos alpha0) is regular on M
-        pc, pcd = ref[0, 0], ref[1, 0]
-        at = alpha - ref[0, 1]
-        bt = beta - ref[0, 2]
+        pc, pcd = ref[0], ref[3]
+        at = alpha - ref[1]
+        bt = beta - ref[2]
         h31 = P[Z_ALPHA] * dalpha + gv * (cth * cphi - math.cos(P[THETA0])) - pc * beta
         h32 = P[Y_BETA] * beta + gv * cth * sphi + pc * sa
         dh31 = (
@@ -149,11 +149,11 @@ def outer_kernel(task, x, xi, t, refp, P, gains, fd, yc, ycd, xid):
         )
         dh32 = pc * alphad + P[Y_BETA] * betad - gv * sth * sphi * thetad + gv * cth * cphi * phid + sa * pcd
         yc[0] = pc
-        yc[1] = -h31 + ref[1, 1] - mu1 * at - mu0 * xi[0]
-        yc[2] = (-h32 + ref[1, 2] - mu1 * bt - mu0 * xi[1]) / (-ca)
+        yc[1] = -h31 + ref[4] - mu1 * at - mu0 * xi[0]
+        yc[2] = (-h32 + ref[5] - mu1 * bt - mu0 * xi[1]) / (-ca)
         ycd[0] = pcd
-        ycd[1] = -dh31 + ref[2, 1] - mu1 * (alphad - ref[1, 1]) - mu0 * at
-        ycd[2] = (-dh32 + ref[2, 2] - mu1 * (betad - ref[1, 2]) - mu0 * bt) / (-ca)
+        ycd[1] = -dh31 + ref[7] - mu1 * (alphad - ref[4]) - mu0 * at
+        ycd[2] = (-dh32 + ref[8] - mu1 * (betad - ref[5]) - mu0 * bt) / (-ca)
         xid[0] = at
         xid[1] = bt
         xid[2] = 0.0
@@ -162,66 +162,52 @@ def outer_kernel(task, x, xi, t, refp, P, gains, fd, yc, ycd, xid):
 
     tth = sth / cth
     sec2 = 1.0 / (cth * cth)
-    h = np.zeros(3)
-    hd = np.zeros(3)
-    G = np.zeros((3, 3))
-    Gd = np.zeros((3, 3))
-    z = np.empty(3)
-    zd = np.empty(3)
-    z[0], zd[0] = phi, phid
-    z[2], zd[2] = beta, betad
-    # Row 0 (phi'), common to G1 and G2.
-    G[0, 0], G[0, 1], G[0, 2] = 1.0, tth * sphi, tth * cphi
-    Gd[0, 1] = sec2 * thetad * sphi + tth * cphi * phid
-    Gd[0, 2] = sec2 * thetad * cphi - tth * sphi * phid
-    # Row 2 (beta'), common to G1 and G2.
-    G[2, 0], G[2, 2] = sa, -ca
-    Gd[2, 0] = alphad
-    h[2] = P[Y_BETA] * beta + gv * cth * sphi
-    hd[2] = P[Y_BETA] * betad - gv * sth * sphi * thetad + gv * cth * cphi * phid
-    if task == 0:  # (phi, alpha, beta): Eq. (8)
-        z[1], zd[1] = alpha, alphad
-        h[1] = P[Z_ALPHA] * dalpha + gv * (cth * cphi - math.cos(P[THETA0]))
-        hd[1] = P[Z_ALPHA] * alphad - gv * sth * cphi * thetad - gv * cth * sphi * phid
-        G[1, 0], G[1, 1] = -beta, 1.0
-        Gd[1, 0] = -betad
-    else:  # (phi, theta, beta): Eq. (22)
-        z[1], zd[1] = theta, thetad
-        G[1, 1], G[1, 2] = cphi, -sphi
-        Gd[1, 1] = -sphi * phid
-        Gd[1, 2] = -cphi * phid
-    det = (
-        G[0, 0] * (G[1, 1] * G[2, 2] - G[1, 2] * G[2, 1])
-        - G[0, 1] * (G[1, 0] * G[2, 2] - G[1, 2] * G[2, 0])
-        + G[0, 2] * (G[1, 0] * G[2, 1] - G[1, 1] * G[2, 0])
-    )
+    # G = [[1, g01, g02], [g10, g11, g12], [g20, 0, g22]] and its Lie derivative Gd (same pattern).
+    g01, g02 = tth * sphi, tth * cphi  # row phi' (Eqs. 8, 22)
+    d01 = sec2 * thetad * sphi + tth * cphi * phid
+    d02 = sec2 * thetad * cphi - tth * sphi * phid
+    g20, g22, d20 = sa, -ca, alphad  # row beta'
+    h2 = P[Y_BETA] * beta + gv * cth * sphi
+    hd2 = P[Y_BETA] * betad - gv * sth * sphi * thetad + gv * cth * cphi * phid
+    if task == 0:  # (phi, alpha, beta): Eq. (8), row alpha' = [-beta, 1, 0]
+        z1, zd1 = alpha, alphad
+        h1 = P[Z_ALPHA] * dalpha + gv * (cth * cphi - math.cos(P[THETA0]))
+        hd1 = P[Z_ALPHA] * alphad - gv * sth * cphi * thetad - gv * cth * sphi * phid
+        g10, g11, g12 = -beta, 1.0, 0.0
+        d10, d11, d12 = -betad, 0.0, 0.0
+    else:  # (phi, theta, beta): Eq. (22), row theta' = [0, cos phi, -sin phi]
+        z1, zd1 = theta, thetad
+        h1 = 0.0
+        hd1 = 0.0
+        g10, g11, g12 = 0.0, cphi, -sphi
+        d10, d11, d12 = 0.0, -sphi * phid, -cphi * phid
+    # cofactors (g00 = 1, g21 = 0)
+    c00 = g11 * g22
+    c01 = -(g10 * g22 - g12 * g20)
+    c02 = -g11 * g20
+    det = c00 + g01 * c01 + g02 * c02
     nearness = abs(det) / ca
     if not nearness >= gains[6]:  # also catches NaN
         return (STATUS_M1 if task == 0 else STATUS_M2), nearness
-    Gi = np.empty((3, 3))
-    Gi[0, 0] = (G[1, 1] * G[2, 2] - G[1, 2] * G[2, 1]) / det
-    Gi[0, 1] = (G[0, 2] * G[2, 1] - G[0, 1] * G[2, 2]) / det
-    Gi[0, 2] = (G[0, 1] * G[1, 2] - G[0, 2] * G[1, 1]) / det
-    Gi[1, 0] = (G[1, 2] * G[2, 0] - G[1, 0] * G[2, 2]) / det
-    Gi[1, 1] = (G[0, 0] * G[2, 2] - G[0, 2] * G[2, 0]) / det
-    Gi[1, 2] = (G[0, 2] * G[1, 0] - G[0, 0] * G[1, 2]) / det
-    Gi[2, 0] = (G[1, 0] * G[2, 1] - G[1, 1] * G[2, 0]) / det
-    Gi[2, 1] = (G[0, 1] * G[2, 0] - G[0, 0] * G[2, 1]) / det
-    Gi[2, 2] = (G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]) / det
-    v = np.empty(3)
-    vd = np.empty(3)
-    for i in range(3):
-        zt = z[i] - ref[0, i]
-        v[i] = -h[i] + ref[1, i] - mu1 * zt - mu0 * xi[i]
-        vd[i] = -hd[i] + ref[2, i] - mu1 * (zd[i] - ref[1, i]) - mu0 * zt
-        xid[i] = zt
-    xid[3] = 0.0
-    for i in range(3):
-        yc[i] = Gi[i, 0] * v[0] + Gi[i, 1] * v[1] + Gi[i, 2] * v[2]
-    for i in range(3):
-        vd[i] -= Gd[i, 0] * yc[0] + Gd[i, 1] * yc[1] + Gd[i, 2] * yc[2]
-    for i in range(3):
-        ycd[i] = Gi[i, 0] * vd[0] + Gi[i, 1] * vd[1] + Gi[i, 2] * vd[2]
+    i00, i01, i02 = c00 / det, -(g01 * g22) / det, (g01 * g12 - g02 * g11) / det
+    i10, i11, i12 = c01 / det, (g22 - g02 * g20) / det, (g02 * g10 - g12) / det
+    i20, i21, i22 = c02 / det, (g01 * g20) / det, (g11 - g01 * g10) / det
+    # v = -h + zc' - mu1 z~ - mu0 w and its derivative along the design model (Eqs. 12, 21, 25, 30)
+    zt0, zt1, zt2 = phi - ref[0], z1 - ref[1], beta - ref[2]
+    v0 = ref[3] - mu1 * zt0 - mu0 * xi[0]
+    v1 = -h1 + ref[4] - mu1 * zt1 - mu0 * xi[1]
+    v2 = -h2 + ref[5] - mu1 * zt2 - mu0 * xi[2]
+    y0 = i00 * v0 + i01 * v1 + i02 * v2
+    y1 = i10 * v0 + i11 * v1 + i12 * v2
+    y2 = i20 * v0 + i21 * v1 + i22 * v2
+    w0 = ref[6] - mu1 * (phid - ref[3]) - mu0 * zt0 - (d01 * y1 + d02 * y2)
+    w1 = -hd1 + ref[7] - mu1 * (zd1 - ref[4]) - mu0 * zt1 - (d10 * y0 + d11 * y1 + d12 * y2)
+    w2 = -hd2 + ref[8] - mu1 * (betad - ref[5]) - mu0 * zt2 - d20 * y0
+    yc[0], yc[1], yc[2] = y0, y1, y2
+    ycd[0] = i00 * w0 + i01 * w1 + i02 * w2
+    ycd[1] = i10 * w0 + i11 * w1 + i12 * w2
+    ycd[2] = i20 * w0 + i21 * w1 + i22 * w2
+    xid[0], xid[1], xid[2], xid[3] = zt0, zt1, zt2, 0.0
     return STATUS_OK, nearness
 
 
@@ -235,9 +221,9 @@ def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
     d = P[N_DR]
     m = P[MBAR_DE]
     det2 = a * d - b * c
-    nearness = abs(det2 * m) / abs((P[L_DA] * P[N_DR] - P[N_DA] * P[L_DR]) * m)
+    nearness = abs(det2 / (P[L_DA] * P[N_DR] - P[N_DA] * P[L_DR]))
     if not nearness >= gains[6]:
-        u[:] = 0.0
+        u[0] = u[1] = u[2] = 0.0
         return STATUS_M, nearness
     w0 = -fd[0] + ycd[0] - gains[0] * (x[0] - yc[0])
     if task == 2:
@@ -251,16 +237,18 @@ def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
 
 
 @njit(cache=True)
-def control_kernel(task, x, xi, t, refp, P, gains, u, yc, ycd, xid):
-    """Outer then inner loop. ``gains`` = (lambda1, lambda2, lambda3, lambda0, mu1, mu0, singular_tol).
+def control_kernel(task, x, xi, t, refp, P, gains, u, yc, ycd, xid, work):
+    """Outer then inner loop. ``gains`` = (lambda1, lambda2, lambda3, lambda0, mu1, mu0, singular_tol);
+    ``work`` (>= 16,) receives the design drift f(x) in [0:7] and the reference at t in [7:16].
 
     Returns (status, nearness of D1, nearness of G). On a singular status u is zero.
     """
-    fd = np.empty(7)
+    fd = work[0:7]
+    ref = work[7:16]
     drift_kernel(x, P, fd)
-    status, near_g = outer_kernel(task, x, xi, t, refp, P, gains, fd, yc, ycd, xid)
+    status, near_g = outer_kernel(task, x, xi, t, refp, P, gains, fd, ref, yc, ycd, xid)
     if status != STATUS_OK:
-        u[:] = 0.0
+        u[0] = u[1] = u[2] = 0.0
         return status, 1.0, near_g
     status, near_d = inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u)
     return status, near_d, near_g
@@ -344,7 +332,8 @@ class InversionController:
             raise ValueError(f"state x must be a finite array of shape (7,), got {x!r}")
         u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
         status, near_d, near_g = control_kernel(
-            self.task_id, x, xi, float(t), self._refp, self.design_params.array, self._gains, u, yc, ycd, xid
+            self.task_id, x, xi, float(t), self._refp, self.design_params.array, self._gains, u, yc, ycd, xid,
+            np.empty(16),
         )
         g_name = {0: "M1", 1: "M2", 2: "G3"}[self.task_id]
         nearness = {"M": near_d, g_name: near_g}

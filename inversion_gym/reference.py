@@ -43,17 +43,16 @@ def _filter_slot(e0, terminal, lam, zeta, tau, out, j):
     g1 = wd * (-b * sn + c * cs)
     g2 = -wd * wd * (b * cs + c * sn)
     ex = math.exp(-lam * tau)
-    out[0, j] = terminal + e0 * ex * g
-    out[1, j] = e0 * ex * (g1 - lam * g)
-    out[2, j] = e0 * ex * (g2 - 2.0 * lam * g1 + lam * lam * g)
+    out[j] = terminal + e0 * ex * g
+    out[3 + j] = e0 * ex * (g1 - lam * g)
+    out[6 + j] = e0 * ex * (g2 - 2.0 * lam * g1 + lam * lam * g)
 
 
 @njit(cache=True)
 def reference_kernel(refp, t, out):
-    """Evaluate a packed reference at time t into ``out`` (3, 3): rows value, first, second derivative.
-
-    Before ``t0`` the reference rests at its initial value.
-    """
+    """Evaluate a packed reference at time t into the flat ``out`` (9,): values of the three slots,
+    then their first derivatives, then their second derivatives. Before ``t0`` it rests at its initial
+    value."""
     tau = t - refp[_T0]
     if tau < 0.0:
         tau = 0.0
@@ -62,9 +61,9 @@ def reference_kernel(refp, t, out):
         e0 = refp[_INITIAL + j] - refp[_TERMINAL + j]
         if j == 0 and rate > 0.0:
             ex = math.exp(-rate * tau)
-            out[0, 0] = refp[_TERMINAL] + e0 * ex
-            out[1, 0] = -rate * e0 * ex
-            out[2, 0] = rate * rate * e0 * ex
+            out[0] = refp[_TERMINAL] + e0 * ex
+            out[3] = -rate * e0 * ex
+            out[6] = rate * rate * e0 * ex
         else:
             _filter_slot(e0, refp[_TERMINAL + j], lam, zeta, tau, out, j)
 
@@ -120,9 +119,10 @@ class Reference:
         """(value, first, second derivative) at t: shape (3, 3), or (len(t), 3, 3) for an array of times."""
         packed = self.packed
         times = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        out = np.empty((times.size, 3, 3))
+        out = np.empty((times.size, 9))
         for i, ti in enumerate(times):
             reference_kernel(packed, ti, out[i])
+        out = out.reshape(times.size, 3, 3)
         return out[0] if np.ndim(t) == 0 else out
 
 

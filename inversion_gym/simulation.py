@@ -128,9 +128,9 @@ def paper_scenarios() -> list[Scenario]:
 # ---------------------------------------------------------------------------------------------------
 @njit(cache=True)
 def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, out):
-    u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
+    u, yc, ycd, xid, work = np.empty(3), np.empty(3), np.empty(3), np.empty(4), np.empty(16)
     x = s[:7]
-    status, near_d, near_g = control_kernel(task, x, s[7:], t, refp, Pdesign, gains, u, yc, ycd, xid)
+    status, near_d, near_g = control_kernel(task, x, s[7:], t, refp, Pdesign, gains, u, yc, ycd, xid, work)
     xd = np.empty(7)
     xdot_kernel(x, u, Pplant, xd)
     out[:7] = xd
@@ -140,9 +140,10 @@ def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, out):
 
 @njit(cache=True)
 def _samples_kernel(task, ts, S, refp, Pdesign, gains, U, YC, YCD, REF, STATUS):
-    xid = np.empty(4)
+    xid, work = np.empty(4), np.empty(16)
     for k in range(ts.shape[0]):
-        st, nd, ng = control_kernel(task, S[k, :7], S[k, 7:], ts[k], refp, Pdesign, gains, U[k], YC[k], YCD[k], xid)
+        st, nd, ng = control_kernel(task, S[k, :7], S[k, 7:], ts[k], refp, Pdesign, gains, U[k], YC[k], YCD[k], xid,
+                                    work)
         STATUS[k] = st
         reference_kernel(refp, ts[k], REF[k])
 
@@ -233,9 +234,9 @@ def simulate(
     S = np.ascontiguousarray(sol.y.T)
     m = len(ts)
     U, YC, YCD = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
-    REF, STATUS = np.empty((m, 3, 3)), np.empty(m, dtype=np.int64)
+    REF, STATUS = np.empty((m, 9)), np.empty(m, dtype=np.int64)
     _samples_kernel(tid, ts, S, refp, Pd, g, U, YC, YCD, REF, STATUS)
-    return SimResult(task, ts, S[:, :7], S[:, 7:], U, YC, YCD, REF)
+    return SimResult(task, ts, S[:, :7], S[:, 7:], U, YC, YCD, REF.reshape(m, 3, 3))
 
 
 def simulate_scenario(sc: Scenario, **kwargs) -> SimResult:
