@@ -23,6 +23,7 @@ __all__ = [
     "AircraftParams",
     "CONDITIONS",
     "PARAM_NAMES",
+    "PARAM_SIZE",
     "UNCERTAIN_DERIVATIVES",
     "d1_trim_determinant",
     "design_model",
@@ -93,8 +94,11 @@ class AircraftParams:
     # -- views --------------------------------------------------------------------------------------
     @functools.cached_property
     def array(self) -> np.ndarray:
-        """The parameters as a read-only float64 vector in ``PARAM_NAMES`` order (for the kernels)."""
-        arr = np.array([getattr(self, n) for n in PARAM_NAMES], dtype=np.float64)
+        """The parameters as a read-only float64 vector for the kernels: the fields in ``PARAM_NAMES``
+        order, then sin(alpha0), cos(alpha0), cos(theta0) (``PARAM_SIZE`` entries)."""
+        values = [getattr(self, n) for n in PARAM_NAMES]
+        values += [math.sin(self.alpha0), math.cos(self.alpha0), math.cos(self.theta0)]
+        arr = np.array(values, dtype=np.float64)
         arr.flags.writeable = False
         return arr
 
@@ -103,10 +107,11 @@ class AircraftParams:
 
     @classmethod
     def from_array(cls, values: Iterable[float]) -> "AircraftParams":
+        """From the fields in ``PARAM_NAMES`` order (any derived entries after them are ignored)."""
         values = list(values)
-        if len(values) != len(PARAM_NAMES):
+        if len(values) not in (len(PARAM_NAMES), PARAM_SIZE):
             raise ValueError(f"AircraftParams.from_array needs {len(PARAM_NAMES)} values, got {len(values)}")
-        return cls(**dict(zip(PARAM_NAMES, values)))
+        return cls(**dict(zip(PARAM_NAMES, values[: len(PARAM_NAMES)])))
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, float]) -> "AircraftParams":
@@ -163,6 +168,8 @@ class AircraftParams:
 
 
 PARAM_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(AircraftParams))
+#: Length of ``AircraftParams.array``: the fields and sin(alpha0), cos(alpha0), cos(theta0).
+PARAM_SIZE = len(PARAM_NAMES) + 3
 
 #: The derivatives that ``perturbed`` (and the env's ``uncertainty="uniform"``) scale by default.
 UNCERTAIN_DERIVATIVES: tuple[str, ...] = (

@@ -28,6 +28,7 @@ N_BETA, N_R, N_P, N_PALPHA, I3, N_Q = 11, 12, 13, 14, 15, 16
 Z_ALPHA, Y_BETA = 17, 18
 L_DA, L_ALPHADA, L_DR, MBAR_DE, N_DA, N_ALPHADA, N_DR = 19, 20, 21, 22, 23, 24, 25
 Z_DE, Y_DA, Y_DR, G_OVER_V, ALPHA0, THETA0 = 26, 27, 28, 29, 30, 31
+SIN_ALPHA0, COS_ALPHA0, COS_THETA0 = 32, 33, 34  # derived entries of AircraftParams.array
 
 
 @njit(cache=True, fastmath=False)
@@ -39,7 +40,7 @@ def drift_kernel(x, P, out):
     sth, cth = math.sin(theta), math.cos(theta)
     tth = sth / cth
     gv = P[G_OVER_V]
-    grav = gv * (cth * cphi - math.cos(P[THETA0]))
+    grav = gv * (cth * cphi - P[COS_THETA0])
     out[0] = (
         P[L_BETA] * beta + P[L_Q] * q + P[L_R] * r
         + (P[L_BETAALPHA] * beta + P[L_RALPHA] * r) * dalpha + P[L_P] * p - P[I1] * q * r
@@ -53,7 +54,7 @@ def drift_kernel(x, P, out):
         - P[I3] * p * q + P[N_Q] * q
     )  # fmt: skip
     out[3] = q - p * beta + P[Z_ALPHA] * dalpha + grav
-    out[4] = P[Y_BETA] * beta + p * (math.sin(P[ALPHA0]) + dalpha) - r * math.cos(P[ALPHA0]) + gv * cth * sphi
+    out[4] = P[Y_BETA] * beta + p * (P[SIN_ALPHA0] + dalpha) - r * P[COS_ALPHA0] + gv * cth * sphi
     out[5] = p + q * tth * sphi + r * tth * cphi
     out[6] = q * cphi - r * sphi
 

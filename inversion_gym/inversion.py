@@ -36,8 +36,8 @@ from numba import njit
 
 from .aircraft import AircraftParams
 from .dynamics import (
-    ALPHA0, G_OVER_V, L_ALPHADA, L_DA, L_DR, MBAR_DE, N_ALPHADA, N_DA, N_DR, THETA0, Y_BETA, Z_ALPHA,
-    drift_kernel,
+    ALPHA0, COS_ALPHA0, COS_THETA0, G_OVER_V, L_ALPHADA, L_DA, L_DR, MBAR_DE, N_ALPHADA, N_DA, N_DR,
+    SIN_ALPHA0, Y_BETA, Z_ALPHA, drift_kernel,
 )  # fmt: skip
 from .reference import Reference, reference_kernel
 
@@ -121,17 +121,16 @@ class Gains:
 # Kernels
 # ---------------------------------------------------------------------------------------------------
 @njit(cache=True)
-def outer_kernel(task, x, xi, t, refp, P, gains, fd, ref, yc, ycd, xid):
+def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid):
     """Outer loop: (yc, yc_dot, xi_dot) into the output arrays; returns (status, nearness of G).
 
-    ``fd`` is the design-model drift f(x) (its kinematic rows are x' along the design model); ``ref``
-    (9,) receives the reference at t. Scalar code, no allocation.
+    ``ref`` (9,) is the reference at the present time (``reference_kernel``); ``fd`` the design-model
+    drift f(x), whose kinematic rows are x' along the design model. Scalar code, no allocation.
     """
-    reference_kernel(refp, t, ref)
     p, alpha, beta, phi, theta = x[0], x[3], x[4], x[5], x[6]
     dalpha = alpha - P[ALPHA0]
-    sa = math.sin(P[ALPHA0]) + dalpha
-    ca = math.cos(P[ALPHA0])
+    sa = P[SIN_ALPHA0] + dalpha
+    ca = P[COS_ALPHA0]
     gv = P[G_OVER_V]
     sphi, cphi = math.sin(phi), math.cos(phi)
     sth, cth = math.sin(theta), math.cos(theta)
@@ -142,7 +141,7 @@ def outer_kernel(task, x, xi, t, refp, P, gains, fd, ref, yc, ycd, xid):
         pc, pcd = ref[0], ref[3]
         at = alpha - ref[1]
         bt = beta - ref[2]
-        h31 = P[Z_ALPHA] * dalpha + gv * (cth * cphi - math.cos(P[THETA0])) - pc * beta
+        h31 = P[Z_ALPHA] * dalpha + gv * (cth * cphi - P[COS_THETA0]) - pc * beta
         h32 = P[Y_BETA] * beta + gv * cth * sphi + pc * sa
         dh31 = (
             P[Z_ALPHA] * alphad - pc * betad - gv * sth * cphi * thetad - gv * cth * sphi * phid - beta * pcd
@@ -171,7 +170,7 @@ def outer_kernel(task, x, xi, t, refp, P, gains, fd, ref, yc, ycd, xid):
     hd2 = P[Y_BETA] * betad - gv * sth * sphi * thetad + gv * cth * cphi * phid
     if task == 0:  # (phi, alpha, beta): Eq. (8), row alpha' = [-beta, 1, 0]
         z1, zd1 = alpha, alphad
-        h1 = P[Z_ALPHA] * dalpha + gv * (cth * cphi - math.cos(P[THETA0]))
+        h1 = P[Z_ALPHA] * dalpha + gv * (cth * cphi - P[COS_THETA0])
         hd1 = P[Z_ALPHA] * alphad - gv * sth * cphi * thetad - gv * cth * sphi * phid
         g10, g11, g12 = -beta, 1.0, 0.0
         d10, d11, d12 = -betad, 0.0, 0.0
@@ -243,10 +242,15 @@ def control_kernel(task, x, xi, t, refp, P, gains, u, yc, ycd, xid, work):
 
     Returns (status, nearness of D1, nearness of G). On a singular status u is zero.
     """
-    fd = work[0:7]
-    ref = work[7:16]
+    reference_kernel(refp, t, work[7:16])
+    return control_given_ref(task, x, xi, work[7:16], P, gains, u, yc, ycd, xid, work[0:7])
+
+
+@njit(cache=True)
+def control_given_ref(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd):
+    """``control_kernel`` with the reference already evaluated into ``ref`` (9,); ``fd`` (7,) is work."""
     drift_kernel(x, P, fd)
-    status, near_g = outer_kernel(task, x, xi, t, refp, P, gains, fd, ref, yc, ycd, xid)
+    status, near_g = outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid)
     if status != STATUS_OK:
         u[0] = u[1] = u[2] = 0.0
         return status, 1.0, near_g

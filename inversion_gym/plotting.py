@@ -22,9 +22,6 @@ def time_history_figure(t, x, u, yc, tracking_error, task: str, title: str = "",
 
     ``overlay``: optional ``(label, t, x, u)`` of a second run drawn dashed (e.g. baseline vs agent).
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
     d = np.degrees

@@ -33,39 +33,36 @@ PACKED_SIZE = 10
 
 
 @njit(cache=True)
-def _filter_slot(e0, terminal, lam, zeta, tau, out, j):
-    wn = lam / zeta
-    wd = wn * math.sqrt(1.0 - zeta * zeta)
-    k = (lam / wd) ** 2
-    a, b, c = 1.0 + k, -k, lam / wd
-    cs, sn = math.cos(wd * tau), math.sin(wd * tau)
-    g = a + b * cs + c * sn
-    g1 = wd * (-b * sn + c * cs)
-    g2 = -wd * wd * (b * cs + c * sn)
-    ex = math.exp(-lam * tau)
-    out[j] = terminal + e0 * ex * g
-    out[3 + j] = e0 * ex * (g1 - lam * g)
-    out[6 + j] = e0 * ex * (g2 - 2.0 * lam * g1 + lam * lam * g)
-
-
-@njit(cache=True)
 def reference_kernel(refp, t, out):
     """Evaluate a packed reference at time t into the flat ``out`` (9,): values of the three slots,
     then their first derivatives, then their second derivatives. Before ``t0`` it rests at its initial
-    value."""
+    value. The three filters share lambda_c, so one exp, sin and cos serve all of them."""
     tau = t - refp[_T0]
     if tau < 0.0:
         tau = 0.0
     lam, zeta, rate = refp[_LAMBDA], refp[_ZETA], refp[_ROLL]
+    wd = lam / zeta * math.sqrt(1.0 - zeta * zeta)
+    c = lam / wd
+    k = c * c
+    cs, sn = math.cos(wd * tau), math.sin(wd * tau)
+    g = 1.0 + k - k * cs + c * sn  # A + B cos + C sin with A = 1 + k, B = -k, C = lambda_c / wd
+    g1 = wd * (k * sn + c * cs)
+    g2 = -wd * wd * (-k * cs + c * sn)
+    ex = math.exp(-lam * tau)
+    f0 = ex * g
+    f1 = ex * (g1 - lam * g)
+    f2 = ex * (g2 - 2.0 * lam * g1 + lam * lam * g)
     for j in range(3):
         e0 = refp[_INITIAL + j] - refp[_TERMINAL + j]
-        if j == 0 and rate > 0.0:
-            ex = math.exp(-rate * tau)
-            out[0] = refp[_TERMINAL] + e0 * ex
-            out[3] = -rate * e0 * ex
-            out[6] = rate * rate * e0 * ex
-        else:
-            _filter_slot(e0, refp[_TERMINAL + j], lam, zeta, tau, out, j)
+        out[j] = refp[_TERMINAL + j] + e0 * f0
+        out[3 + j] = e0 * f1
+        out[6 + j] = e0 * f2
+    if rate > 0.0:
+        e0 = refp[_INITIAL] - refp[_TERMINAL]
+        er = math.exp(-rate * tau)
+        out[0] = refp[_TERMINAL] + e0 * er
+        out[3] = -rate * e0 * er
+        out[6] = rate * rate * e0 * er
 
 
 def _check_triplet(name: str, value) -> tuple[float, float, float]:

@@ -1,0 +1,7 @@
+"""Gymnasium environments: ``ManeuverEnv`` (single) and ``ManeuverVectorEnv`` (native batched)."""
+
+from .config import DEFAULT_ENVELOPES, TERMINATION_REASONS, EnvConfig, Fault
+from .maneuver import ManeuverEnv
+from .vector import ManeuverVectorEnv
+
+__all__ = ["DEFAULT_ENVELOPES", "EnvConfig", "Fault", "ManeuverEnv", "ManeuverVectorEnv", "TERMINATION_REASONS"]

@@ -1,0 +1,293 @@
+"""Configuration of the maneuver environments and the drawing of episodes.
+
+``EnvConfig`` validates every env argument once, with one-line errors naming the culprit and the valid
+choices. ``draw_episode`` turns a config, a random generator and ``reset`` options into the aircraft
+flown, the controller's design model and the reference.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Mapping
+
+import numpy as np
+
+from ..aircraft import CONDITIONS, UNCERTAIN_DERIVATIVES, AircraftParams, load_condition
+from ..inversion import TASKS
+from ..reference import ROLL_RATE, Reference
+from ..simulation import CASE_CONDITIONS, CASES, paper_reference
+
+__all__ = [
+    "ACTION_MODES",
+    "ACTUATORS",
+    "FAULT_TYPES",
+    "RESET_OPTIONS",
+    "TERMINATION_REASONS",
+    "UNCERTAINTIES",
+    "DEFAULT_ENVELOPES",
+    "EnvConfig",
+    "Fault",
+    "Episode",
+    "draw_episode",
+]
+
+UNCERTAINTIES = ("none", "paper", "uniform")
+ACTION_MODES = ("residual", "direct")
+ACTUATORS = ("ideal", "realistic")
+FAULT_TYPES = ("stuck", "loss_of_effectiveness", "floating")
+SURFACES = ("aileron", "rudder", "elevator")
+RESET_OPTIONS = ("scenario", "plant_params", "design_params", "reference", "fault")
+#: info["termination"] values; index = the kernel's reason code.
+TERMINATION_REASONS = (
+    "", "time_limit", "alpha_limit", "beta_limit", "theta_limit",
+    "singular_M", "singular_M1", "singular_M2", "non_finite",
+)  # fmt: skip
+
+#: Random-maneuver envelope per task: terminal values (deg, or deg/s for p*) and lambda_c (1/s) ranges.
+DEFAULT_ENVELOPES: dict[str, dict[str, tuple[float, float]]] = {
+    "phi_alpha_beta": {"phi": (-360.0, 360.0), "alpha": (0.0, 15.0), "beta": (-3.0, 3.0), "lambda_c": (1.0, 3.0)},
+    "phi_theta_beta": {"phi": (-60.0, 60.0), "theta": (-20.0, 40.0), "beta": (-3.0, 3.0), "lambda_c": (1.5, 3.0)},
+    "p_alpha_beta": {"p": (-150.0, 150.0), "alpha": (0.0, 15.0), "beta": (-3.0, 3.0), "lambda_c": (1.5, 3.0)},
+}
+
+
+def _choice(name: str, value, valid) -> None:
+    if value not in valid:
+        raise ValueError(f"unknown {name} {value!r}; valid choices are {list(valid)}")
+
+
+def _positive(name: str, value, allow_zero: bool = False) -> float:
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not ok or not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+    return float(value)
+
+
+def _triplet(name: str, value, allow_zero: bool = False) -> tuple[float, float, float]:
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        value = (value, value, value)
+    arr = tuple(value)
+    if len(arr) != 3:
+        raise ValueError(f"{name} must be a number or 3 numbers (aileron, rudder, elevator), got {value!r}")
+    return tuple(_positive(f"{name}[{i}]", v, allow_zero) for i, v in enumerate(arr))
+
+
+@dataclasses.dataclass(frozen=True)
+class Fault:
+    """A control-surface fault injected at time ``time`` (s).
+
+    * ``"stuck"``: the surface stays at ``value`` (rad) or, if ``value`` is None, where it was when the
+      fault struck;
+    * ``"loss_of_effectiveness"``: the surface's column of B is scaled by ``value`` in [0, 1];
+    * ``"floating"``: the surface carries no hinge moment and trails with the local flow: its command is
+      ignored and its deflection follows ``value`` x (local flow angle) through the actuator lag, with
+      the flow angle dalpha for the elevator, beta for the rudder and 0 for the ailerons (the two sides
+      trail oppositely); ``value`` defaults to -1.
+    """
+
+    type: str
+    surface: str
+    time: float = 0.0
+    value: float | None = None
+
+    def __post_init__(self) -> None:
+        _choice("fault type", self.type, FAULT_TYPES)
+        _choice("fault surface", self.surface, SURFACES)
+        _positive("fault time", self.time, allow_zero=True)
+        if self.value is not None:
+            if not isinstance(self.value, (int, float, np.floating)) or not math.isfinite(self.value):
+                raise ValueError(f"fault value must be a finite number, got {self.value!r}")
+        if self.type == "loss_of_effectiveness" and (self.value is None or not 0.0 <= self.value <= 1.0):
+            raise ValueError(f"loss_of_effectiveness needs a value in [0, 1], got {self.value!r}")
+
+    @classmethod
+    def parse(cls, spec) -> "Fault":
+        """From a Fault, a mapping, or a string ``type:surface[:time[:value]]``."""
+        if isinstance(spec, Fault):
+            return spec
+        if isinstance(spec, Mapping):
+            unknown = sorted(set(spec) - {"type", "surface", "time", "value"})
+            if unknown:
+                raise ValueError(f"unknown fault key(s) {unknown}; valid keys are ['type', 'surface', 'time', 'value']")
+            return cls(**spec)
+        if isinstance(spec, str):
+            parts = spec.split(":")
+            if not 2 <= len(parts) <= 4:
+                raise ValueError(f"fault {spec!r} must read type:surface[:time[:value]]")
+            try:
+                nums = [float(p) for p in parts[2:]]
+            except ValueError:
+                raise ValueError(f"fault {spec!r}: time and value must be numbers") from None
+            return cls(parts[0], parts[1], *nums)
+        raise ValueError(f"fault must be a Fault, a mapping or a 'type:surface[:time[:value]]' string, got {spec!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """All arguments of the maneuver envs (see ``ManeuverEnv``'s card for their meaning)."""
+
+    task: str = "phi_alpha_beta"
+    uncertainty: str = "none"
+    spread: float = 0.3
+    uncertain_derivatives: tuple[str, ...] = UNCERTAIN_DERIVATIVES
+    design_condition: str = "I"
+    action_mode: str = "residual"
+    residual_scale_deg: tuple[float, float, float] = (4.0, 4.0, 4.0)
+    actuators: str = "ideal"
+    position_limits_deg: tuple[float, float, float] = (21.5, 30.0, 25.0)
+    rate_limits_deg_s: tuple[float, float, float] = (80.0, 120.0, 60.0)
+    actuator_tau: float = 1.0 / 20.2
+    delay_steps: int = 0
+    control_dt: float = 0.005
+    substeps: int = 1
+    action_repeat: int = 1
+    duration: float = 8.0
+    reward_error_scale_deg: float = 1.0
+    reward_rate_scale_deg_s: float = 5.0
+    residual_penalty: float = 0.1
+    departure_penalty: float = 100.0
+    alpha_limit_deg: float = 35.0
+    beta_limit_deg: float = 15.0
+    theta_limit_deg: float = 80.0
+    singular_tol: float = 1e-2
+    envelope: Mapping | None = None
+    fault: Fault | None = None
+
+    def __post_init__(self) -> None:
+        _choice("task", self.task, TASKS)
+        _choice("uncertainty", self.uncertainty, UNCERTAINTIES)
+        _choice("action_mode", self.action_mode, ACTION_MODES)
+        _choice("actuators", self.actuators, ACTUATORS)
+        _choice("design_condition", self.design_condition, CONDITIONS)
+        spread = _positive("spread", self.spread, allow_zero=True)
+        if spread >= 1.0:
+            raise ValueError(f"spread must lie in [0, 1), got {self.spread!r}")
+        names = tuple(self.uncertain_derivatives)
+        unknown = sorted(set(names) - set(UNCERTAIN_DERIVATIVES))
+        if unknown:
+            raise ValueError(f"uncertain_derivatives: unknown {unknown}; valid are {list(UNCERTAIN_DERIVATIVES)}")
+        object.__setattr__(self, "uncertain_derivatives", names)
+        for name in ("residual_scale_deg", "position_limits_deg", "rate_limits_deg_s"):
+            object.__setattr__(self, name, _triplet(name, getattr(self, name), allow_zero=name == "residual_scale_deg"))
+        for name in ("actuator_tau", "control_dt", "duration", "reward_error_scale_deg", "reward_rate_scale_deg_s",
+                     "alpha_limit_deg", "beta_limit_deg", "theta_limit_deg", "singular_tol"):  # fmt: skip
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+        for name in ("residual_penalty", "departure_penalty"):
+            object.__setattr__(self, name, _positive(name, getattr(self, name), allow_zero=True))
+        for name, low in (("delay_steps", 0), ("substeps", 1), ("action_repeat", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        if self.delay_steps > 100:
+            raise ValueError(f"delay_steps must be <= 100, got {self.delay_steps}")
+        if self.theta_limit_deg >= 90:
+            raise ValueError(f"theta_limit_deg must be < 90 (Euler kinematics are singular there), got {self.theta_limit_deg}")
+        if self.singular_tol >= 1:
+            raise ValueError(f"singular_tol must lie in (0, 1), got {self.singular_tol}")
+        object.__setattr__(self, "envelope", self._checked_envelope(self.envelope))
+        if self.fault is not None:
+            object.__setattr__(self, "fault", Fault.parse(self.fault))
+
+    def _checked_envelope(self, envelope) -> dict:
+        base = dict(DEFAULT_ENVELOPES[self.task])
+        if envelope is None:
+            return base
+        unknown = sorted(set(envelope) - set(base))
+        if unknown:
+            raise ValueError(f"envelope: unknown key(s) {unknown} for task {self.task}; valid keys are {list(base)}")
+        for key, rng in envelope.items():
+            lo, hi = (float(v) for v in rng)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise ValueError(f"envelope[{key!r}] must be a finite (low, high) with low <= high, got {rng!r}")
+            base[key] = (lo, hi)
+        if base["lambda_c"][0] <= 0:
+            raise ValueError("envelope['lambda_c'] must be > 0")
+        return base
+
+    @property
+    def steps_per_episode(self) -> int:
+        return int(math.ceil(self.duration / (self.control_dt * self.action_repeat) - 1e-9))
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    plant: AircraftParams
+    design: AircraftParams
+    reference: Reference
+    scenario: str | None
+    fault: Fault | None
+
+
+def _params_option(name: str, value) -> AircraftParams:
+    if isinstance(value, AircraftParams):
+        return value
+    if isinstance(value, str):
+        return load_condition(value)
+    if isinstance(value, Mapping):
+        return AircraftParams.from_mapping(value)
+    raise ValueError(f"reset option {name} must be an AircraftParams, a condition name or a mapping, got {value!r}")
+
+
+def random_reference(cfg: EnvConfig, rng: np.random.Generator, alpha0: float) -> Reference:
+    """A maneuver from the envelope: filters from rest at trim to uniformly drawn terminal values."""
+    env = cfg.envelope
+    d = math.radians
+    lam = rng.uniform(*env["lambda_c"])
+    if cfg.task == "phi_alpha_beta":
+        terminal = (d(rng.uniform(*env["phi"])), d(rng.uniform(*env["alpha"])), d(rng.uniform(*env["beta"])))
+        return Reference((0.0, alpha0, 0.0), terminal, lam)
+    if cfg.task == "phi_theta_beta":
+        terminal = (d(rng.uniform(*env["phi"])), d(rng.uniform(*env["theta"])), d(rng.uniform(*env["beta"])))
+        return Reference((0.0, 0.0, 0.0), terminal, lam)
+    terminal = (d(rng.uniform(*env["p"])), d(rng.uniform(*env["alpha"])), d(rng.uniform(*env["beta"])))
+    return Reference((0.0, alpha0, 0.0), terminal, lam, roll_rate=ROLL_RATE)
+
+
+def draw_episode(cfg: EnvConfig, rng: np.random.Generator, options: Mapping | None) -> Episode:
+    """The aircraft, design model and reference of one episode.
+
+    Without options: the design model is ``design_condition``'s; the aircraft is the same condition
+    (``"none"``), the other condition (``"paper"``) or the same one with the uncertain derivatives scaled
+    by U[1-spread, 1+spread] (``"uniform"``); the reference is a random maneuver. Options:
+    ``scenario`` (a Sec. V case: its aircraft, design and the paper's reference), ``plant_params``,
+    ``design_params`` (AircraftParams, condition name or mapping), ``reference`` (a Reference) and
+    ``fault`` (a Fault, mapping or string; overrides the config's).
+    """
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; valid options are {list(RESET_OPTIONS)}")
+    scenario = options.get("scenario")
+    if scenario is not None:
+        _choice("scenario", scenario, CASES)
+        plant_name, design_name = CASE_CONDITIONS[scenario]
+        plant = load_condition(plant_name)
+        design = load_condition(design_name).design_model()
+        reference = paper_reference(cfg.task)
+    else:
+        base = load_condition(cfg.design_condition)
+        design = base.design_model()
+        if cfg.uncertainty == "none":
+            plant = base
+        elif cfg.uncertainty == "paper":
+            plant = load_condition("II" if cfg.design_condition == "I" else "I")
+        else:
+            plant = base.perturbed(rng, cfg.spread, cfg.uncertain_derivatives)
+        reference = None
+    if "plant_params" in options:
+        plant = _params_option("plant_params", options["plant_params"])
+    if "design_params" in options:
+        design = _params_option("design_params", options["design_params"])
+    if "reference" in options:
+        reference = options["reference"]
+        if not isinstance(reference, Reference):
+            raise ValueError(f"reset option reference must be a Reference, got {type(reference).__name__}")
+        if (cfg.task == "p_alpha_beta") != (reference.roll_rate > 0):
+            raise ValueError(f"reset option reference: task {cfg.task} {'needs' if cfg.task == 'p_alpha_beta' else 'takes no'} roll_rate")
+    if reference is None:
+        reference = random_reference(cfg, rng, plant.alpha0)
+    fault = Fault.parse(options["fault"]) if options.get("fault") is not None else cfg.fault
+    return Episode(plant, design, reference, scenario, fault)

@@ -1,0 +1,149 @@
+"""The native batched environment: N aircraft stepped together in one numba kernel."""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import kernel as K
+from .batch import EpisodeBatch
+from .config import TERMINATION_REASONS, EnvConfig, draw_episode
+from .maneuver import ManeuverEnv, check_action
+
+__all__ = ["ManeuverVectorEnv"]
+
+_REASONS = np.array(TERMINATION_REASONS, dtype=object)
+
+
+class ManeuverVectorEnv(VectorEnv):
+    """N ``ManeuverEnv``s in array code, with the same semantics (see ``ManeuverEnv``'s card).
+
+    ``gym.make_vec("InversionGym/Maneuver-v0", num_envs=N, vectorization_mode="vector_entry_point", **kwargs)``.
+
+    * Seeding: ``reset(seed=s)`` seeds sub-env i with ``s + i`` (a list seeds each); sub-env i then
+      draws exactly what a single env reset with seed ``s + i`` draws, episode after episode.
+    * ``autoreset_mode`` (gymnasium 1.x): ``"NextStep"`` (default) — the step after an episode ends
+      resets that sub-env and returns its first observation with reward 0 and no flags;
+      ``"SameStep"`` — the ended sub-env is reset within the step that ended it; its last observation
+      and info are in ``info["final_obs"]`` and ``info["final_info"]`` (masks ``_final_obs``,
+      ``_final_info``); ``"Disabled"`` — ended sub-envs stay ended until ``reset(options={"reset_mask": m})``.
+    * ``info`` holds arrays over the sub-envs: ``t``, ``termination``, ``u_inv``, ``u_applied``,
+      ``tracking_error_deg``, ``rms_error_deg``, ``nmae``.
+    * Steps run in parallel threads (numba) from ``parallel_threshold`` sub-envs on (default 64).
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+                 parallel_threshold: int = 64, render_mode: str | None = None, **kwargs):  # fmt: skip
+        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            valid = [m.value for m in AutoresetMode]
+            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r}; valid choices are {valid}") from None
+        if render_mode is not None:
+            raise ValueError("ManeuverVectorEnv does not render; use a single ManeuverEnv with render_mode")
+        self.config = EnvConfig(**kwargs)
+        self.num_envs = int(num_envs)
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.render_mode = None
+        self.single_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.single_observation_space = spaces.Box(-K.OBS_CLIP, K.OBS_CLIP, (K.OBS_DIM,), np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._batch = EpisodeBatch(self.config, self.num_envs)
+        self._rngs = [None] * self.num_envs
+        self._obs = np.zeros((self.num_envs, K.OBS_DIM), np.float32)
+        self._pending = np.zeros(self.num_envs, dtype=bool)  # NextStep: reset on the next step
+        self._parallel = self.num_envs >= parallel_threshold
+        self._options = None
+
+    @property
+    def episodes(self):
+        return list(self._batch.episodes)
+
+    def _seed(self, seed) -> None:
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset: {len(seeds)} seeds given for {self.num_envs} envs")
+        for i, s in enumerate(seeds):
+            if s is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(s)
+
+    def _reset_rows(self, rows: np.ndarray, obs: np.ndarray, out: np.ndarray, options) -> None:
+        for i in rows:
+            self._batch.load(int(i), draw_episode(self.config, self._rngs[i], options))
+        self._batch.reset_rows(rows.astype(np.int64), obs, out)
+
+    def reset(self, *, seed=None, options: dict | None = None):
+        self._seed(seed)
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        if mask is not None and np.asarray(mask).shape != (self.num_envs,):
+            raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {np.asarray(mask).shape}")
+        self._options = options
+        out = np.zeros((self.num_envs, K.NOUT))
+        self._reset_rows(rows, self._obs, out, options)
+        self._pending[rows] = False
+        return self._obs.copy(), self._info(out)
+
+    def step(self, actions):
+        A = check_action(actions, (self.num_envs, 3))
+        if not A.flags.c_contiguous:
+            A = np.ascontiguousarray(A)
+        obs = np.empty((self.num_envs, K.OBS_DIM), np.float32)
+        out = np.empty((self.num_envs, K.NOUT))
+        stepper = K.step_parallel if self._parallel else K.step_serial
+        bad = stepper(self._batch.S, self._batch.C, A, obs, out)
+        if bad >= 0:
+            raise ValueError(f"actions must be finite, got {A[bad].tolist()} for env {bad}")
+        mode = self.metadata["autoreset_mode"]
+        info_extra = {}
+        if mode == AutoresetMode.NEXT_STEP and self._pending.any():
+            rows = np.flatnonzero(self._pending)
+            self._reset_rows(rows, obs, out, self._options)
+            out[rows, K.O_REW] = 0.0
+            out[rows, K.O_TERM] = 0.0
+            out[rows, K.O_TRUNC] = 0.0
+        terminated = out[:, K.O_TERM] > 0
+        truncated = out[:, K.O_TRUNC] > 0
+        done = terminated | truncated
+        rewards = out[:, K.O_REW].copy()
+        if mode == AutoresetMode.NEXT_STEP:
+            self._pending = done.copy()
+        elif mode == AutoresetMode.SAME_STEP and done.any():
+            rows = np.flatnonzero(done)
+            final_info = self._info(out.copy())
+            info_extra = {"final_obs": obs.copy(), "_final_obs": done.copy(), "final_info": final_info,
+                          "_final_info": done.copy()}  # fmt: skip
+            reset_out = out.copy()
+            self._reset_rows(rows, obs, reset_out, self._options)
+            out[rows, K.O_UINV:K.O_UINV + 3] = reset_out[rows, K.O_UINV:K.O_UINV + 3]
+        info = self._info(out)
+        info.update(info_extra)
+        return obs, rewards, terminated, truncated, info
+
+    def _info(self, out: np.ndarray) -> dict:
+        return {
+            "t": out[:, K.O_T],
+            "termination": _REASONS[out[:, K.O_REASON].astype(np.int64)],
+            "u_inv": out[:, K.O_UINV:K.O_UINV + 3],
+            "u_applied": out[:, K.O_UAPP:K.O_UAPP + 3],
+            "tracking_error_deg": out[:, K.O_ERR:K.O_ERR + 3],
+            "rms_error_deg": out[:, K.O_RMS],
+            "nmae": out[:, K.O_NMAE],
+        }
+
+
+ManeuverVectorEnv.__doc__ += "\n\nSingle-env card:\n" + (ManeuverEnv.__doc__ or "")
