@@ -31,13 +31,17 @@ Z_DE, Y_DA, Y_DR, G_OVER_V, ALPHA0, THETA0 = 26, 27, 28, 29, 30, 31
 SIN_ALPHA0, COS_ALPHA0, COS_THETA0 = 32, 33, 34  # derived entries of AircraftParams.array
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, error_model="numpy")
 def drift_kernel(x, P, out):
     """f(x) of Eq. (1) into ``out`` (7,)."""
-    p, q, r, alpha, beta, phi, theta = x[0], x[1], x[2], x[3], x[4], x[5], x[6]
+    drift_trig_kernel(x, P, out, math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6]))
+
+
+@njit(cache=True, error_model="numpy")
+def drift_trig_kernel(x, P, out, sphi, cphi, sth, cth):
+    """``drift_kernel`` given sin, cos of phi and theta (so that callers can share them)."""
+    p, q, r, alpha, beta = x[0], x[1], x[2], x[3], x[4]
     dalpha = alpha - P[ALPHA0]
-    sphi, cphi = math.sin(phi), math.cos(phi)
-    sth, cth = math.sin(theta), math.cos(theta)
     tth = sth / cth
     gv = P[G_OVER_V]
     grav = gv * (cth * cphi - P[COS_THETA0])
@@ -59,7 +63,7 @@ def drift_kernel(x, P, out):
     out[6] = q * cphi - r * sphi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def input_matrix_kernel(x, P, out):
     """B(x) of Eq. (1) into ``out`` (7, 3)."""
     dalpha = x[3] - P[ALPHA0]
@@ -74,7 +78,7 @@ def input_matrix_kernel(x, P, out):
     out[4, 1] = P[Y_DR]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def xdot_kernel(x, u, P, out):
     """x' = f(x) + B(x) u into ``out`` (7,)."""
     drift_kernel(x, P, out)
@@ -86,7 +90,7 @@ def xdot_kernel(x, u, P, out):
     out[4] += P[Y_DA] * u[0] + P[Y_DR] * u[1]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_kernel(x, u, dt, P, out):
     """One classical RK4 step of Eq. (1) with u held, from x into ``out`` (out may alias x)."""
     k1 = np.empty(7)
@@ -108,25 +112,25 @@ def rk4_kernel(x, u, dt, P, out):
         out[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batched_xdot(X, U, P, out):
     for n in range(X.shape[0]):
         xdot_kernel(X[n], U[n], P, out[n])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batched_drift(X, P, out):
     for n in range(X.shape[0]):
         drift_kernel(X[n], P, out[n])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batched_B(X, P, out):
     for n in range(X.shape[0]):
         input_matrix_kernel(X[n], P, out[n])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batched_rk4(X, U, dt, P, substeps, out):
     h = dt / substeps
     for n in range(X.shape[0]):

@@ -37,7 +37,7 @@ from numba import njit
 from .aircraft import AircraftParams
 from .dynamics import (
     ALPHA0, COS_ALPHA0, COS_THETA0, G_OVER_V, L_ALPHADA, L_DA, L_DR, MBAR_DE, N_ALPHADA, N_DA, N_DR,
-    SIN_ALPHA0, Y_BETA, Z_ALPHA, drift_kernel,
+    SIN_ALPHA0, Y_BETA, Z_ALPHA, drift_trig_kernel,
 )  # fmt: skip
 from .reference import Reference, reference_kernel
 
@@ -120,20 +120,19 @@ class Gains:
 # ---------------------------------------------------------------------------------------------------
 # Kernels
 # ---------------------------------------------------------------------------------------------------
-@njit(cache=True)
-def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid):
+@njit(cache=True, error_model="numpy")
+def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, cth):
     """Outer loop: (yc, yc_dot, xi_dot) into the output arrays; returns (status, nearness of G).
 
     ``ref`` (9,) is the reference at the present time (``reference_kernel``); ``fd`` the design-model
-    drift f(x), whose kinematic rows are x' along the design model. Scalar code, no allocation.
+    drift f(x), whose kinematic rows are x' along the design model; then sin, cos of phi and theta.
+    Scalar code, no allocation.
     """
     p, alpha, beta, phi, theta = x[0], x[3], x[4], x[5], x[6]
     dalpha = alpha - P[ALPHA0]
     sa = P[SIN_ALPHA0] + dalpha
     ca = P[COS_ALPHA0]
     gv = P[G_OVER_V]
-    sphi, cphi = math.sin(phi), math.cos(phi)
-    sth, cth = math.sin(theta), math.cos(theta)
     mu1, mu0 = gains[4], gains[5]
     alphad, betad, phid, thetad = fd[3], fd[4], fd[5], fd[6]
 
@@ -159,8 +158,9 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid):
         xid[3] = p - pc
         return STATUS_OK, 1.0
 
-    tth = sth / cth
-    sec2 = 1.0 / (cth * cth)
+    rc = 1.0 / cth
+    tth = sth * rc
+    sec2 = rc * rc
     # G = [[1, g01, g02], [g10, g11, g12], [g20, 0, g22]] and its Lie derivative Gd (same pattern).
     g01, g02 = tth * sphi, tth * cphi  # row phi' (Eqs. 8, 22)
     d01 = sec2 * thetad * sphi + tth * cphi * phid
@@ -188,9 +188,10 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid):
     nearness = abs(det) / ca
     if not nearness >= gains[6]:  # also catches NaN
         return (STATUS_M1 if task == 0 else STATUS_M2), nearness
-    i00, i01, i02 = c00 / det, -(g01 * g22) / det, (g01 * g12 - g02 * g11) / det
-    i10, i11, i12 = c01 / det, (g22 - g02 * g20) / det, (g02 * g10 - g12) / det
-    i20, i21, i22 = c02 / det, (g01 * g20) / det, (g11 - g01 * g10) / det
+    r = 1.0 / det
+    i00, i01, i02 = c00 * r, -(g01 * g22) * r, (g01 * g12 - g02 * g11) * r
+    i10, i11, i12 = c01 * r, (g22 - g02 * g20) * r, (g02 * g10 - g12) * r
+    i20, i21, i22 = c02 * r, (g01 * g20) * r, (g11 - g01 * g10) * r
     # v = -h + zc' - mu1 z~ - mu0 w and its derivative along the design model (Eqs. 12, 21, 25, 30)
     zt0, zt1, zt2 = phi - ref[0], z1 - ref[1], beta - ref[2]
     v0 = ref[3] - mu1 * zt0 - mu0 * xi[0]
@@ -210,7 +211,7 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid):
     return STATUS_OK, nearness
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
     """Inner loop, Eq. (6) (Eq. 31 for the p task): u into ``u``; returns (status, nearness of D1)."""
     dalpha = x[3] - P[ALPHA0]
@@ -229,13 +230,14 @@ def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
         w0 -= gains[3] * xi[3]
     w1 = -fd[1] + ycd[1] - gains[1] * (x[1] - yc[1])
     w2 = -fd[2] + ycd[2] - gains[2] * (x[2] - yc[2])
-    u[0] = (d * w0 - b * w2) / det2
-    u[1] = (a * w2 - c * w0) / det2
+    r = 1.0 / det2
+    u[0] = (d * w0 - b * w2) * r
+    u[1] = (a * w2 - c * w0) * r
     u[2] = w1 / m
     return STATUS_OK, nearness
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def control_kernel(task, x, xi, t, refp, P, gains, u, yc, ycd, xid, work):
     """Outer then inner loop. ``gains`` = (lambda1, lambda2, lambda3, lambda0, mu1, mu0, singular_tol);
     ``work`` (>= 16,) receives the design drift f(x) in [0:7] and the reference at t in [7:16].
@@ -246,11 +248,12 @@ def control_kernel(task, x, xi, t, refp, P, gains, u, yc, ycd, xid, work):
     return control_given_ref(task, x, xi, work[7:16], P, gains, u, yc, ycd, xid, work[0:7])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def control_given_ref(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd):
     """``control_kernel`` with the reference already evaluated into ``ref`` (9,); ``fd`` (7,) is work."""
-    drift_kernel(x, P, fd)
-    status, near_g = outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid)
+    sphi, cphi, sth, cth = math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6])
+    drift_trig_kernel(x, P, fd, sphi, cphi, sth, cth)
+    status, near_g = outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, cth)
     if status != STATUS_OK:
         u[0] = u[1] = u[2] = 0.0
         return status, 1.0, near_g

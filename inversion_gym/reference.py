@@ -32,23 +32,19 @@ _INITIAL, _TERMINAL, _LAMBDA, _ZETA, _T0, _ROLL = 0, 3, 6, 7, 8, 9
 PACKED_SIZE = 10
 
 
-@njit(cache=True)
-def reference_kernel(refp, t, out):
-    """Evaluate a packed reference at time t into the flat ``out`` (9,): values of the three slots,
-    then their first derivatives, then their second derivatives. Before ``t0`` it rests at its initial
-    value. The three filters share lambda_c, so one exp, sin and cos serve all of them."""
-    tau = t - refp[_T0]
-    if tau < 0.0:
-        tau = 0.0
+@njit(cache=True, error_model="numpy")
+def reference_from_phase(refp, ex, cs, sn, er, out):
+    """The reference from its phase at tau = t - t0: ``ex = exp(-lambda_c tau)``, ``cs, sn = cos, sin(wd
+    tau)`` and, for the roll-rate slot, ``er = exp(-roll_rate tau)``; into the flat ``out`` (9,):
+    values of the three slots, then first derivatives, then second derivatives. The three filters share
+    lambda_c, so one phase serves all of them."""
     lam, zeta, rate = refp[_LAMBDA], refp[_ZETA], refp[_ROLL]
     wd = lam / zeta * math.sqrt(1.0 - zeta * zeta)
     c = lam / wd
     k = c * c
-    cs, sn = math.cos(wd * tau), math.sin(wd * tau)
     g = 1.0 + k - k * cs + c * sn  # A + B cos + C sin with A = 1 + k, B = -k, C = lambda_c / wd
     g1 = wd * (k * sn + c * cs)
     g2 = -wd * wd * (-k * cs + c * sn)
-    ex = math.exp(-lam * tau)
     f0 = ex * g
     f1 = ex * (g1 - lam * g)
     f2 = ex * (g2 - 2.0 * lam * g1 + lam * lam * g)
@@ -59,10 +55,33 @@ def reference_kernel(refp, t, out):
         out[6 + j] = e0 * f2
     if rate > 0.0:
         e0 = refp[_INITIAL] - refp[_TERMINAL]
-        er = math.exp(-rate * tau)
         out[0] = refp[_TERMINAL] + e0 * er
         out[3] = -rate * e0 * er
         out[6] = rate * rate * e0 * er
+
+
+@njit(cache=True, error_model="numpy")
+def reference_phase(refp, tau, out):
+    """(exp(-lambda_c tau), cos(wd tau), sin(wd tau), exp(-roll_rate tau)) into ``out`` (4,)."""
+    lam, zeta = refp[_LAMBDA], refp[_ZETA]
+    wd = lam / zeta * math.sqrt(1.0 - zeta * zeta)
+    out[0] = math.exp(-lam * tau)
+    out[1] = math.cos(wd * tau)
+    out[2] = math.sin(wd * tau)
+    out[3] = math.exp(-refp[_ROLL] * tau)
+
+
+@njit(cache=True, error_model="numpy")
+def reference_kernel(refp, t, out):
+    """Evaluate a packed reference at time t into the flat ``out`` (9,) (see ``reference_from_phase``).
+    Before ``t0`` it rests at its initial value."""
+    tau = t - refp[_T0]
+    if tau < 0.0:
+        tau = 0.0
+    lam, zeta = refp[_LAMBDA], refp[_ZETA]
+    wd = lam / zeta * math.sqrt(1.0 - zeta * zeta)
+    reference_from_phase(refp, math.exp(-lam * tau), math.cos(wd * tau), math.sin(wd * tau),
+                         math.exp(-refp[_ROLL] * tau), out)
 
 
 def _check_triplet(name: str, value) -> tuple[float, float, float]:

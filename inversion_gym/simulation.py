@@ -126,7 +126,7 @@ def paper_scenarios() -> list[Scenario]:
 # ---------------------------------------------------------------------------------------------------
 # Continuous-time closed loop
 # ---------------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, out):
     u, yc, ycd, xid, work = np.empty(3), np.empty(3), np.empty(3), np.empty(4), np.empty(16)
     x = s[:7]
@@ -138,7 +138,7 @@ def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, out):
     return status
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _samples_kernel(task, ts, S, refp, Pdesign, gains, U, YC, YCD, REF, STATUS):
     xid, work = np.empty(4), np.empty(16)
     for k in range(ts.shape[0]):

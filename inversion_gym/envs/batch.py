@@ -8,6 +8,7 @@ import numpy as np
 
 from ..aircraft import PARAM_SIZE
 from ..inversion import Gains, task_index
+from ..reference import reference_phase
 from ..simulation import initial_state
 from . import kernel as K
 from .config import FAULT_TYPES, SURFACES, TERMINATION_REASONS, EnvConfig, Episode
@@ -17,40 +18,41 @@ __all__ = ["EpisodeBatch", "info_from_out"]
 
 def _common_constants(cfg: EnvConfig) -> np.ndarray:
     d = math.radians
-    c = np.zeros(K.NC)
-    c[K.C_GAINS:K.C_GAINS + 6] = Gains.paper(cfg.task).array
-    c[K.C_GAINS + 6] = cfg.singular_tol
-    c[K.C_TASK] = task_index(cfg.task)
-    c[K.C_DT] = cfg.control_dt
-    c[K.C_NSUB] = cfg.substeps
-    c[K.C_REPEAT] = cfg.action_repeat
-    c[K.C_DUR] = cfg.duration
-    c[K.C_MODE] = 0.0 if cfg.action_mode == "residual" else 1.0
-    c[K.C_RSCALE:K.C_RSCALE + 3] = np.radians(cfg.residual_scale_deg)
-    c[K.C_LIM:K.C_LIM + 3] = np.radians(cfg.position_limits_deg)
-    c[K.C_RATE:K.C_RATE + 3] = np.radians(cfg.rate_limits_deg_s)
-    c[K.C_TAU] = cfg.actuator_tau
-    c[K.C_ACT] = 1.0 if cfg.actuators == "realistic" else 0.0
-    c[K.C_DELAY] = cfg.delay_steps
+    c = np.zeros(K.NG)
+    c[K.G_GAINS:K.G_GAINS + 6] = Gains.paper(cfg.task).array
+    c[K.G_GAINS + 6] = cfg.singular_tol
+    c[K.G_TASK] = task_index(cfg.task)
+    c[K.G_DT] = cfg.control_dt
+    c[K.G_NSUB] = cfg.substeps
+    c[K.G_REPEAT] = cfg.action_repeat
+    c[K.G_DUR] = cfg.duration
+    c[K.G_MODE] = 0.0 if cfg.action_mode == "residual" else 1.0
+    c[K.G_RSCALE:K.G_RSCALE + 3] = np.radians(cfg.residual_scale_deg)
+    c[K.G_LIM:K.G_LIM + 3] = np.radians(cfg.position_limits_deg)
+    c[K.G_RATE:K.G_RATE + 3] = np.radians(cfg.rate_limits_deg_s)
+    c[K.G_TAU] = cfg.actuator_tau
+    c[K.G_ACT] = 1.0 if cfg.actuators == "realistic" else 0.0
+    c[K.G_DELAY] = cfg.delay_steps
     err = d(cfg.reward_error_scale_deg)
-    c[K.C_ESCALE:K.C_ESCALE + 3] = (d(cfg.reward_rate_scale_deg_s) if cfg.task == "p_alpha_beta" else err, err, err)
-    c[K.C_RPEN] = cfg.residual_penalty
-    c[K.C_DPEN] = cfg.departure_penalty
-    c[K.C_AMAX] = d(cfg.alpha_limit_deg)
-    c[K.C_BMAX] = d(cfg.beta_limit_deg)
-    c[K.C_THMAX] = d(cfg.theta_limit_deg)
-    c[K.C_OSCALE:K.C_OSCALE + K.OBS_DIM] = K.OBS_SCALE[task_index(cfg.task)]
+    c[K.G_ESCALE:K.G_ESCALE + 3] = (d(cfg.reward_rate_scale_deg_s) if cfg.task == "p_alpha_beta" else err, err, err)
+    c[K.G_RPEN] = cfg.residual_penalty
+    c[K.G_DPEN] = cfg.departure_penalty
+    c[K.G_AMAX] = d(cfg.alpha_limit_deg)
+    c[K.G_BMAX] = d(cfg.beta_limit_deg)
+    c[K.G_THMAX] = d(cfg.theta_limit_deg)
+    c[K.G_OSCALE:K.G_OSCALE + K.OBS_DIM] = 1.0 / K.OBS_SCALE[task_index(cfg.task)]
     return c
 
 
 class EpisodeBatch:
-    """S, C for N envs and the episodes they fly."""
+    """The kernel arrays of N envs (S dynamic rows, C episode rows, G the shared config) and their episodes."""
 
     def __init__(self, cfg: EnvConfig, n: int):
         self.cfg = cfg
         self.n = n
         self.S = np.zeros((n, K.state_size(cfg.delay_steps)))
-        self.C = np.tile(_common_constants(cfg), (n, 1))
+        self.G = _common_constants(cfg)
+        self.C = np.zeros((n, K.NC))
         self.episodes: list[Episode | None] = [None] * n
 
     def load(self, i: int, ep: Episode) -> None:
@@ -58,6 +60,9 @@ class EpisodeBatch:
         c[K.C_PP:K.C_PP + PARAM_SIZE] = ep.plant.array
         c[K.C_PD:K.C_PD + PARAM_SIZE] = ep.design.array
         c[K.C_REF:K.C_REF + 10] = ep.reference.packed
+        if ep.reference.t0 != 0.0:
+            raise ValueError(f"reset option reference must start at t0 = 0 (episodes start at t = 0), got {ep.reference.t0}")
+        reference_phase(c[K.C_REF:K.C_REF + 10], 0.5 * self.cfg.control_dt / self.cfg.substeps, c[K.C_HALF:K.C_HALF + 4])
         f = ep.fault
         c[K.C_FTYPE:K.C_FHASVAL + 1] = 0.0
         if f is not None:
@@ -72,7 +77,7 @@ class EpisodeBatch:
 
     def reset_rows(self, rows: np.ndarray, obs: np.ndarray, out: np.ndarray) -> None:
         status = np.zeros(len(rows), dtype=np.int64)
-        K.reset_rows(self.S, self.C, obs, out, rows, status)
+        K.reset_rows(self.S, self.C, self.G, obs, out, rows, status)
         bad = np.flatnonzero(status)
         if bad.size:
             i = int(rows[bad[0]])

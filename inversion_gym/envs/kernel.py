@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 from numba import njit, prange
 
 from ..aircraft import PARAM_SIZE
 from ..dynamics import ALPHA0, xdot_kernel
 from ..inversion import control_given_ref
-from ..reference import reference_kernel
+from ..reference import reference_from_phase, reference_phase
 
 
 def _layout(*fields):
@@ -33,21 +32,22 @@ def _layout(*fields):
 
 
 # ---- S: dynamic state (the delay FIFO, 3 x delay_steps, comes last) ---------------------------------
-(S_X, S_XI, S_T, S_K, S_ACT, S_PREV, S_UINV, S_YC, S_REF, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX, S_DONE, S_HEAD,
+(S_X, S_XI, S_T, S_K, S_ACT, S_PREV, S_UINV, S_YC, S_REF, S_PHASE, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX, S_DONE, S_HEAD,
  S_FPOS, S_FLAT, S_DELAY) = _layout(
     ("x", 7), ("xi", 4), ("t", 1), ("k", 1), ("actuators", 3), ("applied", 3), ("u_inv", 3), ("yc", 3),
-    ("ref at t", 9), ("sum sq err", 3), ("sum abs err", 3), ("n", 1), ("ref min", 3), ("ref max", 3),
+    ("ref at t", 9), ("ref phase at t", 4), ("sum sq err", 3), ("sum abs err", 3), ("n", 1), ("ref min", 3), ("ref max", 3),
     ("done", 1), ("fifo head", 1), ("stuck position", 3), ("fault latched", 1))  # fmt: skip
-# ---- C: constants of the episode ---------------------------------------------------------------------
-(C_PP, C_PD, C_REF, C_GAINS, C_TASK, C_DT, C_NSUB, C_REPEAT, C_DUR, C_MODE, C_RSCALE, C_LIM, C_RATE, C_TAU,
- C_ACT, C_DELAY, C_ESCALE, C_RPEN, C_DPEN, C_AMAX, C_BMAX, C_THMAX, C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL,
- C_OSCALE, NC) = _layout(
-    ("plant", PARAM_SIZE), ("design", PARAM_SIZE), ("reference", 10), ("gains", 7), ("task", 1), ("dt", 1),
-    ("substeps", 1), ("repeat", 1), ("duration", 1), ("mode", 1), ("residual scale", 3), ("limits", 3),
-    ("rate limits", 3), ("tau", 1), ("actuator model", 1), ("delay", 1), ("reward scales", 3),
-    ("residual penalty", 1), ("departure penalty", 1), ("alpha max", 1), ("beta max", 1), ("theta max", 1),
-    ("fault type", 1), ("fault surface", 1), ("fault time", 1), ("fault value", 1), ("fault has value", 1),
-    ("observation scales", 36))  # fmt: skip
+# ---- C: constants of one env's episode -------------------------------------------------------------
+(C_PP, C_PD, C_REF, C_HALF, C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC) = _layout(
+    ("plant", PARAM_SIZE), ("design", PARAM_SIZE), ("reference", 10), ("phase half-step", 4),
+    ("fault type", 1), ("fault surface", 1), ("fault time", 1), ("fault value", 1), ("fault has value", 1))
+# ---- G: constants shared by all envs (the config) ---------------------------------------------------
+(G_GAINS, G_TASK, G_DT, G_NSUB, G_REPEAT, G_DUR, G_MODE, G_RSCALE, G_LIM, G_RATE, G_TAU, G_ACT, G_DELAY,
+ G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX, G_OSCALE, NG) = _layout(
+    ("gains", 7), ("task", 1), ("dt", 1), ("substeps", 1), ("repeat", 1), ("duration", 1), ("mode", 1),
+    ("residual scale", 3), ("limits", 3), ("rate limits", 3), ("tau", 1), ("actuator model", 1), ("delay", 1),
+    ("reward scales", 3), ("residual penalty", 1), ("departure penalty", 1), ("alpha max", 1), ("beta max", 1),
+    ("theta max", 1), ("observation inverse scales", 36))  # fmt: skip
 # ---- OUT --------------------------------------------------------------------------------------------
 O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP, O_RMS, O_NMAE, O_T = 0, 1, 2, 3, 4, 7, 10, 13, 14, 15
 NOUT = 16
@@ -82,7 +82,7 @@ def state_size(delay_steps: int) -> int:
     return S_DELAY + 3 * max(delay_steps, 1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _xi_rate(task, x, ref, out):
     if task == 2:
         out[0] = x[3] - ref[1]
@@ -96,11 +96,21 @@ def _xi_rate(task, x, ref, out):
         out[3] = 0.0
 
 
-@njit(cache=True)
-def _rk4_with_integrators(task, x, xi, u, t, h, refp, P, ref_t, W):
+@njit(cache=True, error_model="numpy", inline="always")
+def _advance_phase(ph, half):
+    """Advance the reference phase (exp, cos, sin, exp) by half a substep, by angle addition."""
+    ex, cs, sn, er = ph[0], ph[1], ph[2], ph[3]
+    ph[0] = ex * half[0]
+    ph[1] = cs * half[1] - sn * half[2]
+    ph[2] = sn * half[1] + cs * half[2]
+    ph[3] = er * half[3]
+
+
+@njit(cache=True, error_model="numpy")
+def _rk4_with_integrators(task, x, xi, u, h, refp, half, P, ref_t, phase, W):
     """One RK4 step of Eq. (1) (u held) with the integrators xi' = z - z_c(t), in place.
 
-    ``ref_t`` holds the reference at t on entry and at t + h on return.
+    ``ref_t`` and ``phase`` hold the reference and its phase at t on entry and at t + h on return.
     """
     k1, k2, k3, k4 = W[16:23], W[23:30], W[30:37], W[37:44]
     j1, j2, j3, j4 = W[44:48], W[48:52], W[52:56], W[56:60]
@@ -109,7 +119,8 @@ def _rk4_with_integrators(task, x, xi, u, t, h, refp, P, ref_t, W):
     _xi_rate(task, x, ref_t, j1)
     for i in range(7):
         xs[i] = x[i] + 0.5 * h * k1[i]
-    reference_kernel(refp, t + 0.5 * h, ref)
+    _advance_phase(phase, half)
+    reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], ref)
     xdot_kernel(xs, u, P, k2)
     _xi_rate(task, xs, ref, j2)
     for i in range(7):
@@ -118,7 +129,8 @@ def _rk4_with_integrators(task, x, xi, u, t, h, refp, P, ref_t, W):
     _xi_rate(task, xs, ref, j3)
     for i in range(7):
         xs[i] = x[i] + h * k3[i]
-    reference_kernel(refp, t + h, ref_t)
+    _advance_phase(phase, half)
+    reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], ref_t)
     xdot_kernel(xs, u, P, k4)
     _xi_rate(task, xs, ref_t, j4)
     for i in range(7):
@@ -127,21 +139,21 @@ def _rk4_with_integrators(task, x, xi, u, t, h, refp, P, ref_t, W):
         xi[i] += h / 6.0 * (j1[i] + 2.0 * j2[i] + 2.0 * j3[i] + j4[i])
 
 
-@njit(cache=True)
-def _evaluate_law(s, c, W):
+@njit(cache=True, error_model="numpy")
+def _evaluate_law(s, c, g, W):
     """The law at the present sample (reference at t in s[S_REF]): writes u_inv, y_c into s; returns
     the kernel status."""
-    task = int(c[C_TASK])
+    task = int(g[G_TASK])
     u, yc, ycd, xid = W[76:79], W[79:82], W[82:85], W[85:89]
     status, nd, ng = control_given_ref(task, s[S_X:S_X + 7], s[S_XI:S_XI + 4], s[S_REF:S_REF + 9],
-                                       c[C_PD:C_PD + PARAM_SIZE], c[C_GAINS:C_GAINS + 7], u, yc, ycd, xid, W[0:7])
+                                       c[C_PD:C_PD + PARAM_SIZE], g[G_GAINS:G_GAINS + 7], u, yc, ycd, xid, W[0:7])
     for i in range(3):
         s[S_UINV + i] = u[i]
         s[S_YC + i] = yc[i]
     return status
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _output_errors(task, s, ref, err):
     """z - z_c at the present sample (slot 0 of the p task: p - p_c)."""
     x = s[S_X:S_X + 7]
@@ -153,9 +165,9 @@ def _output_errors(task, s, ref, err):
     err[2] = x[4] - ref[2]
 
 
-@njit(cache=True)
-def _write_obs(s, c, obs, W):
-    task = int(c[C_TASK])
+@njit(cache=True, error_model="numpy")
+def _write_obs(s, c, g, obs, W):
+    task = int(g[G_TASK])
     ref = s[S_REF:S_REF + 9]
     err = W[89:92]
     _output_errors(task, s, ref, err)
@@ -166,16 +178,16 @@ def _write_obs(s, c, obs, W):
         v[17 + i] = ref[i]
         v[20 + i] = ref[3 + i]
         v[23 + i] = ref[6 + i]
-        v[26 + i] = s[S_UINV + i] / c[C_LIM + i]
-        v[29 + i] = s[S_PREV + i] / c[C_LIM + i]
+        v[26 + i] = s[S_UINV + i] / g[G_LIM + i]
+        v[29 + i] = s[S_PREV + i] / g[G_LIM + i]
         v[32 + i] = s[S_YC + i]
     for i in range(4):
         v[3 + i] = s[S_XI + i]
     for i in range(7):
         v[10 + i] = s[S_X + i]
-    v[35] = s[S_T] / c[C_DUR]
+    v[35] = s[S_T] / g[G_DUR]
     for i in range(OBS_DIM):
-        o = v[i] / c[C_OSCALE + i]
+        o = v[i] * g[G_OSCALE + i]
         if not (o <= OBS_CLIP):  # also NaN
             o = OBS_CLIP if o > 0 else (-OBS_CLIP if o < 0 else 0.0)
         elif o < -OBS_CLIP:
@@ -183,7 +195,7 @@ def _write_obs(s, c, obs, W):
         obs[i] = o
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stats(task, s, err, out):
     """Running RMS error (deg) over the tracked angles and nMAE; errors (deg or deg/s) into out."""
     first = 1 if task == 2 else 0
@@ -200,8 +212,8 @@ def _stats(task, s, err, out):
     out[O_NMAE] = nmae / (3 - first)
 
 
-@njit(cache=True)
-def _apply_faults(s, c, applied, effective, x):
+@njit(cache=True, error_model="numpy")
+def _apply_faults(s, c, g, applied, effective, x):
     ftype = int(c[C_FTYPE])
     for i in range(3):
         effective[i] = applied[i]
@@ -224,12 +236,12 @@ def _apply_faults(s, c, applied, effective, x):
         elif j == 1:
             flow = x[4]
         target = c[C_FVAL] * flow
-        s[S_ACT + j] += (target - s[S_ACT + j]) * (1.0 - math.exp(-c[C_DT] / c[C_TAU]))
+        s[S_ACT + j] += (target - s[S_ACT + j]) * (1.0 - math.exp(-g[G_DT] / g[G_TAU]))
         applied[j] = s[S_ACT + j]
         effective[j] = applied[j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _finite(a, n):
     for i in range(n):
         if not math.isfinite(a[i]):
@@ -237,19 +249,19 @@ def _finite(a, n):
     return True
 
 
-@njit(cache=True)
-def step_one(s, c, a_in, obs, out, W):
+@njit(cache=True, error_model="numpy")
+def step_one(s, c, g, a_in, obs, out, W):
     """One agent step of one env (``action_repeat`` control steps)."""
-    task = int(c[C_TASK])
-    dt = c[C_DT]
-    nsub = int(c[C_NSUB])
+    task = int(g[G_TASK])
+    dt = g[G_DT]
+    nsub = int(g[G_NSUB])
     a = W[128:131]
     pen = 0.0
     for i in range(3):
         ai = min(max(a_in[i], -1.0), 1.0)
         a[i] = ai
         pen += ai * ai
-    pen *= c[C_RPEN] / 3.0
+    pen *= g[G_RPEN] / 3.0
     ucmd, applied, effective = W[131:134], W[134:137], W[137:140]
     err = W[89:92]
     x = s[S_X:S_X + 7]
@@ -258,16 +270,16 @@ def step_one(s, c, a_in, obs, out, W):
     xiold = W[147:151]
     reason = R_NONE
     track = 0.0
-    nrep = int(c[C_REPEAT])
+    nrep = int(g[G_REPEAT])
     done_reps = 0
-    delay = int(c[C_DELAY])
+    delay = int(g[G_DELAY])
     for rep in range(nrep):
         for i in range(3):
             out[O_UINV + i] = s[S_UINV + i]
-            if c[C_MODE] == 0.0:
-                ucmd[i] = s[S_UINV + i] + c[C_RSCALE + i] * a[i]
+            if g[G_MODE] == 0.0:
+                ucmd[i] = s[S_UINV + i] + g[G_RSCALE + i] * a[i]
             else:
-                ucmd[i] = c[C_LIM + i] * a[i]
+                ucmd[i] = g[G_LIM + i] * a[i]
         if delay > 0:  # FIFO of `delay` control steps
             head = int(s[S_HEAD])
             for i in range(3):
@@ -275,13 +287,13 @@ def step_one(s, c, a_in, obs, out, W):
                 s[S_DELAY + 3 * head + i] = ucmd[i]
                 ucmd[i] = old
             s[S_HEAD] = (head + 1) % delay
-        if c[C_ACT] == 1.0:  # position limit, first-order lag, rate limit
-            lag = 1.0 - math.exp(-dt / c[C_TAU])
+        if g[G_ACT] == 1.0:  # position limit, first-order lag, rate limit
+            lag = 1.0 - math.exp(-dt / g[G_TAU])
             for i in range(3):
-                lim = c[C_LIM + i]
+                lim = g[G_LIM + i]
                 target = min(max(ucmd[i], -lim), lim)
                 move = (target - s[S_ACT + i]) * lag
-                rmax = c[C_RATE + i] * dt
+                rmax = g[G_RATE + i] * dt
                 move = min(max(move, -rmax), rmax)
                 s[S_ACT + i] += move
                 applied[i] = s[S_ACT + i]
@@ -289,17 +301,17 @@ def step_one(s, c, a_in, obs, out, W):
             for i in range(3):
                 s[S_ACT + i] = ucmd[i]
                 applied[i] = ucmd[i]
-        _apply_faults(s, c, applied, effective, x)
+        _apply_faults(s, c, g, applied, effective, x)
         for i in range(7):
             xold[i] = x[i]
         for i in range(4):
             xiold[i] = xi[i]
         h = dt / nsub
         t0 = s[S_T]
-        ref_t = s[S_REF:S_REF + 9]
+        ref_t, phase = s[S_REF:S_REF + 9], s[S_PHASE:S_PHASE + 4]
         for k in range(nsub):
-            _rk4_with_integrators(task, x, xi, effective, t0 + k * h, h, c[C_REF:C_REF + 10],
-                                  c[C_PP:C_PP + PARAM_SIZE], ref_t, W)
+            _rk4_with_integrators(task, x, xi, effective, h, c[C_REF:C_REF + 10], c[C_HALF:C_HALF + 4],
+                                  c[C_PP:C_PP + PARAM_SIZE], ref_t, phase, W)
         s[S_T] = t0 + dt
         s[S_K] += 1.0
         for i in range(3):
@@ -311,13 +323,13 @@ def step_one(s, c, a_in, obs, out, W):
             for i in range(4):
                 xi[i] = xiold[i]
             reason = R_NONFINITE
-        elif abs(x[3]) > c[C_AMAX]:
+        elif abs(x[3]) > g[G_AMAX]:
             reason = R_ALPHA
-        elif abs(x[4]) > c[C_BMAX]:
+        elif abs(x[4]) > g[G_BMAX]:
             reason = R_BETA
-        elif abs(x[6]) > c[C_THMAX]:
+        elif abs(x[6]) > g[G_THMAX]:
             reason = R_THETA
-        status = _evaluate_law(s, c, W)
+        status = _evaluate_law(s, c, g, W)
         if status != 0 and reason == R_NONE:
             reason = R_SING + status - 1
         if not _finite(s[S_UINV:S_UINV + 3], 3):
@@ -329,7 +341,7 @@ def step_one(s, c, a_in, obs, out, W):
         _output_errors(task, s, ref, err)
         e = 0.0
         for i in range(3):
-            scale = c[C_ESCALE + i]
+            scale = g[G_ESCALE + i]
             e += min(abs(err[i]) / scale, 1.0)
             ed = err[i] / _D
             s[S_SSE + i] += ed * ed
@@ -343,9 +355,9 @@ def step_one(s, c, a_in, obs, out, W):
         if reason != R_NONE:
             break
     reward = track / done_reps - pen
-    truncated = reason == R_NONE and s[S_T] >= c[C_DUR] - 1e-9
+    truncated = reason == R_NONE and s[S_T] >= g[G_DUR] - 1e-9
     if reason != R_NONE:
-        reward -= c[C_DPEN]
+        reward -= g[G_DPEN]
         s[S_DONE] = 1.0
     elif truncated:
         s[S_DONE] = 1.0
@@ -355,18 +367,20 @@ def step_one(s, c, a_in, obs, out, W):
     out[O_REASON] = float(R_TIME if truncated else reason)
     out[O_T] = s[S_T]
     _stats(task, s, err, out)
-    _write_obs(s, c, obs, W)
+    _write_obs(s, c, g, obs, W)
 
 
-@njit(cache=True)
-def reset_one(s, c, obs, out, W):
+@njit(cache=True, error_model="numpy")
+def reset_one(s, c, g, obs, out, W):
     """Start an episode from the state already written in s (x0): zero everything else, evaluate the
     law at t = 0 and write the observation. Returns the law's status."""
     for i in range(S_XI, s.shape[0]):
         s[i] = 0.0
-    reference_kernel(c[C_REF:C_REF + 10], 0.0, s[S_REF:S_REF + 9])
-    status = _evaluate_law(s, c, W)
-    task = int(c[C_TASK])
+    phase = s[S_PHASE:S_PHASE + 4]
+    reference_phase(c[C_REF:C_REF + 10], 0.0, phase)
+    reference_from_phase(c[C_REF:C_REF + 10], phase[0], phase[1], phase[2], phase[3], s[S_REF:S_REF + 9])
+    status = _evaluate_law(s, c, g, W)
+    task = int(g[G_TASK])
     ref = s[S_REF:S_REF + 9]
     for i in range(3):
         s[S_RMIN + i] = ref[i] / _D
@@ -380,11 +394,11 @@ def reset_one(s, c, obs, out, W):
         out[O_UAPP + i] = 0.0
     out[O_T] = 0.0
     _stats(task, s, err, out)
-    _write_obs(s, c, obs, W)
+    _write_obs(s, c, g, obs, W)
     return status
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _check_actions(A):
     for n in range(A.shape[0]):
         for i in range(3):
@@ -393,44 +407,46 @@ def _check_actions(A):
     return -1
 
 
-@njit(cache=True)
-def step_single(s, c, a, obs, out):
+@njit(cache=True, error_model="numpy")
+def step_single(s, c, g, a, obs, out):
     """One env's step from 1-D rows; returns False (nothing done) if the action is not finite."""
     for i in range(3):
         if not math.isfinite(a[i]):
             return False
-    step_one(s, c, a, obs, out, np.empty(WORK))
+    step_one(s, c, g, a, obs, out, np.empty(WORK))
     return True
 
 
-@njit(cache=True)
-def step_serial(S, C, A, OBS, OUT):
+@njit(cache=True, error_model="numpy")
+def step_serial(S, C, g, A, OBS, OUT):
     bad = _check_actions(A)
     if bad >= 0:
         return bad
     W = np.empty(WORK)
     for n in range(S.shape[0]):
-        step_one(S[n], C[n], A[n], OBS[n], OUT[n], W)
+        step_one(S[n], C[n], g, A[n], OBS[n], OUT[n], W)
     return -1
 
 
-@njit(cache=True, parallel=True)
-def step_parallel(S, C, A, OBS, OUT):
+@njit(cache=True, error_model="numpy", parallel=True)
+def step_parallel(S, C, g, A, OBS, OUT, nchunk):
+    """``step_serial`` over ``nchunk`` chunks of envs run in parallel threads."""
     bad = _check_actions(A)
     if bad >= 0:
         return bad
     N = S.shape[0]
-    nchunk = min(N, 8 * numba.get_num_threads())
+    nchunk = min(N, nchunk)
     for ch in prange(nchunk):
         W = np.empty(WORK)
         for n in range(ch * N // nchunk, (ch + 1) * N // nchunk):
-            step_one(S[n], C[n], A[n], OBS[n], OUT[n], W)
+            step_one(S[n], C[n], g, A[n], OBS[n], OUT[n], W)
     return -1
 
 
-@njit(cache=True)
-def reset_rows(S, C, OBS, OUT, rows, status):
+@njit(cache=True, error_model="numpy")
+def reset_rows(S, C, g, OBS, OUT, rows, status):
     W = np.empty(WORK)
     for k in range(rows.shape[0]):
         n = rows[k]
-        status[k] = reset_one(S[n], C[n], OBS[n], OUT[n], W)
+        status[k] = reset_one(S[n], C[n], g, OBS[n], OUT[n], W)
+

@@ -179,7 +179,7 @@ class ManeuverEnv(gym.Env):
         a = check_action(action, (3,))
         obs = np.empty(K.OBS_DIM, np.float32)
         out = np.empty(K.NOUT)
-        if not K.step_single(self._s, self._c, a, obs, out):
+        if not K.step_single(self._s, self._c, self._batch.G, a, obs, out):
             raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
         if self._history is not None:
             self._record(out)

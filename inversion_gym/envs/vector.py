@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -104,8 +105,10 @@ class ManeuverVectorEnv(VectorEnv):
             A = np.ascontiguousarray(A)
         obs = np.empty((self.num_envs, K.OBS_DIM), np.float32)
         out = np.empty((self.num_envs, K.NOUT))
-        stepper = K.step_parallel if self._parallel else K.step_serial
-        bad = stepper(self._batch.S, self._batch.C, A, obs, out)
+        if self._parallel:
+            bad = K.step_parallel(self._batch.S, self._batch.C, self._batch.G, A, obs, out, 8 * numba.get_num_threads())
+        else:
+            bad = K.step_serial(self._batch.S, self._batch.C, self._batch.G, A, obs, out)
         if bad >= 0:
             raise ValueError(f"actions must be finite, got {A[bad].tolist()} for env {bad}")
         mode = self.metadata["autoreset_mode"]
