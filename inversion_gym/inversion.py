@@ -358,6 +358,21 @@ class InversionController:
             raise SingularSetError(name, out.nearness.get(name, out.nearness["M"]), t)
         return out
 
+    def command_with_reference(self, x, reference_values, xi=None) -> ControlOutput:
+        """Evaluate the law with the reference given as values: a (3, 3) array of the outputs'
+        reference, first and second derivative (rows), as an observation carries them."""
+        x = np.asarray(x, dtype=np.float64)
+        ref = np.asarray(reference_values, dtype=np.float64)
+        if x.shape != (7,) or ref.shape != (3, 3) or not (np.all(np.isfinite(x)) and np.all(np.isfinite(ref))):
+            raise ValueError(f"need a finite state (7,) and reference (3, 3), got {x.shape} and {ref.shape}")
+        xi = self._xi if xi is None else np.asarray(xi, dtype=np.float64)
+        u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
+        status, near_d, near_g = control_given_ref(self.task_id, x, xi, ref.ravel().copy(), self.design_params.array,
+                                                   self._gains, u, yc, ycd, xid, np.empty(7))  # fmt: skip
+        if status:
+            raise SingularSetError(SINGULAR_SETS[status], min(near_d, near_g))
+        return ControlOutput(u, yc, ycd, xid, {"M": near_d})
+
     def margins(self, x, t: float = 0.0) -> dict:
         """Nearness of the state to the singular sets of the active law (1 at trim, 0 on the set)."""
         return self._evaluate(x, t, self._xi)[1].nearness

@@ -184,7 +184,7 @@ class ManeuverEnv(gym.Env):
         if self._history is not None:
             self._record(out)
         info = info_from_out(out, self._batch.episodes[0])
-        return obs, out[K.O_REW].item(), out[K.O_TERM] > 0, out[K.O_TRUNC] > 0, info
+        return obs, out[K.O_REW].item(), bool(out[K.O_TERM]), bool(out[K.O_TRUNC]), info
 
     # rendering --------------------------------------------------------------------------------------
     def _record(self, out) -> None:

@@ -28,9 +28,9 @@ class ManeuverVectorEnv(VectorEnv):
       draws exactly what a single env reset with seed ``s + i`` draws, episode after episode.
     * ``autoreset_mode`` (gymnasium 1.x): ``"NextStep"`` (default) — the step after an episode ends
       resets that sub-env and returns its first observation with reward 0 and no flags;
-      ``"SameStep"`` — the ended sub-env is reset within the step that ended it; its last observation
-      and info are in ``info["final_obs"]`` and ``info["final_info"]`` (masks ``_final_obs``,
-      ``_final_info``); ``"Disabled"`` — ended sub-envs stay ended until ``reset(options={"reset_mask": m})``.
+      ``"SameStep"`` — the ended sub-env is reset within the step that ended it, and the step returns
+      its first observation and info; the last observation and info of the ended episode are in
+      ``info["final_obs"]`` and ``info["final_info"]`` (masks ``_final_obs``, ``_final_info``); ``"Disabled"`` — ended sub-envs stay ended until ``reset(options={"reset_mask": m})``.
     * ``info`` holds arrays over the sub-envs: ``t``, ``termination``, ``u_inv``, ``u_applied``,
       ``tracking_error_deg``, ``rms_error_deg``, ``nmae``.
     * Steps run in parallel threads (numba) from ``parallel_threshold`` sub-envs on (default 64).
@@ -132,7 +132,7 @@ class ManeuverVectorEnv(VectorEnv):
                           "_final_info": done.copy()}  # fmt: skip
             reset_out = out.copy()
             self._reset_rows(rows, obs, reset_out, self._options)
-            out[rows, K.O_UINV:K.O_UINV + 3] = reset_out[rows, K.O_UINV:K.O_UINV + 3]
+            out[rows] = reset_out[rows]
         info = self._info(out)
         info.update(info_extra)
         return obs, rewards, terminated, truncated, info

@@ -1,0 +1,93 @@
+"""Adapter from the native batched env to Stable-Baselines3's ``VecEnv`` interface.
+
+SB3 does not take gymnasium ``VectorEnv``s. ``SB3VecEnv`` wraps a ``ManeuverVectorEnv`` in ``SameStep``
+autoreset mode and speaks SB3's protocol: ``dones = terminated | truncated``, a list of info dicts with
+``terminal_observation`` and ``TimeLimit.truncated`` for the sub-envs that ended.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from .vector import ManeuverVectorEnv
+
+__all__ = ["SB3VecEnv", "make_sb3_vec_env"]
+
+_INFO_KEYS = ("termination", "rms_error_deg", "nmae")
+
+
+class SB3VecEnv(VecEnv):
+    """SB3 view of a ``ManeuverVectorEnv`` (which must use ``autoreset_mode="SameStep"``)."""
+
+    def __init__(self, venv: ManeuverVectorEnv):
+        if venv.metadata["autoreset_mode"] != AutoresetMode.SAME_STEP:
+            raise ValueError("SB3VecEnv needs a ManeuverVectorEnv with autoreset_mode='SameStep'")
+        self.venv = venv
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        self._actions = None
+        self._reset_options: dict = {}
+
+    def reset(self) -> np.ndarray:
+        seeds = self._seeds if any(s is not None for s in self._seeds) else None
+        obs, _ = self.venv.reset(seed=seeds, options=self._reset_options or None)
+        self._reset_seeds()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
+        dones = terminated | truncated
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(dones):
+            final = info["final_info"]
+            infos[i] = {key: final[key][i] for key in _INFO_KEYS}
+            infos[i]["terminal_observation"] = info["final_obs"][i]
+            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def _indices(self, indices) -> Sequence[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return indices
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        value = getattr(self.venv, attr_name)
+        return [value for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def get_images(self):
+        return [None for _ in range(self.num_envs)]
+
+
+def make_sb3_vec_env(env_id: str = "InversionGym/Maneuver-v0", n_envs: int = 1, seed: int | None = None,
+                     **env_kwargs) -> SB3VecEnv:  # fmt: skip
+    """An ``SB3VecEnv`` over ``n_envs`` batched envs of a registered id (kwargs as for ``gym.make``)."""
+    import gymnasium as gym
+
+    spec = gym.spec(env_id)
+    kwargs = {**spec.kwargs, **env_kwargs}
+    venv = ManeuverVectorEnv(num_envs=n_envs, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+    env = SB3VecEnv(venv)
+    if seed is not None:
+        env.seed(seed)
+    return env

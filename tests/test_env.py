@@ -1,0 +1,449 @@
+"""The Gymnasium environments: API, semantics, baseline exactness, options, terminations, batching."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import inversion_gym
+from inversion_gym import ENV_IDS, load_condition
+from inversion_gym.envs import ManeuverEnv, ManeuverVectorEnv
+from inversion_gym.envs import kernel as K
+from inversion_gym.envs.config import TERMINATION_REASONS
+from inversion_gym.envs.sb3 import SB3VecEnv, make_sb3_vec_env
+from inversion_gym.inversion import InversionController
+from inversion_gym.reference import Reference
+from inversion_gym.simulation import paper_reference
+
+D = math.pi / 180
+
+
+def rollout(env, actions=None, options=None, seed=0, n=None):
+    """Step until the episode ends; returns lists of obs, rewards, infos."""
+    obs, info = env.reset(seed=seed, options=options)
+    obs_l, rew_l, info_l = [obs], [], [info]
+    k = 0
+    while True:
+        a = np.zeros(3, np.float32) if actions is None else actions(k, obs)
+        obs, r, term, trunc, info = env.step(a)
+        obs_l.append(obs)
+        rew_l.append(r)
+        info_l.append(info)
+        k += 1
+        if term or trunc or (n is not None and k >= n):
+            return obs_l, rew_l, info_l
+
+
+@pytest.mark.parametrize("mode", ["residual", "direct"])
+@pytest.mark.parametrize("env_id", list(ENV_IDS))
+def test_check_env_gymnasium_and_sb3(env_id, mode):
+    env = gym.make(env_id, action_mode=mode, uncertainty="uniform")
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(gym.make(env_id, action_mode=mode), warn=False)
+
+
+def test_registered_ids_carry_their_task():
+    assert gym.make("InversionGym/PhiThetaBeta-v0").unwrapped.config.task == "phi_theta_beta"
+    assert gym.make("InversionGym/PAlphaBeta-v0").unwrapped.config.task == "p_alpha_beta"
+    assert gym.make("InversionGym/Maneuver-v0", task="p_alpha_beta").unwrapped.config.task == "p_alpha_beta"
+
+
+def _reference_sampled_data(task, plant, design, reference, dt, steps):
+    """An independent sampled-data loop: the Python controller and a numpy RK4 on [x, xi]."""
+    from inversion_gym.dynamics import state_derivative
+    from inversion_gym.inversion import OUTPUT_INDEX, task_index
+
+    ctrl = InversionController(design, task, reference)
+    idx = OUTPUT_INDEX[task_index(task)]
+    x = np.zeros(7)
+    x[3] = plant.alpha0
+    xi = np.zeros(4)
+
+    def rates(xa, t, u):
+        xs, ref = xa[:7], reference(t)[0]
+        z = xs[idx] - ref
+        xid = np.array([z[1], z[2], 0.0, z[0]]) if task == "p_alpha_beta" else np.append(z, 0.0)
+        return np.concatenate([state_derivative(xs, u, plant), xid])
+
+    xs, us = [], []
+    for k in range(steps):
+        t = k * dt
+        u = ctrl.command(x, t, xi=xi).u
+        s = np.concatenate([x, xi])
+        k1 = rates(s, t, u)
+        k2 = rates(s + 0.5 * dt * k1, t + 0.5 * dt, u)
+        k3 = rates(s + 0.5 * dt * k2, t + 0.5 * dt, u)
+        k4 = rates(s + dt * k3, t + dt, u)
+        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x, xi = s[:7], s[7:]
+        xs.append(x.copy())
+        us.append(u)
+    return np.array(xs), np.array(us)
+
+
+@pytest.mark.parametrize("task", ["phi_alpha_beta", "phi_theta_beta", "p_alpha_beta"])
+def test_zero_residual_is_exactly_the_inversion_baseline(task):
+    env = ManeuverEnv(task=task)
+    n = 300
+    obs, rew, infos = rollout(env, options={"scenario": "offnominal_II"}, n=n)
+    ep = env.episode
+    xs, us = _reference_sampled_data(task, ep.plant, ep.design, ep.reference, env.config.control_dt, n)
+    applied = np.array([i["u_applied"] for i in infos[1:]])
+    np.testing.assert_allclose(applied, us, rtol=1e-9, atol=1e-12)
+    for info in infos[1:]:
+        np.testing.assert_array_equal(info["u_applied"], info["u_inv"])
+    np.testing.assert_allclose(env._s[:7], xs[-1], rtol=1e-9, atol=1e-12)
+
+
+def test_nominal_sampled_data_baseline_within_paper_bounds():
+    """Defaults (inversion at 200 Hz, surfaces held) on the nominal paper scenarios."""
+    bounds = {"phi_alpha_beta": (slice(0, 3), [0.06, 0.08, 0.04]), "p_alpha_beta": (slice(1, 3), [0.04, 0.09])}
+    for task, (sl, bound) in bounds.items():
+        obs, rew, infos = rollout(ManeuverEnv(task=task), options={"scenario": "nominal"})
+        assert infos[-1]["termination"] == "time_limit" and infos[-1]["t"] == pytest.approx(8.0)
+        err = np.abs(np.array([i["tracking_error_deg"] for i in infos])).max(axis=0)
+        assert np.all(err[sl] < bound), (task, err)
+        # the baseline scores near the best possible step reward of 1
+        assert np.mean(rew) > 0.97
+
+
+def test_residual_and_direct_action_mapping():
+    env = ManeuverEnv(residual_scale_deg=(2.0, 3.0, 4.0))
+    env.reset(seed=1)
+    a = np.array([0.5, -1.0, 0.25], np.float32)
+    _, _, _, _, info = env.step(a)
+    np.testing.assert_allclose(info["u_applied"] - info["u_inv"], np.radians([1.0, -3.0, 1.0]), rtol=1e-6)
+    # out-of-range finite values are clipped to [-1, 1]
+    _, _, _, _, info = env.step(np.array([5.0, -7.0, 0.0]))
+    np.testing.assert_allclose(info["u_applied"] - info["u_inv"], np.radians([2.0, -3.0, 0.0]), rtol=1e-9)
+    env = ManeuverEnv(action_mode="direct")
+    env.reset(seed=1)
+    _, _, _, _, info = env.step(np.array([1.0, -0.5, 2.0]))
+    np.testing.assert_allclose(info["u_applied"], np.radians([21.5, -15.0, 25.0]), rtol=1e-12)
+
+
+def test_realistic_actuators_limit_lag_and_rate():
+    dt, tau = 0.005, 1 / 20.2
+    env = ManeuverEnv(action_mode="direct", actuators="realistic", duration=2.0)
+    env.reset(seed=0)
+    # small elevator step: first-order lag, below the rate limit
+    target = 0.02 * np.radians(25.0)
+    for k in range(1, 6):
+        _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.02]))
+        assert info["u_applied"][2] == pytest.approx(target * (1 - math.exp(-k * dt / tau)), rel=1e-12)
+    # full aileron: the rate limit (80 deg/s) binds, then the position limit (21.5 deg)
+    env.reset(seed=0)
+    prev = 0.0
+    for _ in range(200):
+        _, _, term, _, info = env.step(np.array([1.0, 0.0, 0.0]))
+        da = info["u_applied"][0]
+        assert da - prev <= math.radians(80.0) * dt + 1e-15
+        assert abs(da) <= math.radians(21.5) + 1e-15
+        prev = da
+        if term:
+            break
+    assert prev == pytest.approx(math.radians(21.5), rel=1e-3)
+    # the residual's total command is limited too
+    env = ManeuverEnv(actuators="realistic", residual_scale_deg=90.0)
+    env.reset(seed=0)
+    for _ in range(50):
+        _, _, _, _, info = env.step(np.ones(3))
+        assert np.all(np.abs(info["u_applied"]) <= np.radians([21.5, 30.0, 25.0]) + 1e-15)
+
+
+def test_transport_delay():
+    env = ManeuverEnv(action_mode="direct", delay_steps=3)
+    env.reset(seed=0)
+    seq = [np.array([0.1 * k, 0.0, 0.0]) for k in range(1, 9)]
+    applied = [env.step(a)[4]["u_applied"][0] for a in seq]
+    np.testing.assert_allclose(applied[:3], 0.0)
+    np.testing.assert_allclose(applied[3:], [math.radians(21.5) * 0.1 * k for k in range(1, 6)], rtol=1e-12)
+
+
+def test_determinism_and_seeds():
+    rng = np.random.default_rng(5)
+    acts = rng.uniform(-1, 1, (200, 3))
+
+    def run(seed):
+        env = gym.make("InversionGym/Maneuver-v0", uncertainty="uniform")
+        obs, rew, infos = rollout(env, actions=lambda k, o: acts[k], seed=seed, n=200)
+        return np.array(obs), np.array(rew), infos[0]["plant_params"]
+
+    a, b, c = run(3), run(3), run(4)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    assert a[2] == b[2] and a[2] != c[2]
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_uncertainty_modes():
+    cond_I, cond_II = load_condition("I"), load_condition("II")
+    env = ManeuverEnv(uncertainty="none")
+    assert env.reset(seed=0)[1]["plant_params"] == cond_I
+    env = ManeuverEnv(uncertainty="paper")
+    info = env.reset(seed=0)[1]
+    assert info["plant_params"] == cond_II and info["design_params"] == cond_I.design_model()
+    env = ManeuverEnv(uncertainty="paper", design_condition="II")
+    assert env.reset(seed=0)[1]["plant_params"] == cond_I
+    env = ManeuverEnv(uncertainty="uniform", spread=0.2, uncertain_derivatives=("l_da", "n_dr"))
+    plant = env.reset(seed=0)[1]["plant_params"]
+    changed = [n for n in ("l_da", "n_dr", "l_beta", "mbar_de") if getattr(plant, n) != getattr(cond_I, n)]
+    assert changed == ["l_da", "n_dr"]
+    assert 0.8 <= plant.l_da / cond_I.l_da <= 1.2
+    assert env.reset(seed=0)[1]["design_params"] == cond_I.design_model()
+
+
+def test_reset_options():
+    env = ManeuverEnv(task="phi_alpha_beta")
+    info = env.reset(seed=0, options={"scenario": "offnominal_I"})[1]
+    assert info["plant_params"] == load_condition("I")
+    assert info["design_params"] == load_condition("II").design_model()
+    assert env.episode.reference == paper_reference("phi_alpha_beta")
+    custom = load_condition("I").replace(l_p=-5.0)
+    info = env.reset(options={"plant_params": custom, "design_params": "II"})[1]
+    assert info["plant_params"] == custom and info["design_params"] == load_condition("II")
+    ref = Reference((0, 1.5 * D, 0), (90 * D, 5 * D, 0), 2.0)
+    env.reset(options={"reference": ref})
+    assert env.episode.reference == ref
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['bogus'\].*valid options"):
+        env.reset(options={"bogus": 1})
+    with pytest.raises(ValueError, match=r"unknown scenario 'nominal_III'.*'offnominal_I'"):
+        env.reset(options={"scenario": "nominal_III"})
+
+
+def test_random_maneuvers_in_envelope():
+    env = ManeuverEnv(task="p_alpha_beta", envelope={"p": (30.0, 40.0)})
+    for seed in range(5):
+        env.reset(seed=seed)
+        ref = env.episode.reference
+        assert 30 * D <= ref.terminal[0] <= 40 * D and 0 <= ref.terminal[1] <= 15 * D
+        assert 1.5 <= ref.lambda_c <= 3.0 and ref.roll_rate == 1.5
+    with pytest.raises(ValueError, match=r"envelope: unknown key\(s\) \['phi'\]"):
+        ManeuverEnv(task="p_alpha_beta", envelope={"phi": (0, 1)})
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(task="roll"), r"unknown task 'roll'; valid choices are \['phi_alpha_beta'"),
+    (dict(uncertainty="gaussian"), r"unknown uncertainty 'gaussian'; valid choices are \['none', 'paper', 'uniform'\]"),
+    (dict(actuators="hydraulic"), r"unknown actuators 'hydraulic'"),
+    (dict(action_mode="delta"), r"unknown action_mode 'delta'"),
+    (dict(spread=-0.1), r"spread must be a finite number >= 0"),
+    (dict(spread=1.5), r"spread must lie in \[0, 1\)"),
+    (dict(control_dt=0.0), r"control_dt must be a finite number > 0"),
+    (dict(delay_steps=1.5), r"delay_steps must be an integer >= 0"),
+    (dict(residual_scale_deg=(1, 2)), r"residual_scale_deg must be a number or 3 numbers"),
+])  # fmt: skip
+def test_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ManeuverEnv(**kwargs)
+
+
+def _episode_end(env, action, options=None, n=4000):
+    return rollout(env, actions=lambda k, o: action, options=options, n=n)[2][-1]["termination"]
+
+
+def test_every_termination_reason():
+    z = np.zeros(3)
+    seen = {
+        "time_limit": _episode_end(ManeuverEnv(duration=0.05), z),
+        "alpha_limit": _episode_end(ManeuverEnv(action_mode="direct"), np.array([0, 0, -1.0])),
+        "beta_limit": _episode_end(ManeuverEnv(action_mode="direct"), np.array([0, 1.0, 0])),
+        "theta_limit": _episode_end(ManeuverEnv(task="phi_theta_beta", theta_limit_deg=20), z, {"scenario": "nominal"}),
+        "singular_M": _episode_end(ManeuverEnv(task="p_alpha_beta", singular_tol=0.9), z, {"scenario": "nominal"}),
+        "singular_M2": _episode_end(ManeuverEnv(task="phi_theta_beta", singular_tol=0.3), z,
+                                    {"reference": Reference((0, 0, 0), (90 * D, 0, 0), 3.0)}),
+        "non_finite": _episode_end(ManeuverEnv(), z, {"plant_params": load_condition("I").replace(l_p=1e300, mbar_q=1e300)}),
+    }  # fmt: skip
+    # M1 (Eq. 9) is not reached from trim in ordinary flight; place the aircraft next to it
+    P = load_condition("I")
+    env = ManeuverEnv()
+    env.reset(seed=0)
+    alpha, beta, phi = 30 * D, 0.1, 150 * D
+    sa, ca = math.sin(P.alpha0) + alpha - P.alpha0, math.cos(P.alpha0)
+    theta = math.atan(-ca / (sa * math.cos(phi) + beta * math.sin(phi) * ca))
+    env._s[:7] = [0, 0, 0, alpha, beta, phi, theta]
+    obs, r, term, trunc, info = env.step(z)
+    seen["singular_M1"] = info["termination"]
+    assert term and not trunc and r < -90
+    for reason, got in seen.items():
+        assert got == reason
+    assert set(seen) == set(TERMINATION_REASONS) - {""}
+
+
+def test_never_nan_after_blow_up():
+    env = ManeuverEnv()
+    obs, rew, infos = rollout(env, options={"plant_params": load_condition("I").replace(l_p=1e300, mbar_q=1e300)})
+    assert all(np.all(np.isfinite(o)) for o in obs) and all(math.isfinite(r) for r in rew)
+    assert env.observation_space.contains(obs[-1])
+
+
+def test_info_contents():
+    env = ManeuverEnv(task="phi_alpha_beta")
+    obs, rew, infos = rollout(env, options={"scenario": "nominal"}, n=400)
+    info = infos[-1]
+    for key in ("u_inv", "u_applied", "tracking_error_deg", "rms_error_deg", "nmae", "plant_params",
+                "design_params", "termination", "t"):  # fmt: skip
+        assert key in info
+    errs = np.array([i["tracking_error_deg"] for i in infos[1:]])
+    assert info["rms_error_deg"] == pytest.approx(np.sqrt(np.mean(errs**2)), rel=1e-9)
+    assert info["t"] == pytest.approx(2.0)
+
+
+def test_observation_holds_what_the_expert_needs():
+    """Rebuild the law's inputs (state, integrators, reference with its derivatives) from the
+    observation alone and recompute the inversion command it reports."""
+    for task, tid in (("phi_alpha_beta", 0), ("p_alpha_beta", 2)):
+        env = ManeuverEnv(task=task, uncertainty="paper")
+        obs, rew, infos = rollout(env, options={"scenario": "nominal"}, n=300)
+        o = obs[-2].astype(np.float64) * K.OBS_SCALE[tid]
+        x, xi = o[10:17], o[3:7]
+        ref = np.stack([o[17:20], o[20:23], o[23:26]])
+        ctrl = InversionController(env.episode.design, task)
+        u = ctrl.command_with_reference(x, ref, xi=xi).u
+        u_obs = o[26:29] * np.radians([21.5, 30.0, 25.0])
+        np.testing.assert_allclose(u, u_obs, rtol=1e-3, atol=2e-5)  # float32 observation
+        # ... and it is the command the next step flies
+        np.testing.assert_allclose(u_obs, infos[-1]["u_inv"], rtol=1e-6, atol=1e-9)
+
+
+def test_bad_actions_raise_and_change_nothing():
+    env = ManeuverEnv()
+    env.reset(seed=0)
+    before = env._s.copy()
+    for bad, match in [(np.array([np.nan, 0, 0]), "finite"), (np.array([0, np.inf, 0]), "finite"),
+                       (np.zeros(4), r"shape \(3,\)"), (np.zeros((1, 3)), r"shape \(3,\)"),
+                       (np.array(["a", "b", "c"]), "dtype"), (np.array([1 + 1j, 0, 0]), "dtype")]:  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            env.step(bad)
+        np.testing.assert_array_equal(env._s, before)
+
+
+def test_render_rgb_array():
+    env = gym.make("InversionGym/Maneuver-v0", render_mode="rgb_array")
+    env.reset(seed=0, options={"scenario": "nominal"})
+    for _ in range(100):
+        env.step(np.zeros(3, np.float32))
+    img = env.render()
+    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3 and img.shape[0] > 200
+    assert img.std() > 10  # a drawing, not a blank canvas
+
+
+def test_render_human(monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    monkeypatch.setattr(plt, "pause", lambda *_: None)
+    env = ManeuverEnv(render_mode="human")
+    env.reset(seed=0)
+    env.step(np.zeros(3))
+    assert env.render() is None
+    assert env._fig is not None
+    env.close()
+
+
+# ---- batched env -------------------------------------------------------------------------------------
+def test_batched_equals_single_envs_step_for_step():
+    n, steps = 8, 260
+    kwargs = dict(uncertainty="uniform", spread=0.3, duration=0.5, actuators="realistic")
+    venv = gym.make_vec("InversionGym/Maneuver-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                        vector_kwargs={}, **kwargs)  # fmt: skip
+    assert isinstance(venv.unwrapped, ManeuverVectorEnv)
+    singles = [gym.make("InversionGym/Maneuver-v0", **kwargs) for _ in range(n)]
+    rng = np.random.default_rng(0)
+    vobs, _ = venv.reset(seed=10)
+    sobs = [e.reset(seed=10 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_allclose(vobs, np.array(sobs), atol=1e-10)
+    pending = np.zeros(n, bool)
+    resets = 0
+    for _ in range(steps):
+        acts = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        vobs, vrew, vterm, vtrunc, vinfo = venv.step(acts)
+        for i, e in enumerate(singles):
+            if pending[i]:  # NextStep autoreset: this step resets env i
+                o, _ = e.reset()
+                r, done = 0.0, False
+                resets += 1
+            else:
+                o, r, term, trunc, _ = e.step(acts[i])
+                done = term or trunc
+                assert (term, trunc) == (vterm[i], vtrunc[i])
+            np.testing.assert_allclose(vobs[i], o, atol=1e-10)
+            assert abs(vrew[i] - r) <= 1e-10
+            pending[i] = done
+    assert resets >= n  # every env went through at least one autoreset
+
+
+def test_batched_same_step_and_disabled_modes():
+    venv = ManeuverVectorEnv(4, autoreset_mode="SameStep", duration=0.02)
+    venv.reset(seed=0)
+    for _ in range(4):
+        obs, rew, term, trunc, info = venv.step(np.zeros((4, 3)))
+    assert trunc.all() and "final_obs" in info and info["_final_obs"].all()
+    assert np.all(info["t"] == 0.0) and np.all(info["final_info"]["t"] > 0.0)
+    venv = ManeuverVectorEnv(2, autoreset_mode="Disabled", duration=0.01)
+    venv.reset(seed=0)
+    venv.step(np.zeros((2, 3)))
+    _, _, _, trunc, _ = venv.step(np.zeros((2, 3)))
+    assert trunc.all()
+    obs, info = venv.reset(options={"reset_mask": np.array([True, False])})
+    assert info["t"][0] == 0.0
+    with pytest.raises(ValueError, match="unknown autoreset_mode 'Sometimes'"):
+        ManeuverVectorEnv(2, autoreset_mode="Sometimes")
+    with pytest.raises(ValueError, match=r"actions must be finite.*env 1"):
+        venv.step(np.array([[0, 0, 0], [0, np.nan, 0]]))
+
+
+def test_parallel_and_serial_kernels_agree():
+    a = ManeuverVectorEnv(128, parallel_threshold=1, uncertainty="uniform")
+    b = ManeuverVectorEnv(128, parallel_threshold=10**9, uncertainty="uniform")
+    oa, _ = a.reset(seed=3)
+    ob, _ = b.reset(seed=3)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        acts = rng.uniform(-1, 1, (128, 3))
+        oa, ra, *_ = a.step(acts)
+        ob, rb, *_ = b.step(acts)
+    np.testing.assert_array_equal(oa, ob)
+    np.testing.assert_array_equal(ra, rb)
+
+
+def test_sb3_adapter():
+    env = make_sb3_vec_env("InversionGym/PAlphaBeta-v0", n_envs=3, seed=0, duration=0.05)
+    assert isinstance(env, SB3VecEnv) and env.num_envs == 3
+    obs = env.reset()
+    assert obs.shape == (3, K.OBS_DIM)
+    dones_seen = False
+    for _ in range(12):
+        obs, rew, dones, infos = env.step(np.zeros((3, 3), np.float32))
+        if dones.any():
+            dones_seen = True
+            i = int(np.flatnonzero(dones)[0])
+            assert infos[i]["terminal_observation"].shape == (K.OBS_DIM,)
+            assert infos[i]["TimeLimit.truncated"] is True
+    assert dones_seen
+    assert env.get_attr("num_envs") == [3, 3, 3]
+    with pytest.raises(ValueError, match="SameStep"):
+        SB3VecEnv(ManeuverVectorEnv(2))
+
+
+def test_package_import_registers_ids():
+    assert inversion_gym.ENV_IDS.keys() <= set(gym.registry)
+
+
+def test_readme_carries_the_env_card():
+    import inspect
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    start, end = readme.index("<!-- ENV CARD START"), readme.index("<!-- ENV CARD END -->")
+    card_in_readme = readme[readme.index("\n", start) + 1:end].strip()
+    card = inspect.cleandoc(ManeuverEnv.__doc__).replace("## ", "### ")
+    assert card_in_readme == card
+    for section in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",
+                    "Episode End", "Arguments"):  # fmt: skip
+        assert f"### {section}" in card
