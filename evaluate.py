@@ -12,14 +12,16 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
 
 
-class CLIError(Exception):
-    """A user error: printed as one line on stderr, exit code 2."""
+from agents.io import CLIError
+
+SUITE_MIN_SEED = 900_000  # training (train.py) and its evaluation draws use seeds below this
 
 
 def _fmt(values, nd=3) -> str:
@@ -79,6 +81,149 @@ def run_paper(args) -> int:
     return 0
 
 
+def _ci(values) -> str:
+    return f"[{values[0]:.3g}, {values[1]:.3g}]"
+
+
+def run_suite(args) -> int:
+    import csv
+
+    import numpy as np
+
+    from agents.io import load_agent
+    from agents.suite import agent_method, baseline_method, parse_faults, run_method, summarise
+    from inversion_gym.envs.config import EnvConfig
+
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.seed < SUITE_MIN_SEED:
+        raise CLIError(f"--seed must be >= {SUITE_MIN_SEED} so that the suite's draws stay apart from training's")
+    methods = [baseline_method()]
+    task = args.task
+    for path in args.agent or []:
+        model, meta = load_agent(path)  # only the paths the user names; SB3 zips hold pickled data
+        methods.append(agent_method(Path(path).stem, model, meta))
+        task = task or (meta.get("env_kwargs") or {}).get("task") or _task_of(meta.get("env_id"))
+    task = task or "phi_alpha_beta"
+    names = [m.name for m in methods]
+    if len(set(names)) != len(names):
+        raise CLIError(f"two agents share a file name {names}; rename one")
+    suite_kwargs = {"task": task, "uncertainty": args.uncertainty, "spread": args.spread, "actuators": args.actuators}
+    try:
+        EnvConfig(**suite_kwargs)
+        faults = parse_faults(args.faults)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    seeds = [args.seed + i for i in range(args.episodes)]
+    results: dict = {"settings": {**suite_kwargs, "episodes": args.episodes, "seed": args.seed,
+                                  "faults": [dataclasses.asdict(f) for f in faults]},
+                     "methods": {}, "faults": {}}  # fmt: skip
+    traces, per_episode = {}, {}
+    for m in methods:
+        records = run_method(m, suite_kwargs, seeds, trace=0)
+        traces[m.name] = records[0].trace
+        per_episode[m.name] = [float(np.sqrt(np.sum(r.rms_per_output[(1 if task == "p_alpha_beta" else 0):] ** 2)
+                                             / (2 if task == "p_alpha_beta" else 3))) for r in records]  # fmt: skip
+        summary = summarise(records, task, seed=args.seed)
+        nominal = run_method(m, {**suite_kwargs, "uncertainty": "none"}, [args.seed], options={"scenario": "nominal"})
+        nominal_summary = summarise(nominal, task)
+        summary["nominal_rms_error_deg"] = nominal_summary["rms_error_deg"]
+        summary["nominal_departures"] = nominal_summary["departures"]
+        results["methods"][m.name] = summary
+        for f in faults:
+            key = f"{f.type}:{f.surface}:{f.time:g}" + ("" if f.value is None else f":{f.value:g}")
+            fr = summarise(run_method(m, suite_kwargs, seeds, options={"fault": f}), task, seed=args.seed)
+            results["faults"].setdefault(key, {})[m.name] = fr
+    _print_tables(results, task)
+    base = results["methods"]["inversion"]
+    for name, r in results["methods"].items():
+        if name != "inversion":
+            r["rms_change_vs_inversion"] = r["rms_error_deg"] / base["rms_error_deg"] - 1.0
+            r["nominal_rms_change_vs_inversion"] = r["nominal_rms_error_deg"] / base["nominal_rms_error_deg"] - 1.0
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(results, indent=2))
+        print(f"JSON written to {args.json}")
+    if args.csv:
+        Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+        with open(args.csv, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["fault", "method", "episodes", "rms_error_deg", "rms_ci_low", "rms_ci_high", "nominal_rms_error_deg",
+                        "nmae", "control_effort_deg", "max_abs_da_deg", "max_abs_dr_deg", "max_abs_de_deg", "departures"])
+            rows = [("", n, r) for n, r in results["methods"].items()]
+            rows += [(k, n, r) for k, per in results["faults"].items() for n, r in per.items()]
+            for fault, name, r in rows:
+                w.writerow([fault, name, r["episodes"], r["rms_error_deg"], *r["rms_error_deg_ci95"],
+                            r.get("nominal_rms_error_deg", ""), r["nmae"], r["control_effort_deg"], *r["max_abs_u_deg"],
+                            r["departures"]])  # fmt: skip
+        print(f"CSV written to {args.csv}")
+    if not args.no_plots:
+        _suite_plots(Path(args.plots), per_episode, traces, task)
+        print(f"plots written to {args.plots}/")
+    return 0
+
+
+def _task_of(env_id):
+    import gymnasium as gym
+
+    import inversion_gym  # noqa: F401
+
+    if env_id and env_id in gym.registry:
+        return gym.spec(env_id).kwargs.get("task")
+    return None
+
+
+def _print_tables(results: dict, task: str) -> None:
+    s = results["settings"]
+    print(f"held-out suite: task {task}, uncertainty {s['uncertainty']} (spread {s['spread']}), actuators "
+          f"{s['actuators']}, {s['episodes']} episodes from seed {s['seed']}\n")  # fmt: skip
+    head = ["method", "RMS err deg [95% CI]", "per output", "nominal RMS", "nMAE", "max |u| deg", "effort deg",
+            "departures [95% CI]"]  # fmt: skip
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for name, r in results["methods"].items():
+        print(f"| {name} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | "
+              f"{_fmt([round(v, 4) for v in r['rms_error_deg_per_output']])} | {r['nominal_rms_error_deg']:.4g} | "
+              f"{r['nmae']:.3g} | {_fmt([round(v, 1) for v in r['max_abs_u_deg']])} | {r['control_effort_deg']:.3g} | "
+              f"{r['departures']} {_ci(r['departures_ci95'])} |")  # fmt: skip
+    if results["faults"]:
+        print("\n| fault | method | RMS err deg [95% CI] | departures |\n|---|---|---|---|")
+        for key, per in results["faults"].items():
+            for name, r in per.items():
+                print(f"| {key} | {name} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | {r['departures']} |")
+    print()
+
+
+def _suite_plots(out: Path, per_episode: dict, traces: dict, task: str) -> None:
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from inversion_gym.plotting import time_history_figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    fig = Figure(figsize=(8, 4.5), dpi=90)
+    ax = fig.subplots()
+    data = [np.maximum(np.array(v), 1e-4) for v in per_episode.values()]
+    ax.boxplot(data, orientation="horizontal", showfliers=True)
+    ax.set_yticks(range(1, len(data) + 1), list(per_episode))
+    ax.set_xscale("log")
+    ax.set_xlabel("per-episode RMS tracking error (deg, log scale)")
+    ax.set_title(f"held-out suite, {task}: error distribution")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "suite_error_distribution.png")
+    names = list(traces)
+    first = traces[names[0]]
+    overlay = None
+    if len(names) > 1:
+        tr = traces[names[1]]
+        overlay = (names[1], tr["t"], tr["x"], tr["u"])
+    err = first["err"][:, 1:] if task == "p_alpha_beta" else first["err"]
+    title = f"held-out episode 0, {task}\nsolid: {names[0]}" + (f"\ndashed: {names[1]}" if overlay else "")
+    fig = time_history_figure(first["t"], first["x"], first["u"], first["yc"], err, task, title=title, overlay=overlay)
+    fig.savefig(out / "suite_maneuver.png")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -87,6 +232,21 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--out", default="figures", help="folder for the PNG figures (default: figures)")
     paper.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     paper.set_defaults(func=run_paper)
+    suite = sub.add_parser("suite", help="held-out robustness suite of the baseline and agents")
+    suite.add_argument("--agent", nargs="+", metavar="PATH", help="SB3 model zip(s); loads only these paths")
+    suite.add_argument("--episodes", type=int, default=50)
+    suite.add_argument("--seed", type=int, default=1_000_000, help=f"first held-out seed (>= {SUITE_MIN_SEED})")
+    suite.add_argument("--task", default=None, help="default: the first agent's task, else phi_alpha_beta")
+    suite.add_argument("--uncertainty", default="uniform")
+    suite.add_argument("--spread", type=float, default=0.3)
+    suite.add_argument("--actuators", default="realistic")
+    suite.add_argument("--faults", nargs="+", metavar="TYPE:SURFACE[:TIME[:VALUE]]",
+                       help="also fly every draw with each fault (stuck, loss_of_effectiveness, floating)")
+    suite.add_argument("--json", metavar="PATH")
+    suite.add_argument("--csv", metavar="PATH")
+    suite.add_argument("--plots", default="figures", help="folder for the plots (default: figures)")
+    suite.add_argument("--no-plots", action="store_true")
+    suite.set_defaults(func=run_suite)
     return parser
 
 

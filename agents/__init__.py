@@ -1,1 +1,5 @@
-"""Agents: the inversion expert and residual SB3 policies."""
+"""Agents: the inversion expert, residual SB3 learning and behaviour cloning."""
+
+from .expert import InversionExpert
+
+__all__ = ["InversionExpert"]

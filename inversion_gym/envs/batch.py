@@ -40,6 +40,7 @@ def _common_constants(cfg: EnvConfig) -> np.ndarray:
     c[K.G_AMAX] = d(cfg.alpha_limit_deg)
     c[K.G_BMAX] = d(cfg.beta_limit_deg)
     c[K.G_THMAX] = d(cfg.theta_limit_deg)
+    c[K.G_CLIP] = 1.0 if cfg.clip_command else 0.0
     c[K.G_OSCALE:K.G_OSCALE + K.OBS_DIM] = 1.0 / K.OBS_SCALE[task_index(cfg.task)]
     return c
 
@@ -98,6 +99,10 @@ def info_from_out(out: np.ndarray, ep: Episode) -> dict:
         "tracking_error_deg": out[K.O_ERR:K.O_ERR + 3],
         "rms_error_deg": v[K.O_RMS],
         "nmae": v[K.O_NMAE],
+        "rms_error_deg_per_output": out[K.O_RMSO:K.O_RMSO + 3],
+        "max_abs_u_deg": out[K.O_UMAX:K.O_UMAX + 3],
+        "rms_u_deg": out[K.O_URMS:K.O_URMS + 3],
+        "samples": int(v[K.O_N]),
         "plant_params": ep.plant,
         "design_params": ep.design,
         "scenario": ep.scenario,

@@ -46,7 +46,7 @@ TERMINATION_REASONS = (
 
 #: Random-maneuver envelope per task: terminal values (deg, or deg/s for p*) and lambda_c (1/s) ranges.
 DEFAULT_ENVELOPES: dict[str, dict[str, tuple[float, float]]] = {
-    "phi_alpha_beta": {"phi": (-360.0, 360.0), "alpha": (0.0, 15.0), "beta": (-3.0, 3.0), "lambda_c": (1.0, 3.0)},
+    "phi_alpha_beta": {"phi": (-360.0, 360.0), "alpha": (0.0, 10.0), "beta": (-3.0, 3.0), "lambda_c": (1.0, 3.0)},
     "phi_theta_beta": {"phi": (-60.0, 60.0), "theta": (-20.0, 40.0), "beta": (-3.0, 3.0), "lambda_c": (1.5, 3.0)},
     "p_alpha_beta": {"p": (-150.0, 150.0), "alpha": (0.0, 15.0), "beta": (-3.0, 3.0), "lambda_c": (1.5, 3.0)},
 }
@@ -136,6 +136,7 @@ class EnvConfig:
     action_mode: str = "residual"
     residual_scale_deg: tuple[float, float, float] = (4.0, 4.0, 4.0)
     actuators: str = "ideal"
+    clip_command: bool = False
     position_limits_deg: tuple[float, float, float] = (21.5, 30.0, 25.0)
     rate_limits_deg_s: tuple[float, float, float] = (80.0, 120.0, 60.0)
     actuator_tau: float = 1.0 / 20.2
@@ -187,6 +188,8 @@ class EnvConfig:
             raise ValueError(f"theta_limit_deg must be < 90 (Euler kinematics are singular there), got {self.theta_limit_deg}")
         if self.singular_tol >= 1:
             raise ValueError(f"singular_tol must lie in (0, 1), got {self.singular_tol}")
+        if not isinstance(self.clip_command, (bool, np.bool_)):
+            raise ValueError(f"clip_command must be True or False, got {self.clip_command!r}")
         object.__setattr__(self, "envelope", self._checked_envelope(self.envelope))
         if self.fault is not None:
             object.__setattr__(self, "fault", Fault.parse(self.fault))

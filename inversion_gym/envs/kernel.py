@@ -32,10 +32,10 @@ def _layout(*fields):
 
 
 # ---- S: dynamic state (the delay FIFO, 3 x delay_steps, comes last) ---------------------------------
-(S_X, S_XI, S_T, S_K, S_ACT, S_PREV, S_UINV, S_YC, S_REF, S_PHASE, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX, S_DONE, S_HEAD,
+(S_X, S_XI, S_T, S_K, S_ACT, S_PREV, S_UINV, S_YC, S_REF, S_PHASE, S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX, S_DONE, S_HEAD,
  S_FPOS, S_FLAT, S_DELAY) = _layout(
     ("x", 7), ("xi", 4), ("t", 1), ("k", 1), ("actuators", 3), ("applied", 3), ("u_inv", 3), ("yc", 3),
-    ("ref at t", 9), ("ref phase at t", 4), ("sum sq err", 3), ("sum abs err", 3), ("n", 1), ("ref min", 3), ("ref max", 3),
+    ("ref at t", 9), ("ref phase at t", 4), ("sum sq surfaces", 3), ("max abs surfaces", 3), ("sum sq err", 3), ("sum abs err", 3), ("n", 1), ("ref min", 3), ("ref max", 3),
     ("done", 1), ("fifo head", 1), ("stuck position", 3), ("fault latched", 1))  # fmt: skip
 # ---- C: constants of one env's episode -------------------------------------------------------------
 (C_PP, C_PD, C_REF, C_HALF, C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC) = _layout(
@@ -43,14 +43,16 @@ def _layout(*fields):
     ("fault type", 1), ("fault surface", 1), ("fault time", 1), ("fault value", 1), ("fault has value", 1))
 # ---- G: constants shared by all envs (the config) ---------------------------------------------------
 (G_GAINS, G_TASK, G_DT, G_NSUB, G_REPEAT, G_DUR, G_MODE, G_RSCALE, G_LIM, G_RATE, G_TAU, G_ACT, G_DELAY,
- G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX, G_OSCALE, NG) = _layout(
+ G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX, G_CLIP, G_OSCALE, NG) = _layout(
     ("gains", 7), ("task", 1), ("dt", 1), ("substeps", 1), ("repeat", 1), ("duration", 1), ("mode", 1),
     ("residual scale", 3), ("limits", 3), ("rate limits", 3), ("tau", 1), ("actuator model", 1), ("delay", 1),
     ("reward scales", 3), ("residual penalty", 1), ("departure penalty", 1), ("alpha max", 1), ("beta max", 1),
-    ("theta max", 1), ("observation inverse scales", 36))  # fmt: skip
+    ("theta max", 1), ("clip command", 1), ("observation inverse scales", 36))  # fmt: skip
 # ---- OUT --------------------------------------------------------------------------------------------
-O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP, O_RMS, O_NMAE, O_T = 0, 1, 2, 3, 4, 7, 10, 13, 14, 15
-NOUT = 16
+(O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP, O_RMS, O_NMAE, O_T, O_RMSO, O_UMAX, O_URMS, O_N,
+ NOUT) = _layout(("reward", 1), ("terminated", 1), ("truncated", 1), ("reason", 1), ("errors", 3), ("u_inv", 3),
+                 ("u_applied", 3), ("rms", 1), ("nmae", 1), ("t", 1), ("rms per output", 3), ("max abs u", 3),
+                 ("rms u", 3), ("samples", 1))  # fmt: skip
 OBS_DIM = 36
 # reason codes (TERMINATION_REASONS in config.py)
 R_NONE, R_TIME, R_ALPHA, R_BETA, R_THETA, R_SING, R_NONFINITE = 0, 1, 2, 3, 4, 5, 8
@@ -210,6 +212,11 @@ def _stats(task, s, err, out):
         nmae += (s[S_SAE + i] / max(n, 1.0)) / rng
     out[O_RMS] = math.sqrt(sse / (max(n, 1.0) * (3 - first)))
     out[O_NMAE] = nmae / (3 - first)
+    for i in range(3):
+        out[O_RMSO + i] = math.sqrt(s[S_SSE + i] / max(n, 1.0))
+        out[O_UMAX + i] = s[S_UMAX + i] / _D
+        out[O_URMS + i] = math.sqrt(s[S_USQ + i] / max(n, 1.0)) / _D
+    out[O_N] = n
 
 
 @njit(cache=True, error_model="numpy")
@@ -280,6 +287,8 @@ def step_one(s, c, g, a_in, obs, out, W):
                 ucmd[i] = s[S_UINV + i] + g[G_RSCALE + i] * a[i]
             else:
                 ucmd[i] = g[G_LIM + i] * a[i]
+            if g[G_CLIP] > 0.0:
+                ucmd[i] = min(max(ucmd[i], -g[G_LIM + i]), g[G_LIM + i])
         if delay > 0:  # FIFO of `delay` control steps
             head = int(s[S_HEAD])
             for i in range(3):
@@ -317,6 +326,8 @@ def step_one(s, c, g, a_in, obs, out, W):
         for i in range(3):
             s[S_PREV + i] = applied[i]
             out[O_UAPP + i] = applied[i]
+            s[S_USQ + i] += applied[i] * applied[i]
+            s[S_UMAX + i] = max(s[S_UMAX + i], abs(applied[i]))
         if not (_finite(x, 7) and _finite(xi, 4)):
             for i in range(7):
                 x[i] = xold[i]

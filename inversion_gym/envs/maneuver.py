@@ -55,6 +55,8 @@ class ManeuverEnv(gym.Env):
     * ``action_mode="residual"``: surface command = inversion command + ``action * residual_scale_deg``
       (default 4 deg per surface). A zero action is exactly the inversion baseline.
     * ``action_mode="direct"``: surface command = ``action * position_limits_deg``.
+    * ``clip_command=True`` clips the total command to ``position_limits_deg`` (default False; the
+      realistic actuators limit the position in any case).
 
     ## Observation Space
 
@@ -90,7 +92,7 @@ class ManeuverEnv(gym.Env):
     Trim: x(0) = 0 except alpha(0) = alpha0 = 1.5 deg, surfaces and integrators zero, the reference at
     rest at the initial outputs (Sec. V). The maneuver is a paper scenario (``options={"scenario": case}``,
     case in nominal, offnominal_II, offnominal_I) or random: terminal values and lambda_c drawn uniformly
-    from ``envelope`` (defaults: phi_alpha_beta phi* [-360, 360], alpha* [0, 15], beta* [-3, 3] deg,
+    from ``envelope`` (defaults: phi_alpha_beta phi* [-360, 360], alpha* [0, 10], beta* [-3, 3] deg,
     lambda_c [1, 3]; phi_theta_beta phi* [-60, 60], theta* [-20, 40], beta* [-3, 3] deg, lambda_c
     [1.5, 3]; p_alpha_beta p* [-150, 150] deg/s with p_c = p* (1 - exp(-1.5 t)), alpha* [0, 15],
     beta* [-3, 3] deg, lambda_c [1.5, 3]).
@@ -140,7 +142,9 @@ class ManeuverEnv(gym.Env):
     (surfaces, rad), ``tracking_error_deg`` (deg; deg/s for p - p_c), ``rms_error_deg`` (running RMS
     over the tracked angles: phi/alpha|theta/beta, or alpha/beta for the p task), ``nmae`` (running mean
     absolute error of each tracked angle divided by the range its reference has covered, at least 1
-    deg, averaged), ``plant_params``, ``design_params`` and ``scenario``.
+    deg, averaged), ``rms_error_deg_per_output``, ``max_abs_u_deg`` and ``rms_u_deg`` (running, per
+    output or surface, over every control sample), ``samples``, ``plant_params``, ``design_params`` and
+    ``scenario``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}

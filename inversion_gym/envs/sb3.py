@@ -21,18 +21,23 @@ _INFO_KEYS = ("termination", "rms_error_deg", "nmae")
 
 
 class SB3VecEnv(VecEnv):
-    """SB3 view of a ``ManeuverVectorEnv`` (which must use ``autoreset_mode="SameStep"``)."""
+    """SB3 view of a ``ManeuverVectorEnv`` (which must use ``autoreset_mode="SameStep"``).
 
-    def __init__(self, venv: ManeuverVectorEnv):
+    ``reset_seed``: if given, every ``reset()`` reseeds the sub-envs with it, so that each evaluation
+    (SB3's ``EvalCallback`` resets before each) flies the same held-out draws.
+    """
+
+    def __init__(self, venv: ManeuverVectorEnv, reset_seed: int | None = None):
         if venv.metadata["autoreset_mode"] != AutoresetMode.SAME_STEP:
             raise ValueError("SB3VecEnv needs a ManeuverVectorEnv with autoreset_mode='SameStep'")
         self.venv = venv
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions = None
         self._reset_options: dict = {}
+        self.reset_seed = reset_seed
 
     def reset(self) -> np.ndarray:
-        seeds = self._seeds if any(s is not None for s in self._seeds) else None
+        seeds = self._seeds if any(s is not None for s in self._seeds) else self.reset_seed
         obs, _ = self.venv.reset(seed=seeds, options=self._reset_options or None)
         self._reset_seeds()
         return obs
@@ -80,14 +85,15 @@ class SB3VecEnv(VecEnv):
 
 
 def make_sb3_vec_env(env_id: str = "InversionGym/Maneuver-v0", n_envs: int = 1, seed: int | None = None,
-                     **env_kwargs) -> SB3VecEnv:  # fmt: skip
-    """An ``SB3VecEnv`` over ``n_envs`` batched envs of a registered id (kwargs as for ``gym.make``)."""
+                     reset_seed: int | None = None, **env_kwargs) -> SB3VecEnv:  # fmt: skip
+    """An ``SB3VecEnv`` over ``n_envs`` batched envs of a registered id (kwargs as for ``gym.make``);
+    ``seed`` seeds the first reset, ``reset_seed`` every reset."""
     import gymnasium as gym
 
     spec = gym.spec(env_id)
     kwargs = {**spec.kwargs, **env_kwargs}
     venv = ManeuverVectorEnv(num_envs=n_envs, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
-    env = SB3VecEnv(venv)
+    env = SB3VecEnv(venv, reset_seed=reset_seed)
     if seed is not None:
         env.seed(seed)
     return env

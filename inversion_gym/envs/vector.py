@@ -146,6 +146,10 @@ class ManeuverVectorEnv(VectorEnv):
             "tracking_error_deg": out[:, K.O_ERR:K.O_ERR + 3],
             "rms_error_deg": out[:, K.O_RMS],
             "nmae": out[:, K.O_NMAE],
+            "rms_error_deg_per_output": out[:, K.O_RMSO:K.O_RMSO + 3],
+            "max_abs_u_deg": out[:, K.O_UMAX:K.O_UMAX + 3],
+            "rms_u_deg": out[:, K.O_URMS:K.O_URMS + 3],
+            "samples": out[:, K.O_N].astype(np.int64),
         }
 
 

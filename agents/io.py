@@ -1,0 +1,86 @@
+"""Safe parsing of ``k:v`` pairs and yml files, and loading of saved agents.
+
+SB3 model files contain pickled data: load only files you trust. ``load_agent`` loads only the path it
+is given.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any, Iterable
+
+import yaml
+
+from .residual import ALGOS
+
+__all__ = ["CLIError", "parse_kv", "load_yml", "algo_of", "load_agent", "META_KEY"]
+
+#: Attribute saved with each model: {"algo", "env_id", "env_kwargs"}.
+META_KEY = "inversion_gym_meta"
+
+
+class CLIError(Exception):
+    """A user error: the CLIs print it as one line on stderr and exit with code 2."""
+
+
+def parse_kv(pairs: Iterable[str] | None, what: str) -> dict[str, Any]:
+    """``["k:v", ...]`` to a dict; each value is read as YAML (numbers, lists, mappings), never eval'd."""
+    out: dict[str, Any] = {}
+    for pair in pairs or []:
+        key, sep, raw = pair.partition(":")
+        if not sep or not key.strip() or not raw.strip():
+            raise CLIError(f"{what}: malformed pair {pair!r}, expected key:value")
+        try:
+            out[key.strip()] = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            first = str(exc).splitlines()[0]
+            raise CLIError(f"{what}: cannot read the value of {key.strip()!r} ({raw!r}): {first}") from None
+    return out
+
+
+def load_yml(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise CLIError(f"yml file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise CLIError(f"invalid yml in {path}: {' '.join(str(exc).split())}") from None
+    if not isinstance(data, dict):
+        raise CLIError(f"invalid yml in {path}: expected a mapping of env ids, got {type(data).__name__}")
+    return data
+
+
+def algo_of(path: str | Path) -> str:
+    """The algorithm a saved SB3 zip was trained with, read from its ``data`` record (no unpickling)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CLIError(f"model file not found: {path}")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data"))
+    except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CLIError(f"corrupt model file {path}: {exc}") from None
+    meta = data.get(META_KEY)
+    if isinstance(meta, dict) and meta.get("algo") in ALGOS:
+        return meta["algo"]
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    for name in ALGOS:
+        if f".{name}." in module:
+            return name
+    if module.endswith("common.policies") and "clip_range" in data:  # PPO uses the shared ActorCriticPolicy
+        return "ppo"
+    raise CLIError(f"cannot tell the algorithm of {path} (policy module {module!r})")
+
+
+def load_agent(path: str | Path, env=None, **kwargs):
+    """(model, meta) from a saved zip; ``meta`` holds the env id and kwargs it was trained with."""
+    algo = algo_of(path)
+    try:
+        model = ALGOS[algo].load(str(path), env=env, device="cpu", **kwargs)
+    except Exception as exc:  # a damaged archive member, a pickle that does not load, ...
+        raise CLIError(f"cannot load model {path}: {type(exc).__name__}: {exc}") from None
+    meta = getattr(model, META_KEY, None) or {"algo": algo, "env_id": None, "env_kwargs": {}}
+    return model, meta

@@ -1,0 +1,141 @@
+"""The held-out robustness suite: the inversion baseline and agents on the same draws.
+
+Each method flies ``episodes`` held-out episodes (sub-env i reset with seed ``seed + i``: perturbed
+aircraft and maneuver; the draws depend only on the seed and the suite's settings, not on the method)
+plus the task's nominal paper scenario, and optionally each fault. Metrics per method, each with a 95 %
+bootstrap interval over episodes:
+
+* ``rms_error_deg``: RMS tracking error pooled over every control sample of every episode and over the
+  tracked angles (phi/alpha|theta/beta, or alpha/beta for the p task); per output too;
+* ``nmae``: mean over episodes of the episode's normalised mean absolute error;
+* ``max_abs_u_deg``: mean over episodes of the episode's max |surface|; ``control_effort_deg``: mean
+  over episodes of the RMS surface deflection (mean of the three surfaces);
+* ``departures``: episodes ended by a termination other than the time limit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import numpy as np
+from gymnasium.vector import AutoresetMode
+
+from inversion_gym.envs import ManeuverVectorEnv
+from inversion_gym.envs import kernel as K
+from inversion_gym.envs.config import Fault
+
+from .expert import InversionExpert
+
+__all__ = ["Method", "EpisodeRecord", "run_method", "summarise", "SUITE_SEED"]
+
+SUITE_SEED = 1_000_000
+_ENV_KEYS_FROM_AGENT = ("action_mode", "residual_scale_deg", "action_repeat", "clip_command", "control_dt",
+                        "substeps", "position_limits_deg", "rate_limits_deg_s", "actuator_tau", "delay_steps")  # fmt: skip
+
+
+@dataclasses.dataclass
+class Method:
+    name: str
+    predict: Callable  # obs (N, 36) -> actions (N, 3)
+    env_kwargs: dict
+
+
+@dataclasses.dataclass
+class EpisodeRecord:
+    rms_per_output: np.ndarray  # (3,) deg (deg/s for p - p_c)
+    samples: int
+    nmae: float
+    max_abs_u: np.ndarray  # (3,) deg
+    rms_u: np.ndarray  # (3,) deg
+    termination: str
+    trace: dict | None = None
+
+
+def baseline_method() -> Method:
+    expert = InversionExpert("residual")
+    return Method("inversion", lambda obs: expert.predict(obs)[0], {})
+
+
+def agent_method(name: str, model, meta: dict) -> Method:
+    kwargs = {k: v for k, v in (meta.get("env_kwargs") or {}).items() if k in _ENV_KEYS_FROM_AGENT}
+    return Method(name, lambda obs: model.predict(obs, deterministic=True)[0], kwargs)
+
+
+def run_method(method: Method, suite_kwargs: dict, seeds: list[int], options: dict | None = None,
+               trace: int | None = None) -> list[EpisodeRecord]:  # fmt: skip
+    """Fly one episode per seed, all at once in a batched env; ``trace`` = index of an episode whose
+    time history is kept (for the overlay plot)."""
+    kwargs = {**method.env_kwargs, **suite_kwargs}
+    n = len(seeds)
+    venv = ManeuverVectorEnv(n, autoreset_mode=AutoresetMode.DISABLED, **kwargs)
+    obs, info = venv.reset(seed=seeds, options=options)
+    done = np.zeros(n, bool)
+    final: list = [None] * n
+    hist = {"t": [], "x": [], "u": [], "yc": [], "err": []} if trace is not None else None
+    while not done.all():
+        actions = np.asarray(method.predict(obs), dtype=np.float32).reshape(n, 3)
+        obs, _, term, trunc, info = venv.step(actions)
+        if hist is not None and not done[trace]:
+            s = venv._batch.S[trace]
+            hist["t"].append(info["t"][trace])
+            hist["x"].append(s[K.S_X:K.S_X + 7].copy())
+            hist["u"].append(info["u_applied"][trace].copy())
+            hist["yc"].append(s[K.S_YC:K.S_YC + 3].copy())
+            hist["err"].append(np.radians(info["tracking_error_deg"][trace]))
+        ended = (term | trunc) & ~done
+        for i in np.flatnonzero(ended):
+            final[i] = EpisodeRecord(
+                info["rms_error_deg_per_output"][i].copy(), int(info["samples"][i]), float(info["nmae"][i]),
+                info["max_abs_u_deg"][i].copy(), info["rms_u_deg"][i].copy(), str(info["termination"][i]),
+            )  # fmt: skip
+        done |= term | trunc
+    if hist is not None:
+        final[trace].trace = {k: np.array(v) for k, v in hist.items()}
+    return final
+
+
+def _bootstrap(stat: Callable[[np.ndarray], float], n: int, rng: np.random.Generator, reps: int = 1000):
+    idx = rng.integers(0, n, size=(reps, n))
+    values = np.array([stat(row) for row in idx])
+    return [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]
+
+
+def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
+    """Metrics over episodes with 95 % bootstrap intervals (see the module docstring)."""
+    first = 1 if task == "p_alpha_beta" else 0
+    sq = np.array([r.rms_per_output**2 * r.samples for r in records])  # (E, 3) sums of squares
+    ns = np.array([r.samples for r in records], dtype=float)
+    nmae = np.array([r.nmae for r in records])
+    umax = np.array([r.max_abs_u for r in records])
+    urms = np.array([r.rms_u.mean() for r in records])
+    dep = np.array([r.termination != "time_limit" for r in records])
+    rng = np.random.default_rng(seed)
+    n = len(records)
+
+    def pooled(rows, cols=slice(first, 3)):
+        return float(math.sqrt(sq[rows][:, cols].sum() / (ns[rows].sum() * sq[:, cols].shape[1])))
+
+    all_rows = np.arange(n)
+    out = {
+        "episodes": n,
+        "rms_error_deg": pooled(all_rows),
+        "rms_error_deg_ci95": _bootstrap(pooled, n, rng),
+        "rms_error_deg_per_output": [pooled(all_rows, slice(j, j + 1)) for j in range(3)],
+        "median_episode_rms_error_deg": float(np.median(np.sqrt(sq[:, first:].sum(1) / (ns * (3 - first))))),
+        "nmae": float(nmae.mean()),
+        "nmae_ci95": _bootstrap(lambda r: nmae[r].mean(), n, rng),
+        "max_abs_u_deg": umax.mean(axis=0).tolist(),
+        "max_abs_u_deg_ci95": [_bootstrap(lambda r, j=j: umax[r, j].mean(), n, rng) for j in range(3)],
+        "control_effort_deg": float(urms.mean()),
+        "control_effort_deg_ci95": _bootstrap(lambda r: urms[r].mean(), n, rng),
+        "departures": int(dep.sum()),
+        "departures_ci95": _bootstrap(lambda r: float(dep[r].sum()), n, rng),
+        "terminations": {k: int(v) for k, v in zip(*np.unique([r.termination for r in records], return_counts=True))},
+    }
+    return out
+
+
+def parse_faults(specs: list[str] | None) -> list[Fault]:
+    return [Fault.parse(s) for s in specs or []]

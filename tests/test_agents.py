@@ -1,0 +1,204 @@
+"""Agents: the expert, residual SB3 learning, train.py and evaluate.py suite (fast versions)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.vec_env import VecMonitor
+
+import inversion_gym  # noqa: F401
+from agents import InversionExpert
+from agents.bc import behaviour_clone, collect_expert_data
+from agents.io import CLIError, algo_of, load_agent, parse_kv
+from agents.residual import ALGOS, ActorWarmup, actor_modules, zero_init_actor
+from inversion_gym.envs.sb3 import make_sb3_vec_env
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = dict(duration=0.2, action_repeat=2)
+PRETRAINED = sorted((ROOT / "agents" / "pretrained").glob("*.zip"))
+
+
+def small_env(n=2, seed=0, **kw):
+    return VecMonitor(make_sb3_vec_env("InversionGym/PhiAlphaBeta-v0", n_envs=n, seed=seed, **{**SMALL, **kw}))
+
+
+def make_model(algo, env):
+    kwargs = {"sac": dict(learning_starts=50, buffer_size=2000, batch_size=32, policy_kwargs=dict(net_arch=[32, 32])),
+              "td3": dict(learning_starts=50, buffer_size=2000, batch_size=32, policy_kwargs=dict(net_arch=[32, 32])),
+              "ppo": dict(n_steps=64, batch_size=32, n_epochs=2, policy_kwargs=dict(net_arch=[32, 32], log_std_init=-1.0))}
+    return ALGOS[algo]("MlpPolicy", env, seed=0, device="cpu", **kwargs[algo])  # fmt: skip
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_untrained_residual_agent_acts_exactly_zero(algo):
+    model = zero_init_actor(make_model(algo, small_env()))
+    obs = np.random.default_rng(0).uniform(-3, 3, (64, 36)).astype(np.float32)
+    actions, _ = model.predict(obs, deterministic=True)
+    assert np.all(actions == 0.0)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_train_save_load_evaluate(algo, tmp_path):
+    env = small_env()
+    model = zero_init_actor(make_model(algo, env))
+    model.learn(300)
+    path = tmp_path / f"{algo}.zip"
+    model.save(path)
+    assert algo_of(path) == algo
+    loaded, _ = load_agent(path)
+    obs = env.reset()
+    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    mean, std = evaluate_policy(loaded, small_env(seed=7), n_eval_episodes=2)
+    assert np.isfinite(mean)
+    assert loaded.num_timesteps >= 300
+
+
+def test_expert_reproduces_the_baseline():
+    # residual mode: the expert's zero residual gives the baseline's episodes exactly
+    env = small_env(n=2, seed=3)
+    expert = InversionExpert.for_env(env)
+    assert expert.action_mode == "residual"
+    r_expert, _ = evaluate_policy(expert, env, n_eval_episodes=4, return_episode_rewards=True)
+    env = small_env(n=2, seed=3)
+
+    class Zero:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros((len(obs), 3), np.float32), state
+
+    r_zero, _ = evaluate_policy(Zero(), env, n_eval_episodes=4, return_episode_rewards=True)
+    assert r_expert == r_zero
+    # direct mode: the expert commands the inversion's surfaces (read from the float32 observation)
+    e_res = gym.make("InversionGym/PhiAlphaBeta-v0").unwrapped
+    e_dir = gym.make("InversionGym/PhiAlphaBeta-v0", action_mode="direct").unwrapped
+    expert = InversionExpert("direct")
+    o_res, _ = e_res.reset(options={"scenario": "nominal"})
+    o_dir, _ = e_dir.reset(options={"scenario": "nominal"})
+    for _ in range(400):
+        o_res, *_, i_res = e_res.step(np.zeros(3))
+        o_dir, *_, i_dir = e_dir.step(expert.predict(o_dir)[0])
+    np.testing.assert_allclose(i_dir["u_applied"], i_res["u_applied"], rtol=2e-4, atol=1e-6)
+    np.testing.assert_allclose(i_dir["tracking_error_deg"], i_res["tracking_error_deg"], atol=2e-3)
+
+
+def test_actor_warmup_holds_the_actor_then_releases_it():
+    env = small_env()
+    model = zero_init_actor(make_model("sac", env))
+    before = [p.detach().clone() for m in actor_modules(model) for p in m.parameters()]
+    warm = ActorWarmup(200)
+    model.learn(200, callback=warm)
+    during = [p.detach().clone() for m in actor_modules(model) for p in m.parameters()]
+    assert all(torch.equal(a, b) for a, b in zip(before, during))
+    assert model.critic.qf0[0].weight.abs().sum() > 0
+    model.learn(300, callback=warm, reset_num_timesteps=False)
+    after = [p.detach() for m in actor_modules(model) for p in m.parameters()]
+    assert warm.done and not all(torch.equal(a, b) for a, b in zip(before, after))
+
+
+def test_behaviour_cloning_learns_the_direct_expert():
+    env = small_env(n=4, action_mode="direct")
+    model = make_model("td3", env)
+    expert = InversionExpert("direct")
+    obs, act = collect_expert_data(env, expert, 800)
+    losses = behaviour_clone(model, obs, act, epochs=30)
+    assert losses[-1] < 0.2 * losses[0]
+    pred = model.predict(obs[:100], deterministic=True)[0]
+    assert np.abs(pred - act[:100]).mean() < 0.05
+
+
+def test_parse_kv_is_typed_and_safe():
+    got = parse_kv(["a:1", "b:0.5", "c:[1, 2]", "d:{x: 1}", "e:text", "f:true"], "--x")
+    assert got == {"a": 1, "b": 0.5, "c": [1, 2], "d": {"x": 1}, "e": "text", "f": True}
+    assert parse_kv(["g:__import__('os').system('echo hi')"], "--x")["g"] == "__import__('os').system('echo hi')"
+    for bad in ("novalue", "k:", ":v", "k:[1, 2"):
+        with pytest.raises(CLIError):
+            parse_kv([bad], "--x")
+
+
+def _cli(*args, cwd=ROOT, timeout=600):
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout)
+
+
+def _one_line_error(proc, *needles):
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    bad_yml = tmp_path / "bad.yml"
+    bad_yml.write_text("default: [unclosed\n")
+    corrupt = tmp_path / "corrupt.zip"
+    corrupt.write_bytes(b"not a zip")
+    train, ev = str(ROOT / "train.py"), str(ROOT / "evaluate.py")
+    _one_line_error(_cli(train, "--algo", "dqn", "-n", "10"), "unknown algorithm 'dqn'")
+    _one_line_error(_cli(train, "--algo", "sac", "--hyperparams", "learning_rate"), "malformed pair 'learning_rate'")
+    _one_line_error(_cli(train, "--algo", "sac", "--env-kwargs", "task"), "malformed pair 'task'")
+    _one_line_error(_cli(train, "--algo", "sac", "--conf-file", str(bad_yml)), "invalid yml")
+    _one_line_error(_cli(train, "--algo", "sac", "--env", "CartPole-v9"), "unknown env 'CartPole-v9'")
+    _one_line_error(_cli(train, "--algo", "sac", "--env-kwargs", "task:roll", "-n", "10"), "unknown task 'roll'")
+    _one_line_error(_cli(train, "--algo", "sac", "--hyperparams", "not_a_param:1", "-n", "10",
+                         "--log-folder", str(tmp_path)), "invalid hyperparameter")  # fmt: skip
+    _one_line_error(_cli(ev, "suite", "--agent", str(tmp_path / "missing.zip"), "--episodes", "1"), "model file not found")
+    _one_line_error(_cli(ev, "suite", "--agent", str(corrupt), "--episodes", "1"), "corrupt model file")
+    _one_line_error(_cli(ev, "suite", "--faults", "stuck:wing", "--episodes", "1"), "unknown fault surface 'wing'")
+    _one_line_error(_cli(ev, "suite", "--seed", "5", "--episodes", "1"), "--seed must be >=")
+
+
+def test_train_cli_saves_run_and_resume_continues_the_count(tmp_path):
+    train = str(ROOT / "train.py")
+    common = ["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0", "--env-kwargs", "duration:0.2",
+              "--hyperparams", "learning_starts:50", "batch_size:32", "policy_kwargs:{net_arch: [32, 32]}",
+              "--n-envs", "2", "--log-folder", str(tmp_path), "--eval-episodes", "2", "--n-eval-envs", "2",
+              "--no-progress"]  # fmt: skip
+    proc = _cli(train, *common, "-n", "400", "--eval-freq", "200", "--save-freq", "200", "-tb", str(tmp_path / "tb"))
+    assert proc.returncode == 0, proc.stderr
+    run = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_1"
+    for name in ("InversionGym-PhiAlphaBeta-v0.zip", "best_model.zip", "config.yml", "args.yml",
+                 "rl_model_200_steps.zip", "rl_model_replay_buffer_200_steps.pkl", "evaluations.npz"):  # fmt: skip
+        assert (run / name).is_file(), name
+    assert any((tmp_path / "tb").rglob("events.out.tfevents*"))
+    model, meta = load_agent(run / "InversionGym-PhiAlphaBeta-v0.zip")
+    assert model.num_timesteps == 400 and meta["env_kwargs"]["duration"] == 0.2 and meta["algo"] == "sac"
+    proc = _cli(train, *common, "-n", "600", "--resume", str(run / "rl_model_200_steps.zip"))
+    assert proc.returncode == 0, proc.stderr
+    assert "replay buffer restored" in proc.stdout
+    model, _ = load_agent(run / "InversionGym-PhiAlphaBeta-v0.zip")
+    assert model.num_timesteps == 600
+    # a second run gets the next number
+    proc = _cli(train, *common, "-n", "100", "--eval-freq", "-1")
+    assert proc.returncode == 0 and (tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_2").is_dir()
+
+
+def test_hyperparameter_files_have_defaults_and_the_hard_profile():
+    import yaml
+
+    for algo in ALGOS:
+        table = yaml.safe_load((ROOT / "agents" / "hyperparams" / f"{algo}.yml").read_text())
+        assert "default" in table and "InversionGym/PhiAlphaBeta-v0" in table
+        assert table["InversionGym/PhiAlphaBeta-v0"]["env_kwargs"]["uncertainty"] == "uniform"
+
+
+@pytest.mark.skipif(not PRETRAINED, reason="no shipped agent")
+def test_suite_on_the_shipped_agent(tmp_path):
+    agent = PRETRAINED[0]
+    js, csv_path, plots = tmp_path / "suite.json", tmp_path / "suite.csv", tmp_path / "plots"
+    proc = _cli(str(ROOT / "evaluate.py"), "suite", "--agent", str(agent), "--episodes", "3", "--json", str(js),
+                "--csv", str(csv_path), "--plots", str(plots), "--faults", "stuck:aileron:1", cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(js.read_text())
+    for name in ("inversion", agent.stem):
+        m = res["methods"][name]
+        assert m["episodes"] == 3 and isinstance(m["departures"], int)
+        assert np.isfinite(m["rms_error_deg"]) and np.isfinite(m["nominal_rms_error_deg"])
+    assert "stuck:aileron:1" in res["faults"]
+    assert csv_path.read_text().count("\n") == 1 + 2 + 2
+    assert (plots / "suite_error_distribution.png").is_file() and (plots / "suite_maneuver.png").is_file()
+    assert "| inversion |" in proc.stdout
