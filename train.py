@@ -29,7 +29,8 @@ HYPERPARAMS = ROOT / "agents" / "hyperparams"
 #: from 1,000,000 up. Training seeds must stay below both.
 EVAL_SEED_OFFSET = 500_000
 MAX_TRAIN_SEED = 400_000
-_SPECIAL = ("n_timesteps", "n_envs", "env_kwargs", "policy", "policy_kwargs", "residual", "warmup_steps")
+_SPECIAL = ("n_timesteps", "n_envs", "env_kwargs", "policy", "policy_kwargs", "residual", "warmup_steps",
+            "initial_log_std")
 _ACTIVATIONS = {"relu": "ReLU", "tanh": "Tanh", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
 
 
@@ -171,7 +172,7 @@ def train(args) -> int:
         except TypeError as exc:
             raise CLIError(f"unknown or invalid hyperparameter for {args.algo}: {exc}") from None
         if action_mode == "residual" and hyper.get("residual", True):
-            zero_init_actor(model)
+            zero_init_actor(model, hyper.get("initial_log_std"))
         setattr(model, META_KEY, {"algo": args.algo, "env_id": args.env, "env_kwargs": env_kwargs})
         (run_dir / "config.yml").write_text(yaml.safe_dump(hyper, sort_keys=True))
     (run_dir / "args.yml").write_text(yaml.safe_dump({k: v for k, v in vars(args).items() if k != "func"}))

@@ -48,12 +48,19 @@ def _action_layer(model: BaseAlgorithm) -> torch.nn.Linear:
     raise ValueError(f"unsupported algorithm {type(model).__name__}; supported: {sorted(ALGOS)}")
 
 
-def zero_init_actor(model: BaseAlgorithm) -> BaseAlgorithm:
-    """Zero the weights and bias of the layer that produces the action mean (in place)."""
+def zero_init_actor(model: BaseAlgorithm, initial_log_std: float | None = None) -> BaseAlgorithm:
+    """Zero the weights and bias of the layer that produces the action mean (in place).
+
+    ``initial_log_std`` (SAC): also start the state-dependent log std at this constant, so that early
+    exploration stays close to the baseline (PPO takes ``log_std_init`` in policy_kwargs).
+    """
     layer = _action_layer(model)
     with torch.no_grad():
         layer.weight.zero_()
         layer.bias.zero_()
+        if initial_log_std is not None and isinstance(model, SAC):
+            model.actor.log_std.weight.zero_()
+            model.actor.log_std.bias.fill_(float(initial_log_std))
     if isinstance(model, TD3):
         model.actor_target.load_state_dict(model.actor.state_dict())
     return model

@@ -227,23 +227,23 @@ def _apply_faults(s, c, g, applied, effective, x):
     if ftype == 0 or s[S_T] < c[C_FTIME] - 1e-12:
         return
     j = int(c[C_FSURF])
-    if ftype == 1:  # stuck
+    if ftype == 1:  # stuck: where the surface was when the fault struck (or at the given deflection)
         if s[S_FLAT] == 0.0:
             s[S_FLAT] = 1.0
-            s[S_FPOS + j] = c[C_FVAL] if c[C_FHASVAL] > 0 else s[S_ACT + j]
+            s[S_FPOS + j] = c[C_FVAL] if c[C_FHASVAL] > 0 else s[S_PREV + j]
         applied[j] = s[S_FPOS + j]
         s[S_ACT + j] = applied[j]
         effective[j] = applied[j]
     elif ftype == 2:  # loss of effectiveness: column j of B scaled
         effective[j] = applied[j] * c[C_FVAL]
-    else:  # floating: trails the local flow through the actuator lag
+    else:  # floating: ignores its command and trails the local flow through the actuator lag
         flow = 0.0
         if j == 2:
             flow = x[3] - c[C_PP + ALPHA0]
         elif j == 1:
             flow = x[4]
-        target = c[C_FVAL] * flow
-        s[S_ACT + j] += (target - s[S_ACT + j]) * (1.0 - math.exp(-g[G_DT] / g[G_TAU]))
+        prev = s[S_PREV + j]
+        s[S_ACT + j] = prev + (c[C_FVAL] * flow - prev) * (1.0 - math.exp(-g[G_DT] / g[G_TAU]))
         applied[j] = s[S_ACT + j]
         effective[j] = applied[j]
 

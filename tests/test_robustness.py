@@ -1,0 +1,208 @@
+"""Bad input, faults and long runs: clear errors, nothing lost, never NaN."""
+
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from inversion_gym import load_condition
+from inversion_gym.aircraft import AircraftParams
+from inversion_gym.envs import Fault, ManeuverEnv, ManeuverVectorEnv
+from inversion_gym.envs.config import TERMINATION_REASONS
+
+ROOT = Path(__file__).resolve().parents[1]
+D = math.pi / 180
+
+
+def _fly(env, n, action=np.zeros(3), options=None, seed=0):
+    env.reset(seed=seed, options=options)
+    infos = []
+    for _ in range(n):
+        *_, term, trunc, info = env.step(action)
+        infos.append(info)
+        if term or trunc:
+            break
+    return infos
+
+
+# ---- faults ---------------------------------------------------------------------------------------------
+def test_stuck_surface_at_its_position_when_it_struck():
+    env = ManeuverEnv(actuators="realistic")
+    infos = _fly(env, 400, options={"scenario": "nominal", "fault": "stuck:aileron:1.0"})
+    t = np.array([i["t"] for i in infos])
+    da = np.array([i["u_applied"][0] for i in infos])
+    before, after = da[t < 1.0 - 1e-9], da[t > 1.0 + 1e-9]
+    assert np.ptp(before) > 0.05  # it was moving
+    np.testing.assert_array_equal(after, after[0])
+    assert abs(after[0] - before[-1]) < 80 * D * 0.005 + 1e-12  # stuck where it was
+
+
+def test_stuck_surface_at_a_given_deflection():
+    infos = _fly(ManeuverEnv(), 100, options={"fault": Fault("stuck", "rudder", 0.1, 5 * D)})
+    for info in infos:
+        if info["t"] > 0.1 + 1e-9:
+            assert info["u_applied"][1] == pytest.approx(5 * D, rel=1e-15)
+
+
+def test_loss_of_effectiveness_scales_a_column_of_B():
+    P = load_condition("I")
+    names = ("l_da", "l_alphada", "n_da", "n_alphada", "y_da")  # the aileron column of B
+    weak = P.scaled({n: 0.4 for n in names})
+    a = ManeuverEnv()
+    b = ManeuverEnv()
+    a.reset(options={"scenario": "nominal", "fault": "loss_of_effectiveness:aileron:0:0.4"})
+    b.reset(options={"scenario": "nominal", "plant_params": weak})
+    for _ in range(300):
+        a.step(np.zeros(3))
+        b.step(np.zeros(3))
+    np.testing.assert_allclose(a._s[:7], b._s[:7], rtol=1e-9, atol=1e-12)
+    # and it differs from the healthy aircraft
+    c = ManeuverEnv()
+    c.reset(options={"scenario": "nominal"})
+    for _ in range(300):
+        c.step(np.zeros(3))
+    assert np.abs(a._s[:7] - c._s[:7]).max() > 1e-3
+
+
+def test_floating_surface_trails_the_flow_and_ignores_commands():
+    k_float, dt, tau = -0.5, 0.005, 1 / 20.2
+    runs = []
+    for action in (np.array([0, 0, 1.0]), np.array([0, 0, -1.0])):  # residual on the elevator: +-4 deg
+        env = ManeuverEnv(duration=0.5)
+        env.reset(options={"scenario": "nominal", "fault": f"floating:elevator:0:{k_float}"})
+        dalpha, de = [env._s[3] - env.episode.plant.alpha0], []
+        for _ in range(100):
+            *_, term, trunc, info = env.step(action)
+            de.append(info["u_applied"][2])
+            dalpha.append(env._s[3] - env.episode.plant.alpha0)
+            if term or trunc:
+                break
+        runs.append((np.array(dalpha), np.array(de)))
+        # the deflection relaxes towards k_float * dalpha with the actuator lag, step by step
+        prev, lag = 0.0, 1 - math.exp(-dt / tau)
+        for k, d in enumerate(de):
+            prev = prev + (k_float * dalpha[k] - prev) * lag
+            assert d == pytest.approx(prev, rel=1e-12, abs=1e-15)
+    # opposite elevator commands fly the same: the floating surface ignores them
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    assert np.abs(runs[0][1]).max() > 1e-4
+
+
+@pytest.mark.parametrize("spec,match", [
+    ("stuck", r"must read type:surface"), ("melted:aileron", r"unknown fault type 'melted'"),
+    ("stuck:wing", r"unknown fault surface 'wing'"), ("loss_of_effectiveness:rudder:0:1.5", r"value in \[0, 1\]"),
+    ("stuck:rudder:x", r"time and value must be numbers"), ({"type": "stuck", "where": 1}, r"unknown fault key"),
+])  # fmt: skip
+def test_bad_faults(spec, match):
+    with pytest.raises(ValueError, match=match):
+        ManeuverEnv().reset(options={"fault": spec})
+
+
+# ---- bad parameters ----------------------------------------------------------------------------------
+def test_bad_parameters_name_the_field():
+    P = load_condition("I")
+    with pytest.raises(ValueError, match=r"AircraftParams\.l_p must be finite"):
+        ManeuverEnv().reset(options={"plant_params": {**P.as_dict(), "l_p": math.inf}})
+    with pytest.raises(ValueError, match=r"missing field\(s\) \['theta0'\]"):
+        ManeuverEnv().reset(options={"plant_params": {k: v for k, v in P.as_dict().items() if k != "theta0"}})
+    with pytest.raises(ValueError, match="D1 is singular at trim"):
+        AircraftParams.from_mapping({**P.as_dict(), "n_dr": 0.0, "l_dr": 0.0})
+    with pytest.raises(ValueError, match=r"spread must be a finite number >= 0"):
+        ManeuverEnv(uncertainty="uniform", spread=-0.2)
+
+
+# ---- fuzzing -----------------------------------------------------------------------------------------
+extreme = st.sampled_from([-1e6, -1.0, -0.5, 0.0, 0.5, 1.0, 1e6, 1e300, -1e300])
+action_st = st.lists(st.one_of(extreme, st.floats(-3, 3, allow_nan=False)), min_size=3, max_size=3)
+config_st = st.fixed_dictionaries({
+    "task": st.sampled_from(["phi_alpha_beta", "phi_theta_beta", "p_alpha_beta"]),
+    "uncertainty": st.sampled_from(["none", "paper", "uniform"]),
+    "spread": st.floats(0.0, 0.5),
+    "actuators": st.sampled_from(["ideal", "realistic"]),
+    "action_mode": st.sampled_from(["residual", "direct"]),
+    "delay_steps": st.integers(0, 3),
+    "action_repeat": st.integers(1, 4),
+    "residual_scale_deg": st.floats(0.0, 30.0),
+    "clip_command": st.booleans(),
+})  # fmt: skip
+fault_st = st.one_of(st.none(), st.builds(
+    lambda ty, sf, t, v: f"{ty}:{sf}:{t}" + ("" if v is None else f":{v}"),
+    st.sampled_from(["stuck", "floating"]), st.sampled_from(["aileron", "rudder", "elevator"]),
+    st.floats(0.0, 2.0), st.one_of(st.none(), st.floats(-0.4, 0.4))),
+    st.builds(lambda sf, v: f"loss_of_effectiveness:{sf}:0.5:{v}", st.sampled_from(["aileron", "rudder", "elevator"]),
+              st.floats(0.0, 1.0)))  # fmt: skip
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(cfg=config_st, fault=fault_st, seed=st.integers(0, 2**31 - 1), actions=st.lists(action_st, min_size=1, max_size=8),
+       steps=st.integers(50, 400))  # fmt: skip
+def test_fuzz_env_never_emits_non_finite_values(cfg, fault, seed, actions, steps):
+    env = ManeuverEnv(**cfg)
+    obs, info = env.reset(seed=seed, options={"fault": fault})
+    assert np.all(np.isfinite(obs))
+    for k in range(steps):
+        obs, r, term, trunc, info = env.step(np.array(actions[k % len(actions)]))
+        assert np.all(np.isfinite(obs)) and math.isfinite(r)
+        assert env.observation_space.contains(obs)
+        for key in ("u_inv", "u_applied", "tracking_error_deg"):
+            assert np.all(np.isfinite(info[key])), key
+        if term:
+            assert info["termination"] in TERMINATION_REASONS[2:]
+            break
+        if trunc:
+            assert info["termination"] == "time_limit"
+            break
+        assert info["termination"] == ""
+        x = env._s[:7]
+        # still flying: inside the validity bounds the env enforces
+        assert abs(x[3]) <= env.config.alpha_limit_deg * D and abs(x[4]) <= env.config.beta_limit_deg * D
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), spread=st.floats(0.0, 0.5), task=st.sampled_from(["phi_alpha_beta", "p_alpha_beta"]))
+def test_fuzz_batched_env(seed, spread, task):
+    venv = ManeuverVectorEnv(16, task=task, uncertainty="uniform", spread=spread, actuators="realistic",
+                             action_mode="direct", duration=1.0, parallel_threshold=8)  # fmt: skip
+    obs, _ = venv.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(220):  # through at least one autoreset
+        obs, rew, term, trunc, info = venv.step(rng.choice([-1.0, 1.0, 0.0, 5.0], size=(16, 3)))
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+
+
+# ---- interrupted training --------------------------------------------------------------------------------
+def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
+    args = [sys.executable, str(ROOT / "train.py"), "--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0",
+            "--env-kwargs", "duration:0.5", "--hyperparams", "learning_starts:50", "batch_size:32",
+            "policy_kwargs:{net_arch: [32, 32]}", "--n-envs", "2", "--log-folder", str(tmp_path), "--eval-freq", "-1",
+            "--save-freq", "200", "--no-progress", "-n", "1000000"]  # fmt: skip
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    run = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_1"
+    deadline = time.time() + 300
+    while time.time() < deadline and len(list(run.glob("rl_model_*_steps.zip"))) < 2:
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted at" in out
+    final = run / "InversionGym-PhiAlphaBeta-v0.zip"
+    from agents.io import load_agent
+
+    stopped_at = load_agent(final)[0].num_timesteps
+    ckpts = sorted(run.glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[2]))
+    newest = ckpts[-1]
+    # the interrupt's own checkpoint holds every step: nothing lost (at most one interval in any case)
+    assert int(newest.stem.split("_")[2]) == stopped_at
+    assert (run / f"rl_model_replay_buffer_{stopped_at}_steps.pkl").is_file()
+    resumed = subprocess.run([*args[:-2], "-n", str(stopped_at + 200), "--resume", str(newest)],
+                             capture_output=True, text=True, cwd=ROOT, timeout=300)  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    assert "replay buffer restored" in resumed.stdout
+    assert load_agent(final)[0].num_timesteps == stopped_at + 200
