@@ -177,20 +177,26 @@ def _print_tables(results: dict, task: str) -> None:
     s = results["settings"]
     print(f"held-out suite: task {task}, uncertainty {s['uncertainty']} (spread {s['spread']}), actuators "
           f"{s['actuators']}, {s['episodes']} episodes from seed {s['seed']}\n")  # fmt: skip
-    head = ["method", "RMS err deg [95% CI]", "per output", "nominal RMS", "nMAE", "max |u| deg", "effort deg",
-            "departures [95% CI]"]  # fmt: skip
+    head = ["method", "RMS err deg [95% CI]", "per output", "mean episode RMS [95% CI]", "nominal RMS", "nMAE",
+            "max |u| deg", "effort deg", "departures [95% CI]"]  # fmt: skip
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for name, r in results["methods"].items():
         print(f"| {name} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | "
-              f"{_fmt([round(v, 4) for v in r['rms_error_deg_per_output']])} | {r['nominal_rms_error_deg']:.4g} | "
+              f"{_fmt([round(v, 4) for v in r['rms_error_deg_per_output']])} | "
+              f"{r['mean_episode_rms_error_deg']:.4g} {_ci(r['mean_episode_rms_error_deg_ci95'])} | "
+              f"{r['nominal_rms_error_deg']:.4g} | "
               f"{r['nmae']:.3g} | {_fmt([round(v, 1) for v in r['max_abs_u_deg']])} | {r['control_effort_deg']:.3g} | "
               f"{r['departures']} {_ci(r['departures_ci95'])} |")  # fmt: skip
     if results["faults"]:
-        print("\n| fault | method | RMS err deg [95% CI] | departures |\n|---|---|---|---|")
+        print("\n| fault | method | RMS err deg [95% CI] | mean episode RMS [95% CI] | departures | terminations |")
+        print("|---|---|---|---|---|---|")
         for key, per in results["faults"].items():
             for name, r in per.items():
-                print(f"| {key} | {name} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | {r['departures']} |")
+                ends = ", ".join(f"{k} {v}" for k, v in r["terminations"].items() if k != "time_limit")
+                print(f"| {key} | {name} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | "
+                      f"{r['mean_episode_rms_error_deg']:.4g} {_ci(r['mean_episode_rms_error_deg_ci95'])} | "
+                      f"{r['departures']} | {ends or '-'} |")
     print()
 
 

@@ -13,9 +13,9 @@ from typing import Any, Iterable
 
 import yaml
 
-from .residual import ALGOS
+__all__ = ["CLIError", "parse_kv", "load_yml", "algo_of", "load_agent", "META_KEY", "ALGO_NAMES"]
 
-__all__ = ["CLIError", "parse_kv", "load_yml", "algo_of", "load_agent", "META_KEY"]
+ALGO_NAMES = ("sac", "td3", "ppo")  # agents.residual.ALGOS (imported lazily: torch is slow to import)
 
 #: Attribute saved with each model: {"algo", "env_id", "env_kwargs"}.
 META_KEY = "inversion_gym_meta"
@@ -64,10 +64,10 @@ def algo_of(path: str | Path) -> str:
     except (zipfile.BadZipFile, KeyError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise CLIError(f"corrupt model file {path}: {exc}") from None
     meta = data.get(META_KEY)
-    if isinstance(meta, dict) and meta.get("algo") in ALGOS:
+    if isinstance(meta, dict) and meta.get("algo") in ALGO_NAMES:
         return meta["algo"]
     module = str(data.get("policy_class", {}).get("__module__", ""))
-    for name in ALGOS:
+    for name in ALGO_NAMES:
         if f".{name}." in module:
             return name
     if module.endswith("common.policies") and "clip_range" in data:  # PPO uses the shared ActorCriticPolicy
@@ -77,6 +77,8 @@ def algo_of(path: str | Path) -> str:
 
 def load_agent(path: str | Path, env=None, **kwargs):
     """(model, meta) from a saved zip; ``meta`` holds the env id and kwargs it was trained with."""
+    from .residual import ALGOS
+
     algo = algo_of(path)
     try:
         model = ALGOS[algo].load(str(path), env=env, device="cpu", **kwargs)

@@ -11,6 +11,10 @@ bootstrap interval over episodes:
 * ``max_abs_u_deg``: mean over episodes of the episode's max |surface|; ``control_effort_deg``: mean
   over episodes of the RMS surface deflection (mean of the three surfaces);
 * ``departures``: episodes ended by a termination other than the time limit.
+
+A departed episode's samples stop at its departure, so the pooled RMS also falls when departures come
+earlier; ``mean_episode_rms_error_deg`` (per-episode RMS averaged), ``rms_error_deg_completed_episodes``
+and ``mean_episode_samples`` are reported beside it to show that.
 """
 
 from __future__ import annotations
@@ -113,6 +117,7 @@ def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
     dep = np.array([r.termination != "time_limit" for r in records])
     rng = np.random.default_rng(seed)
     n = len(records)
+    ep_rms = np.sqrt(sq[:, first:].sum(1) / (ns * (3 - first)))
 
     def pooled(rows, cols=slice(first, 3)):
         return float(math.sqrt(sq[rows][:, cols].sum() / (ns[rows].sum() * sq[:, cols].shape[1])))
@@ -123,7 +128,11 @@ def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
         "rms_error_deg": pooled(all_rows),
         "rms_error_deg_ci95": _bootstrap(pooled, n, rng),
         "rms_error_deg_per_output": [pooled(all_rows, slice(j, j + 1)) for j in range(3)],
-        "median_episode_rms_error_deg": float(np.median(np.sqrt(sq[:, first:].sum(1) / (ns * (3 - first))))),
+        "median_episode_rms_error_deg": float(np.median(ep_rms)),
+        "mean_episode_rms_error_deg": float(ep_rms.mean()),
+        "mean_episode_rms_error_deg_ci95": _bootstrap(lambda r: ep_rms[r].mean(), n, rng),
+        "rms_error_deg_completed_episodes": pooled(np.flatnonzero(~dep)) if (~dep).any() else float("nan"),
+        "mean_episode_samples": float(ns.mean()),
         "nmae": float(nmae.mean()),
         "nmae_ci95": _bootstrap(lambda r: nmae[r].mean(), n, rng),
         "max_abs_u_deg": umax.mean(axis=0).tolist(),

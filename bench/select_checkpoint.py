@@ -1,0 +1,64 @@
+#!/usr/bin/env python
+"""Pick a run's checkpoint on validation draws (seeds apart from training and from the reported suite):
+the lowest pooled RMS error among those with no more departures than the baseline and a nominal RMS
+within 5 % of the baseline's (else the lowest RMS overall, flagged). Writes a JSON table beside.
+
+    python bench/select_checkpoint.py RUN_DIR [--episodes 50] [--seed 950000] [--copy-to PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+from pathlib import Path
+
+from agents.io import load_agent
+from agents.suite import agent_method, baseline_method, run_method, summarise
+
+
+def evaluate(method, kwargs, seeds) -> dict:
+    res = summarise(run_method(method, kwargs, seeds), kwargs["task"])
+    nominal = summarise(run_method(method, {**kwargs, "uncertainty": "none"}, [seeds[0]], options={"scenario": "nominal"}),
+                        kwargs["task"])  # fmt: skip
+    return {"rms": res["rms_error_deg"], "mean_episode_rms": res["mean_episode_rms_error_deg"],
+            "departures": res["departures"], "nominal_rms": nominal["rms_error_deg"]}  # fmt: skip
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run_dir")
+    p.add_argument("--episodes", type=int, default=50)
+    p.add_argument("--seed", type=int, default=950_000)
+    p.add_argument("--copy-to", default=None)
+    args = p.parse_args()
+    run = Path(args.run_dir)
+    ckpts = sorted(run.glob("rl_model_*_steps.zip"), key=lambda q: int(re.findall(r"\d+", q.name)[0]))
+    ckpts += [q for q in (run / "best_model.zip",) if q.is_file()]
+    seeds = [args.seed + i for i in range(args.episodes)]
+    kwargs = {"task": "phi_alpha_beta", "uncertainty": "uniform", "spread": 0.3, "actuators": "realistic"}
+    base = evaluate(baseline_method(), kwargs, seeds)
+    rows = {"inversion": base}
+    for ck in ckpts:
+        model, meta = load_agent(ck)
+        kwargs["task"] = (meta.get("env_kwargs") or {}).get("task", "phi_alpha_beta")
+        rows[ck.name] = evaluate(agent_method(ck.stem, model, meta), kwargs, seeds)
+        r = rows[ck.name]
+        print(f"{ck.name:32s} rms {r['rms']:.3f} (base {base['rms']:.3f})  departures {r['departures']} "
+              f"(base {base['departures']})  nominal {r['nominal_rms']:.4f} (base {base['nominal_rms']:.4f})", flush=True)
+    ok = [k for k, r in rows.items() if k != "inversion" and r["departures"] <= base["departures"]
+          and r["nominal_rms"] <= 1.05 * base["nominal_rms"]]  # fmt: skip
+    pool = ok or [k for k in rows if k != "inversion"]
+    best = min(pool, key=lambda k: rows[k]["rms"])
+    out = {"validation_seed": args.seed, "episodes": args.episodes, "rows": rows, "selected": best,
+           "selected_meets_constraints": bool(ok)}  # fmt: skip
+    (run / "selection.json").write_text(json.dumps(out, indent=2))
+    print(f"selected {best} (meets the departure and nominal constraints: {bool(ok)})")
+    if args.copy_to:
+        shutil.copy(run / best, args.copy_to)
+        print(f"copied to {args.copy_to}")
+
+
+if __name__ == "__main__":
+    main()
