@@ -447,3 +447,61 @@ def test_readme_carries_the_env_card():
     for section in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",
                     "Episode End", "Arguments"):  # fmt: skip
         assert f"### {section}" in card
+
+
+def test_reward_formula():
+    env = ManeuverEnv(residual_penalty=0.2, reward_error_scale_deg=0.5)
+    env.reset(seed=2, options={"scenario": "offnominal_II"})
+    a = np.array([0.3, -2.0, 0.1])
+    for _ in range(200):
+        _, r, _, _, info = env.step(a)
+    e = np.abs(info["tracking_error_deg"])
+    expected = 1 - np.mean(np.minimum(e / 0.5, 1)) - 0.2 * np.mean(np.clip(a, -1, 1) ** 2)
+    assert r == pytest.approx(expected, rel=1e-9)
+    # a departure costs departure_penalty on its step
+    env = ManeuverEnv(action_mode="direct", departure_penalty=55.0)
+    env.reset(seed=0)
+    while True:
+        _, r, term, trunc, info = env.step(np.array([0, 0, -1.0]))
+        if term or trunc:
+            break
+    assert term and info["termination"] == "alpha_limit" and -56.0 <= r <= -54.0
+
+
+def test_action_repeat_holds_the_action_over_control_steps():
+    fast = ManeuverEnv(action_mode="direct")
+    slow = ManeuverEnv(action_mode="direct", action_repeat=4)
+    fast.reset(seed=0)
+    slow.reset(seed=0)
+    acts = [np.array([0.2, -0.1, 0.05]), np.array([-0.3, 0.2, 0.0])]
+    for a in acts:
+        for _ in range(4):
+            fast.step(a)
+        _, _, _, _, info = slow.step(a)
+    assert info["t"] == pytest.approx(8 * 0.005)
+    np.testing.assert_allclose(slow._s[:7], fast._s[:7], rtol=1e-12, atol=1e-15)
+    assert slow.config.steps_per_episode == 400
+
+
+def test_substeps_refine_the_integration():
+    def final_state(substeps, dt=0.01):
+        env = ManeuverEnv(control_dt=dt, substeps=substeps, duration=2.0)
+        rollout(env, options={"scenario": "offnominal_II"})
+        return env._s[:11].copy()
+
+    fine = final_state(32)
+    err1 = np.abs(final_state(1) - fine).max()
+    err4 = np.abs(final_state(4) - fine).max()
+    assert err4 < err1 / 50  # RK4: about 4^4 = 256 times smaller
+
+
+def test_clip_command_limits_the_total_in_ideal_mode():
+    lim = np.radians([21.5, 30.0, 25.0])
+    peaks = {}
+    for clip in (True, False):
+        env = ManeuverEnv(clip_command=clip, residual_scale_deg=50.0, duration=0.5)
+        env.reset(seed=0)
+        applied = [env.step(np.array([1.0, -1.0, 1.0]))[4]["u_applied"] for _ in range(100)]
+        peaks[clip] = np.abs(np.array(applied)).max(axis=0)
+    assert np.all(peaks[True] <= lim + 1e-15) and np.any(np.isclose(peaks[True], lim, rtol=1e-12))
+    assert np.any(peaks[False] > lim)
