@@ -18,7 +18,6 @@ import sys
 import time
 from pathlib import Path
 
-
 from agents.io import CLIError
 
 SUITE_MIN_SEED = 900_000  # training (train.py) and its evaluation draws use seeds below this

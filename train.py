@@ -21,7 +21,7 @@ from pathlib import Path
 
 import yaml
 
-from agents.io import CLIError, META_KEY, algo_of, load_yml, parse_kv
+from agents.io import META_KEY, CLIError, algo_of, load_yml, parse_kv
 
 ROOT = Path(__file__).resolve().parent
 HYPERPARAMS = ROOT / "agents" / "hyperparams"
@@ -108,14 +108,13 @@ def _replay_buffer_for(path: Path) -> Path | None:
 
 def train(args) -> int:
     import gymnasium as gym
-    import inversion_gym  # noqa: F401  (registers the ids)
+    import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecMonitor
 
+    import inversion_gym  # noqa: F401  (registers the ids)
     from agents.residual import ALGOS, ActorWarmup, zero_init_actor
     from inversion_gym.envs.sb3 import make_sb3_vec_env
-
-    import torch
 
     torch.set_num_threads(1)  # small MLPs: one thread is fastest, and the env kernel keeps its own
     if args.algo not in ALGOS:

@@ -26,7 +26,7 @@ class InversionExpert:
         self.action_mode = action_mode
 
     @classmethod
-    def for_env(cls, env) -> "InversionExpert":
+    def for_env(cls, env) -> InversionExpert:
         """The expert matching an env, vector env or SB3 adapter of this package."""
         inner = getattr(env, "venv", env)
         inner = getattr(inner, "unwrapped", inner)

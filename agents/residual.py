@@ -87,7 +87,7 @@ class ActorWarmup(BaseCallback):
         self._saved = [copy.deepcopy(m.state_dict()) for m in actor_modules(self.model)]
 
     def _restore(self) -> None:
-        for module, state in zip(actor_modules(self.model), self._saved):
+        for module, state in zip(actor_modules(self.model), self._saved, strict=False):
             module.load_state_dict(state)
         if isinstance(self.model, TD3):
             self.model.actor_target.load_state_dict(self.model.actor.state_dict())

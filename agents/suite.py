@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
@@ -141,7 +141,7 @@ def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
         "control_effort_deg_ci95": _bootstrap(lambda r: urms[r].mean(), n, rng),
         "departures": int(dep.sum()),
         "departures_ci95": _bootstrap(lambda r: float(dep[r].sum()), n, rng),
-        "terminations": {k: int(v) for k, v in zip(*np.unique([r.termination for r in records], return_counts=True))},
+        "terminations": {k: int(v) for k, v in zip(*np.unique([r.termination for r in records], return_counts=True), strict=False)},
     }
     return out
 

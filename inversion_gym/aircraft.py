@@ -14,8 +14,8 @@ import dataclasses
 import functools
 import json
 import math
+from collections.abc import Iterable, Mapping
 from importlib import resources
-from typing import Iterable, Mapping
 
 import numpy as np
 
@@ -106,15 +106,15 @@ class AircraftParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_array(cls, values: Iterable[float]) -> "AircraftParams":
+    def from_array(cls, values: Iterable[float]) -> AircraftParams:
         """From the fields in ``PARAM_NAMES`` order (any derived entries after them are ignored)."""
         values = list(values)
         if len(values) not in (len(PARAM_NAMES), PARAM_SIZE):
             raise ValueError(f"AircraftParams.from_array needs {len(PARAM_NAMES)} values, got {len(values)}")
-        return cls(**dict(zip(PARAM_NAMES, values[: len(PARAM_NAMES)])))
+        return cls(**dict(zip(PARAM_NAMES, values[: len(PARAM_NAMES)], strict=False)))
 
     @classmethod
-    def from_mapping(cls, values: Mapping[str, float]) -> "AircraftParams":
+    def from_mapping(cls, values: Mapping[str, float]) -> AircraftParams:
         """Build from a mapping with exactly the field names (trim angles in rad)."""
         unknown = sorted(set(values) - set(PARAM_NAMES))
         missing = [n for n in PARAM_NAMES if n not in values]
@@ -125,17 +125,17 @@ class AircraftParams:
         return cls(**{n: values[n] for n in PARAM_NAMES})
 
     # -- derived models -----------------------------------------------------------------------------
-    def replace(self, **changes: float) -> "AircraftParams":
+    def replace(self, **changes: float) -> AircraftParams:
         unknown = sorted(set(changes) - set(PARAM_NAMES))
         if unknown:
             raise ValueError(f"AircraftParams: unknown field(s) {unknown}; valid fields are {list(PARAM_NAMES)}")
         return dataclasses.replace(self, **changes)
 
-    def design_model(self) -> "AircraftParams":
+    def design_model(self) -> AircraftParams:
         """The controller's model (Sec. IV): the small control forces y_da = y_dr = z_de = 0."""
         return self.replace(y_da=0.0, y_dr=0.0, z_de=0.0)
 
-    def scaled(self, factors: Mapping[str, float]) -> "AircraftParams":
+    def scaled(self, factors: Mapping[str, float]) -> AircraftParams:
         """A copy with each named field multiplied by its factor."""
         unknown = sorted(set(factors) - set(PARAM_NAMES))
         if unknown:
@@ -147,7 +147,7 @@ class AircraftParams:
         rng: np.random.Generator | int | None,
         spread: float,
         names: Iterable[str] | None = None,
-    ) -> "AircraftParams":
+    ) -> AircraftParams:
         """Scale each derivative in ``names`` by an independent factor drawn from U[1-spread, 1+spread].
 
         ``names`` defaults to ``UNCERTAIN_DERIVATIVES`` (every aerodynamic stability and control
@@ -164,7 +164,7 @@ class AircraftParams:
             raise ValueError(f"perturbed: unknown field(s) {unknown}; valid fields are {list(PARAM_NAMES)}")
         rng = np.random.default_rng(rng)
         factors = rng.uniform(1.0 - spread, 1.0 + spread, size=len(names))
-        return self.scaled(dict(zip(names, factors)))
+        return self.scaled(dict(zip(names, factors, strict=False)))
 
 
 PARAM_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(AircraftParams))
@@ -205,7 +205,7 @@ def _check_condition(name: object) -> None:
         raise ValueError(f"unknown flight condition {name!r}; valid conditions are {list(CONDITIONS)}")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load_condition(name: str) -> AircraftParams:
     """The aircraft of flight condition ``"I"`` (M 0.9, 20,000 ft) or ``"II"`` (M 0.7, sea level)."""
     _check_condition(name)

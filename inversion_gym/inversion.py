@@ -36,8 +36,21 @@ from numba import njit
 
 from .aircraft import AircraftParams
 from .dynamics import (
-    ALPHA0, COS_ALPHA0, COS_THETA0, G_OVER_V, L_ALPHADA, L_DA, L_DR, MBAR_DE, N_ALPHADA, N_DA, N_DR,
-    SIN_ALPHA0, Y_BETA, Z_ALPHA, drift_trig_kernel,
+    ALPHA0,
+    COS_ALPHA0,
+    COS_THETA0,
+    G_OVER_V,
+    L_ALPHADA,
+    L_DA,
+    L_DR,
+    MBAR_DE,
+    N_ALPHADA,
+    N_DA,
+    N_DR,
+    SIN_ALPHA0,
+    Y_BETA,
+    Z_ALPHA,
+    drift_trig_kernel,
 )  # fmt: skip
 from .reference import Reference, reference_kernel
 
@@ -105,7 +118,7 @@ class Gains:
             raise ValueError("Gains: lambda1..3 and mu0 must be > 0")
 
     @classmethod
-    def paper(cls, task: str) -> "Gains":
+    def paper(cls, task: str) -> Gains:
         """Sec. V: Lambda = diag(5, 5, 5), wn = 9; for (p, alpha, beta) lambda1 = 12.726, lambda0 = 81."""
         task_index(task)
         if task == "p_alpha_beta":

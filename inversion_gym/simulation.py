@@ -18,7 +18,14 @@ from scipy.integrate import solve_ivp
 from .aircraft import AircraftParams, load_condition
 from .dynamics import xdot_kernel
 from .inversion import (
-    OUTPUT_INDEX, SINGULAR_SETS, TASK_OUTPUTS, TASKS, Gains, SingularSetError, control_kernel, task_index,
+    OUTPUT_INDEX,
+    SINGULAR_SETS,
+    TASK_OUTPUTS,
+    TASKS,
+    Gains,
+    SingularSetError,
+    control_kernel,
+    task_index,
 )  # fmt: skip
 from .reference import Reference, reference_kernel
 

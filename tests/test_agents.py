@@ -93,11 +93,11 @@ def test_actor_warmup_holds_the_actor_then_releases_it():
     warm = ActorWarmup(200)
     model.learn(200, callback=warm)
     during = [p.detach().clone() for m in actor_modules(model) for p in m.parameters()]
-    assert all(torch.equal(a, b) for a, b in zip(before, during))
+    assert all(torch.equal(a, b) for a, b in zip(before, during, strict=False))
     assert model.critic.qf0[0].weight.abs().sum() > 0
     model.learn(300, callback=warm, reset_num_timesteps=False)
     after = [p.detach() for m in actor_modules(model) for p in m.parameters()]
-    assert warm.done and not all(torch.equal(a, b) for a, b in zip(before, after))
+    assert warm.done and not all(torch.equal(a, b) for a, b in zip(before, after, strict=False))
 
 
 def test_behaviour_cloning_learns_the_direct_expert():
@@ -186,19 +186,29 @@ def test_hyperparameter_files_have_defaults_and_the_hard_profile():
         assert table["InversionGym/PhiAlphaBeta-v0"]["env_kwargs"]["uncertainty"] == "uniform"
 
 
+def test_a_residual_agent_is_shipped():
+    names = [p.name for p in PRETRAINED]
+    assert "sac_residual_phi_alpha_beta.zip" in names, names
+    model, meta = load_agent(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
+    assert meta["env_kwargs"].get("action_mode", "residual") == "residual"
+    assert meta["env_kwargs"]["uncertainty"] == "uniform" and meta["env_kwargs"]["actuators"] == "realistic"
+
+
 @pytest.mark.skipif(not PRETRAINED, reason="no shipped agent")
-def test_suite_on_the_shipped_agent(tmp_path):
-    agent = PRETRAINED[0]
+def test_suite_on_the_shipped_agents(tmp_path):
     js, csv_path, plots = tmp_path / "suite.json", tmp_path / "suite.csv", tmp_path / "plots"
-    proc = _cli(str(ROOT / "evaluate.py"), "suite", "--agent", str(agent), "--episodes", "3", "--json", str(js),
-                "--csv", str(csv_path), "--plots", str(plots), "--faults", "stuck:aileron:1", cwd=tmp_path)  # fmt: skip
+    proc = _cli(str(ROOT / "evaluate.py"), "suite", "--agent", *map(str, PRETRAINED), "--episodes", "3",
+                "--json", str(js), "--csv", str(csv_path), "--plots", str(plots), "--faults", "stuck:aileron:1",
+                cwd=tmp_path)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     res = json.loads(js.read_text())
-    for name in ("inversion", agent.stem):
+    names = ["inversion"] + [p.stem for p in PRETRAINED]
+    assert sorted(res["methods"]) == sorted(names)
+    for name in names:
         m = res["methods"][name]
         assert m["episodes"] == 3 and isinstance(m["departures"], int)
         assert np.isfinite(m["rms_error_deg"]) and np.isfinite(m["nominal_rms_error_deg"])
-    assert "stuck:aileron:1" in res["faults"]
-    assert csv_path.read_text().count("\n") == 1 + 2 + 2
+        assert name in res["faults"]["stuck:aileron:1"]
+    assert csv_path.read_text().count("\n") == 1 + 2 * len(names)
     assert (plots / "suite_error_distribution.png").is_file() and (plots / "suite_maneuver.png").is_file()
     assert "| inversion |" in proc.stdout

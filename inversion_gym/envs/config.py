@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -103,7 +103,7 @@ class Fault:
             raise ValueError(f"loss_of_effectiveness needs a value in [0, 1], got {self.value!r}")
 
     @classmethod
-    def parse(cls, spec) -> "Fault":
+    def parse(cls, spec) -> Fault:
         """From a Fault, a mapping, or a string ``type:surface[:time[:value]]``."""
         if isinstance(spec, Fault):
             return spec

@@ -280,7 +280,7 @@ def step_one(s, c, g, a_in, obs, out, W):
     nrep = int(g[G_REPEAT])
     done_reps = 0
     delay = int(g[G_DELAY])
-    for rep in range(nrep):
+    for _rep in range(nrep):
         for i in range(3):
             out[O_UINV + i] = s[S_UINV + i]
             if g[G_MODE] == 0.0:
@@ -318,7 +318,7 @@ def step_one(s, c, g, a_in, obs, out, W):
         h = dt / nsub
         t0 = s[S_T]
         ref_t, phase = s[S_REF:S_REF + 9], s[S_PHASE:S_PHASE + 4]
-        for k in range(nsub):
+        for _k in range(nsub):
             _rk4_with_integrators(task, x, xi, effective, h, c[C_REF:C_REF + 10], c[C_HALF:C_HALF + 4],
                                   c[C_PP:C_PP + PARAM_SIZE], ref_t, phase, W)
         s[S_T] = t0 + dt

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from . import kernel as K
@@ -199,7 +199,7 @@ class ManeuverEnv(gym.Env):
     def _figure(self):
         from ..plotting import time_history_figure
 
-        t, x, u, yc, err = (np.array(v) for v in zip(*self._history))
+        t, x, u, yc, err = (np.array(v) for v in zip(*self._history, strict=False))
         if self.config.task == "p_alpha_beta":
             err = err[:, 1:]
         title = f"{self.config.task}, uncertainty {self.config.uncertainty}\nt = {t[-1]:.2f} s"

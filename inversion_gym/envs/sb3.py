@@ -7,7 +7,8 @@ autoreset mode and speaks SB3's protocol: ``dones = terminated | truncated``, a 
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
