@@ -505,3 +505,14 @@ def test_clip_command_limits_the_total_in_ideal_mode():
         peaks[clip] = np.abs(np.array(applied)).max(axis=0)
     assert np.all(peaks[True] <= lim + 1e-15) and np.any(np.isclose(peaks[True], lim, rtol=1e-12))
     assert np.any(peaks[False] > lim)
+
+
+def test_nominal_fraction_mixes_unperturbed_episodes():
+    cond_I = load_condition("I")
+    env = ManeuverEnv(uncertainty="uniform", nominal_fraction=0.5)
+    plants = [env.reset(seed=s)[1]["plant_params"] for s in range(40)]
+    nominal = sum(p == cond_I for p in plants)
+    assert 10 <= nominal <= 30
+    assert all(ManeuverEnv(uncertainty="uniform").reset(seed=s)[1]["plant_params"] != cond_I for s in range(10))
+    with pytest.raises(ValueError, match=r"nominal_fraction must lie in \[0, 1\]"):
+        ManeuverEnv(nominal_fraction=1.5)

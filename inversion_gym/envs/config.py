@@ -131,6 +131,7 @@ class EnvConfig:
     task: str = "phi_alpha_beta"
     uncertainty: str = "none"
     spread: float = 0.3
+    nominal_fraction: float = 0.0
     uncertain_derivatives: tuple[str, ...] = UNCERTAIN_DERIVATIVES
     design_condition: str = "I"
     action_mode: str = "residual"
@@ -165,6 +166,10 @@ class EnvConfig:
         spread = _positive("spread", self.spread, allow_zero=True)
         if spread >= 1.0:
             raise ValueError(f"spread must lie in [0, 1), got {self.spread!r}")
+        frac = _positive("nominal_fraction", self.nominal_fraction, allow_zero=True)
+        if frac > 1.0:
+            raise ValueError(f"nominal_fraction must lie in [0, 1], got {self.nominal_fraction!r}")
+        object.__setattr__(self, "nominal_fraction", frac)
         names = tuple(self.uncertain_derivatives)
         unknown = sorted(set(names) - set(UNCERTAIN_DERIVATIVES))
         if unknown:
@@ -277,8 +282,10 @@ def draw_episode(cfg: EnvConfig, rng: np.random.Generator, options: Mapping | No
             plant = base
         elif cfg.uncertainty == "paper":
             plant = load_condition("II" if cfg.design_condition == "I" else "I")
-        else:
+        else:  # one uniform draw decides a nominal episode, then the factors are drawn as always
+            nominal = cfg.nominal_fraction > 0 and rng.uniform() < cfg.nominal_fraction
             plant = base.perturbed(rng, cfg.spread, cfg.uncertain_derivatives)
+            plant = base if nominal else plant
         reference = None
     if "plant_params" in options:
         plant = _params_option("plant_params", options["plant_params"])

@@ -123,7 +123,8 @@ class ManeuverEnv(gym.Env):
     * ``uncertainty``: ``"none"`` (aircraft = ``design_condition``, keeping the small control forces the
       design model drops), ``"paper"`` (aircraft on the other flight condition, as in Sec. V),
       ``"uniform"`` (each of ``uncertain_derivatives``, default every aerodynamic derivative, scaled by
-      an independent factor in [1 - spread, 1 + spread], drawn per episode from the reset seed).
+      an independent factor in [1 - spread, 1 + spread], drawn per episode from the reset seed; with
+      ``nominal_fraction`` > 0 that fraction of the episodes flies the unperturbed aircraft).
     * ``design_condition``: ``"I"`` (default) or ``"II"``: the controller's model.
     * ``actuators``: ``"ideal"`` (the paper's: surfaces follow commands) or ``"realistic"``: position
       limits ``position_limits_deg`` (21.5, 30, 25), rate limits ``rate_limits_deg_s`` (80, 120, 60) and a
