@@ -17,10 +17,12 @@ default:
   warmup_steps: 5000
   policy_kwargs:
     net_arch: [128, 128]
-# The hard profile of the shipped residual agent: derivatives uncertain by +-30 %, realistic actuators,
-# random (phi, alpha, beta) maneuvers, agent at 50 Hz over the 200 Hz inversion.
+# The hard profile of the shipped residual agent (agents/pretrained/sac_residual_phi_alpha_beta.zip,
+# the 100k-step checkpoint of this configuration with --seed 11): derivatives uncertain by +-30 %,
+# realistic actuators, random (phi, alpha, beta) maneuvers, agent at 50 Hz over the 200 Hz inversion,
+# residual authority (10, 15, 10) deg, total command clipped to the surface limits.
 InversionGym/PhiAlphaBeta-v0:
-  n_timesteps: 200000
+  n_timesteps: 800000
   policy: MlpPolicy
   n_envs: 8
   learning_rate: 0.0003
@@ -30,15 +32,17 @@ InversionGym/PhiAlphaBeta-v0:
   gamma: 0.98
   tau: 0.01
   train_freq: 1
-  gradient_steps: 2
+  gradient_steps: 4
   residual: true
   warmup_steps: 10000
+  initial_log_std: -2.0
   policy_kwargs:
-    net_arch: [256, 256]
+    net_arch: [128, 128]
   env_kwargs:
     uncertainty: uniform
     spread: 0.3
     actuators: realistic
     action_repeat: 4
     clip_command: true
-    reward_error_scale_deg: 5.0
+    residual_scale_deg: [10, 15, 10]
+    reward_error_scale_deg: 10.0

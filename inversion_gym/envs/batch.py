@@ -89,9 +89,10 @@ class EpisodeBatch:
 
 
 def info_from_out(out: np.ndarray, ep: Episode) -> dict:
-    """The info dict of one env from its OUT row (views of a fresh array; nothing is shared)."""
+    """The info dict of one env from its OUT row (views of a fresh array; nothing is shared). The
+    episode summaries (per-output RMS, max |u|, RMS u) are added on the episode's last step."""
     v = out.tolist()
-    return {
+    info = {
         "t": v[K.O_T],
         "termination": TERMINATION_REASONS[int(v[K.O_REASON])],
         "u_inv": out[K.O_UINV:K.O_UINV + 3],
@@ -99,11 +100,13 @@ def info_from_out(out: np.ndarray, ep: Episode) -> dict:
         "tracking_error_deg": out[K.O_ERR:K.O_ERR + 3],
         "rms_error_deg": v[K.O_RMS],
         "nmae": v[K.O_NMAE],
-        "rms_error_deg_per_output": out[K.O_RMSO:K.O_RMSO + 3],
-        "max_abs_u_deg": out[K.O_UMAX:K.O_UMAX + 3],
-        "rms_u_deg": out[K.O_URMS:K.O_URMS + 3],
-        "samples": int(v[K.O_N]),
         "plant_params": ep.plant,
         "design_params": ep.design,
         "scenario": ep.scenario,
     }
+    if v[K.O_TERM] or v[K.O_TRUNC]:
+        info["rms_error_deg_per_output"] = out[K.O_RMSO:K.O_RMSO + 3]
+        info["max_abs_u_deg"] = out[K.O_UMAX:K.O_UMAX + 3]
+        info["rms_u_deg"] = out[K.O_URMS:K.O_URMS + 3]
+        info["samples"] = int(v[K.O_N])
+    return info

@@ -198,8 +198,9 @@ def _write_obs(s, c, g, obs, W):
 
 
 @njit(cache=True, error_model="numpy")
-def _stats(task, s, err, out):
-    """Running RMS error (deg) over the tracked angles and nMAE; errors (deg or deg/s) into out."""
+def _stats(task, s, err, out, final):
+    """Running RMS error (deg) over the tracked angles and nMAE; errors (deg or deg/s) into out; and,
+    on the episode's last step (``final``), the per-output RMS, max |u| and RMS u (else zeros)."""
     first = 1 if task == 2 else 0
     sse = 0.0
     nmae = 0.0
@@ -212,11 +213,16 @@ def _stats(task, s, err, out):
         nmae += (s[S_SAE + i] / max(n, 1.0)) / rng
     out[O_RMS] = math.sqrt(sse / (max(n, 1.0) * (3 - first)))
     out[O_NMAE] = nmae / (3 - first)
-    for i in range(3):
-        out[O_RMSO + i] = math.sqrt(s[S_SSE + i] / max(n, 1.0))
-        out[O_UMAX + i] = s[S_UMAX + i] / _D
-        out[O_URMS + i] = math.sqrt(s[S_USQ + i] / max(n, 1.0)) / _D
     out[O_N] = n
+    for i in range(3):
+        if final:
+            out[O_RMSO + i] = math.sqrt(s[S_SSE + i] / max(n, 1.0))
+            out[O_UMAX + i] = s[S_UMAX + i] / _D
+            out[O_URMS + i] = math.sqrt(s[S_USQ + i] / max(n, 1.0)) / _D
+        else:
+            out[O_RMSO + i] = 0.0
+            out[O_UMAX + i] = 0.0
+            out[O_URMS + i] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -377,7 +383,7 @@ def step_one(s, c, g, a_in, obs, out, W):
     out[O_TRUNC] = 1.0 if truncated else 0.0
     out[O_REASON] = float(R_TIME if truncated else reason)
     out[O_T] = s[S_T]
-    _stats(task, s, err, out)
+    _stats(task, s, err, out, reason != R_NONE or truncated)
     _write_obs(s, c, g, obs, W)
 
 
@@ -404,7 +410,7 @@ def reset_one(s, c, g, obs, out, W):
         out[O_UINV + i] = s[S_UINV + i]
         out[O_UAPP + i] = 0.0
     out[O_T] = 0.0
-    _stats(task, s, err, out)
+    _stats(task, s, err, out, False)
     _write_obs(s, c, g, obs, W)
     return status
 

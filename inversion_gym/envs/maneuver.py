@@ -143,9 +143,9 @@ class ManeuverEnv(gym.Env):
     (surfaces, rad), ``tracking_error_deg`` (deg; deg/s for p - p_c), ``rms_error_deg`` (running RMS
     over the tracked angles: phi/alpha|theta/beta, or alpha/beta for the p task), ``nmae`` (running mean
     absolute error of each tracked angle divided by the range its reference has covered, at least 1
-    deg, averaged), ``rms_error_deg_per_output``, ``max_abs_u_deg`` and ``rms_u_deg`` (running, per
-    output or surface, over every control sample), ``samples``, ``plant_params``, ``design_params`` and
-    ``scenario``.
+    deg, averaged), ``plant_params``, ``design_params`` and ``scenario``; on the episode's last step
+    also ``rms_error_deg_per_output``, ``max_abs_u_deg``, ``rms_u_deg`` (per output or surface, over
+    every control sample of the episode) and ``samples``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}

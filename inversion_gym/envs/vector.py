@@ -32,7 +32,9 @@ class ManeuverVectorEnv(VectorEnv):
       its first observation and info; the last observation and info of the ended episode are in
       ``info["final_obs"]`` and ``info["final_info"]`` (masks ``_final_obs``, ``_final_info``); ``"Disabled"`` — ended sub-envs stay ended until ``reset(options={"reset_mask": m})``.
     * ``info`` holds arrays over the sub-envs: ``t``, ``termination``, ``u_inv``, ``u_applied``,
-      ``tracking_error_deg``, ``rms_error_deg``, ``nmae``.
+      ``tracking_error_deg``, ``rms_error_deg``, ``nmae``, ``samples``, and the episode summaries
+      ``rms_error_deg_per_output``, ``max_abs_u_deg``, ``rms_u_deg`` (filled on a sub-env's last step,
+      zero otherwise).
     * Steps run in parallel threads (numba) from ``parallel_threshold`` sub-envs on (default 64).
     """
 
