@@ -20,8 +20,6 @@ from .dynamics import xdot_kernel
 from .inversion import (
     OUTPUT_INDEX,
     SINGULAR_SETS,
-    TASK_OUTPUTS,
-    TASKS,
     Gains,
     SingularSetError,
     control_kernel,
@@ -249,5 +247,3 @@ def simulate(
 def simulate_scenario(sc: Scenario, **kwargs) -> SimResult:
     return simulate(sc.plant, sc.design, sc.task, sc.reference, duration=sc.duration, **kwargs)
 
-
-__all__ += ["TASKS", "TASK_OUTPUTS"]

@@ -32,11 +32,12 @@ def _layout(*fields):
 
 
 # ---- S: dynamic state (the delay FIFO, 3 x delay_steps, comes last) ---------------------------------
-(S_X, S_XI, S_T, S_K, S_ACT, S_PREV, S_UINV, S_YC, S_REF, S_PHASE, S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX, S_DONE, S_HEAD,
- S_FPOS, S_FLAT, S_DELAY) = _layout(
-    ("x", 7), ("xi", 4), ("t", 1), ("k", 1), ("actuators", 3), ("applied", 3), ("u_inv", 3), ("yc", 3),
-    ("ref at t", 9), ("ref phase at t", 4), ("sum sq surfaces", 3), ("max abs surfaces", 3), ("sum sq err", 3), ("sum abs err", 3), ("n", 1), ("ref min", 3), ("ref max", 3),
-    ("done", 1), ("fifo head", 1), ("stuck position", 3), ("fault latched", 1))  # fmt: skip
+(S_X, S_XI, S_T, S_ACT, S_PREV, S_UINV, S_YC, S_REF, S_PHASE, S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX,
+ S_HEAD, S_FPOS, S_FLAT, S_DELAY) = _layout(
+    ("x", 7), ("xi", 4), ("t", 1), ("actuators", 3), ("applied", 3), ("u_inv", 3), ("yc", 3),
+    ("ref at t", 9), ("ref phase at t", 4), ("sum sq surfaces", 3), ("max abs surfaces", 3), ("sum sq err", 3),
+    ("sum abs err", 3), ("n", 1), ("ref min", 3), ("ref max", 3), ("fifo head", 1), ("stuck position", 3),
+    ("fault latched", 1))  # fmt: skip
 # ---- C: constants of one env's episode -------------------------------------------------------------
 (C_PP, C_PD, C_REF, C_HALF, C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC) = _layout(
     ("plant", PARAM_SIZE), ("design", PARAM_SIZE), ("reference", 10), ("phase half-step", 4),
@@ -328,7 +329,6 @@ def step_one(s, c, g, a_in, obs, out, W):
             _rk4_with_integrators(task, x, xi, effective, h, c[C_REF:C_REF + 10], c[C_HALF:C_HALF + 4],
                                   c[C_PP:C_PP + PARAM_SIZE], ref_t, phase, W)
         s[S_T] = t0 + dt
-        s[S_K] += 1.0
         for i in range(3):
             s[S_PREV + i] = applied[i]
             out[O_UAPP + i] = applied[i]
@@ -375,9 +375,6 @@ def step_one(s, c, g, a_in, obs, out, W):
     truncated = reason == R_NONE and s[S_T] >= g[G_DUR] - 1e-9
     if reason != R_NONE:
         reward -= g[G_DPEN]
-        s[S_DONE] = 1.0
-    elif truncated:
-        s[S_DONE] = 1.0
     out[O_REW] = reward
     out[O_TERM] = 1.0 if reason != R_NONE else 0.0
     out[O_TRUNC] = 1.0 if truncated else 0.0
