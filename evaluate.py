@@ -21,6 +21,7 @@ from pathlib import Path
 from agents.io import CLIError
 
 SUITE_MIN_SEED = 900_000  # training (train.py) and its evaluation draws use seeds below this
+SUITE_SEED = 1_000_000  # default first held-out seed
 
 
 def _fmt(values, nd=3) -> str:
@@ -240,7 +241,7 @@ def build_parser() -> argparse.ArgumentParser:
     suite = sub.add_parser("suite", help="held-out robustness suite of the baseline and agents")
     suite.add_argument("--agent", nargs="+", metavar="PATH", help="SB3 model zip(s); loads only these paths")
     suite.add_argument("--episodes", type=int, default=50)
-    suite.add_argument("--seed", type=int, default=1_000_000, help=f"first held-out seed (>= {SUITE_MIN_SEED})")
+    suite.add_argument("--seed", type=int, default=SUITE_SEED, help=f"first held-out seed (>= {SUITE_MIN_SEED})")
     suite.add_argument("--task", default=None, help="default: the first agent's task, else phi_alpha_beta")
     suite.add_argument("--uncertainty", default="uniform")
     suite.add_argument("--spread", type=float, default=0.3)

@@ -32,9 +32,8 @@ from inversion_gym.envs.config import Fault
 
 from .expert import InversionExpert
 
-__all__ = ["Method", "EpisodeRecord", "run_method", "summarise", "SUITE_SEED"]
+__all__ = ["Method", "EpisodeRecord", "run_method", "summarise"]
 
-SUITE_SEED = 1_000_000
 _ENV_KEYS_FROM_AGENT = ("action_mode", "residual_scale_deg", "action_repeat", "clip_command", "control_dt",
                         "substeps", "position_limits_deg", "rate_limits_deg_s", "actuator_tau", "delay_steps")  # fmt: skip
 

@@ -346,49 +346,48 @@ class InversionController:
         self.xi = np.zeros(4) if xi is None else xi
 
     # evaluation ---------------------------------------------------------------------------------
-    def _evaluate(self, x, t, xi):
+    def _evaluate(self, x, ref, xi):
+        """The law at state x with the reference values ``ref`` (9,): (status, ControlOutput)."""
         x = np.asarray(x, dtype=np.float64)
         if x.shape != (7,) or not np.all(np.isfinite(x)):
             raise ValueError(f"state x must be a finite array of shape (7,), got {x!r}")
+        xi = self._xi if xi is None else np.asarray(xi, dtype=np.float64)
         u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
-        status, near_d, near_g = control_kernel(
-            self.task_id, x, xi, float(t), self._refp, self.design_params.array, self._gains, u, yc, ycd, xid,
-            np.empty(16),
-        )
+        status, near_d, near_g = control_given_ref(self.task_id, x, xi, ref, self.design_params.array, self._gains,
+                                                   u, yc, ycd, xid, np.empty(7))  # fmt: skip
         g_name = {0: "M1", 1: "M2", 2: "G3"}[self.task_id]
-        nearness = {"M": near_d, g_name: near_g}
-        return status, ControlOutput(u, yc, ycd, xid, nearness)
+        return status, ControlOutput(u, yc, ycd, xid, {"M": near_d, g_name: near_g})
+
+    def _reference_at(self, t: float) -> np.ndarray:
+        ref = np.empty(9)
+        reference_kernel(self._refp, float(t), ref)
+        return ref
+
+    @staticmethod
+    def _checked(status: int, out: ControlOutput, t: float | None) -> ControlOutput:
+        if status:
+            name = SINGULAR_SETS[status]
+            raise SingularSetError(name, out.nearness.get(name, out.nearness["M"]), t)
+        return out
 
     def command(self, x, t: float, xi=None) -> ControlOutput:
         """Evaluate the law at state x, time t (integrators ``xi`` or the held ones).
 
         Raises ``SingularSetError`` naming the set when D1, G1 or G2 is (near) singular.
         """
-        xi = self._xi if xi is None else np.asarray(xi, dtype=np.float64)
-        status, out = self._evaluate(x, t, xi)
-        if status:
-            name = SINGULAR_SETS[status]
-            raise SingularSetError(name, out.nearness.get(name, out.nearness["M"]), t)
-        return out
+        return self._checked(*self._evaluate(x, self._reference_at(t), xi), t)
 
     def command_with_reference(self, x, reference_values, xi=None) -> ControlOutput:
         """Evaluate the law with the reference given as values: a (3, 3) array of the outputs'
         reference, first and second derivative (rows), as an observation carries them."""
-        x = np.asarray(x, dtype=np.float64)
         ref = np.asarray(reference_values, dtype=np.float64)
-        if x.shape != (7,) or ref.shape != (3, 3) or not (np.all(np.isfinite(x)) and np.all(np.isfinite(ref))):
-            raise ValueError(f"need a finite state (7,) and reference (3, 3), got {x.shape} and {ref.shape}")
-        xi = self._xi if xi is None else np.asarray(xi, dtype=np.float64)
-        u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
-        status, near_d, near_g = control_given_ref(self.task_id, x, xi, ref.ravel().copy(), self.design_params.array,
-                                                   self._gains, u, yc, ycd, xid, np.empty(7))  # fmt: skip
-        if status:
-            raise SingularSetError(SINGULAR_SETS[status], min(near_d, near_g))
-        return ControlOutput(u, yc, ycd, xid, {"M": near_d})
+        if ref.shape != (3, 3) or not np.all(np.isfinite(ref)):
+            raise ValueError(f"reference values must be a finite (3, 3) array, got shape {ref.shape}")
+        return self._checked(*self._evaluate(x, ref.ravel().copy(), xi), None)
 
     def margins(self, x, t: float = 0.0) -> dict:
         """Nearness of the state to the singular sets of the active law (1 at trim, 0 on the set)."""
-        return self._evaluate(x, t, self._xi)[1].nearness
+        return self._evaluate(x, self._reference_at(t), None)[1].nearness
 
     # command selector (Fig. 1) ------------------------------------------------------------------
     def switch(

@@ -29,7 +29,6 @@ ROLL_RATE = 1.5
 
 # Layout of the packed reference vector read by reference_kernel.
 _INITIAL, _TERMINAL, _LAMBDA, _ZETA, _T0, _ROLL = 0, 3, 6, 7, 8, 9
-PACKED_SIZE = 10
 
 
 @njit(cache=True, error_model="numpy")

@@ -60,9 +60,9 @@ R_NONE, R_TIME, R_ALPHA, R_BETA, R_THETA, R_SING, R_NONFINITE = 0, 1, 2, 3, 4, 5
 
 _D = math.pi / 180.0
 # Observation scales per task (rows follow TASKS; copied into C); see ManeuverEnv's card.
-_OBS_SCALE = np.ones((3, OBS_DIM))
+OBS_SCALE = np.ones((3, OBS_DIM))
 for _k in range(3):
-    _s = _OBS_SCALE[_k]
+    _s = OBS_SCALE[_k]
     _s[0:3] = 2 * _D
     _s[3:7] = 1 * _D
     _s[7:10] = 10 * _D
@@ -71,10 +71,9 @@ for _k in range(3):
     _s[20:23] = 1.0
     _s[23:26] = 5.0
     _s[32:35] = (3.0, 1.0, 1.0)
-_OBS_SCALE[1, 18] = 1.0  # theta reference
-_OBS_SCALE[2, 0] = 10 * _D  # p - p_c
-_OBS_SCALE[2, 17] = 3.0  # p_c
-OBS_SCALE = _OBS_SCALE
+OBS_SCALE[1, 18] = 1.0  # theta reference
+OBS_SCALE[2, 0] = 10 * _D  # p - p_c
+OBS_SCALE[2, 17] = 3.0  # p_c
 OBS_CLIP = 10.0
 # Workspace layout: [0:16] law (drift, reference), [16:76] RK4 stages, [76:89] law outputs, [89:92] errors,
 # [92:128] observation values, [128:151] step temporaries.

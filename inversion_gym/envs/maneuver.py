@@ -13,9 +13,9 @@ from .config import EnvConfig, draw_episode
 __all__ = ["ManeuverEnv", "check_action"]
 
 
-def check_action(action, shape: tuple, cast: bool = True) -> np.ndarray:
-    """A valid action (as float64 if ``cast``); ValueError naming the problem otherwise. NaN and inf
-    are caught by the kernels, before anything changes."""
+def check_action(action, shape: tuple) -> np.ndarray:
+    """A valid action (float32 kept, else as float64); ValueError naming the problem otherwise. NaN
+    and inf are caught by the kernels, before anything changes."""
     if type(action) is not np.ndarray:
         try:
             action = np.asarray(action)
@@ -25,7 +25,7 @@ def check_action(action, shape: tuple, cast: bool = True) -> np.ndarray:
         raise ValueError(f"action must have shape {shape}, got {action.shape}")
     if action.dtype.kind not in "fiu":
         raise ValueError(f"action must have a real numeric dtype, got {action.dtype}")
-    if not cast or action.dtype == np.float32:
+    if action.dtype == np.float32:
         return action
     return action.astype(np.float64, copy=False)
 
