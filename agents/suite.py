@@ -34,8 +34,9 @@ from .expert import InversionExpert
 
 __all__ = ["Method", "EpisodeRecord", "run_method", "summarise"]
 
-_ENV_KEYS_FROM_AGENT = ("action_mode", "residual_scale_deg", "action_repeat", "clip_command", "control_dt",
-                        "substeps", "position_limits_deg", "rate_limits_deg_s", "actuator_tau", "delay_steps")  # fmt: skip
+_ENV_KEYS_FROM_AGENT = ("action_mode", "residual_scale_deg", "residual_gate_deg_s2", "action_repeat", "clip_command",
+                        "clip_inversion", "control_dt", "substeps", "position_limits_deg", "rate_limits_deg_s",
+                        "actuator_tau", "delay_steps")  # fmt: skip
 
 
 @dataclasses.dataclass

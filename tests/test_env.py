@@ -516,3 +516,80 @@ def test_nominal_fraction_mixes_unperturbed_episodes():
     assert all(ManeuverEnv(uncertainty="uniform").reset(seed=s)[1]["plant_params"] != cond_I for s in range(10))
     with pytest.raises(ValueError, match=r"nominal_fraction must lie in \[0, 1\]"):
         ManeuverEnv(nominal_fraction=1.5)
+
+
+def test_residual_gate_follows_the_model_mismatch():
+    """The gate against an independent numpy evaluation of the mismatch (plant vs design model angular
+    accelerations, deg/s^2), its running maximum, and the residual it lets through."""
+    from inversion_gym.dynamics import state_derivative
+
+    low, high, scale = 0.5, 20.0, 4.0
+    env = ManeuverEnv(uncertainty="uniform", residual_scale_deg=scale, residual_gate_deg_s2=(low, high))
+    _, info = env.reset(seed=3)
+    plant, design = info["plant_params"], info["design_params"]
+    assert info["residual_gate"] == 0.0
+    a = np.array([0.5, -0.25, 0.75])
+    gate, seen = 0.0, []
+    for _ in range(60):
+        _, r, _, _, info = env.step(a)
+        np.testing.assert_allclose(info["u_applied"] - info["u_inv"], gate * np.radians(scale) * a, rtol=1e-12, atol=1e-15)
+        e = np.abs(info["tracking_error_deg"])
+        assert r == pytest.approx(1 - np.mean(np.minimum(e, 1)) - 0.1 * gate**2 * np.mean(a**2), rel=1e-12)
+        x, u = env._s[K.S_X:K.S_X + 7], info["u_applied"]
+        m = np.abs(state_derivative(x, u, plant)[:3] - state_derivative(x, u, design)[:3]).max() / D
+        gate = max(gate, min(max((m - low) / (high - low), 0.0), 1.0))
+        assert info["residual_gate"] == pytest.approx(gate, rel=1e-9, abs=1e-12)
+        seen.append(gate)
+    assert any(0 < g < 1 for g in seen) and seen[-1] == 1.0
+
+
+def test_closed_residual_gate_makes_any_action_the_baseline():
+    """On the nominal aircraft the design model's moment equations are exact: the gate never opens."""
+    kw = dict(actuators="realistic", action_repeat=4, clip_command=True, residual_scale_deg=(10, 15, 10))
+    rng = np.random.default_rng(0)
+    _, _, base = rollout(ManeuverEnv(**kw), options={"scenario": "nominal"})
+    _, _, gated = rollout(ManeuverEnv(residual_gate_deg_s2=(1.0, 5.0), **kw), options={"scenario": "nominal"},
+                          actions=lambda k, obs: rng.uniform(-1, 1, 3))  # fmt: skip
+    assert len(gated) == len(base) == 401
+    for b, g in zip(base, gated):
+        np.testing.assert_array_equal(g["u_applied"], b["u_applied"])
+        assert g["residual_gate"] == 0.0 and b["residual_gate"] == 1.0
+    # without the gate the same actions move the surfaces
+    rng = np.random.default_rng(0)
+    _, _, ungated = rollout(ManeuverEnv(**kw), options={"scenario": "nominal"}, actions=lambda k, obs: rng.uniform(-1, 1, 3))
+    assert np.abs(ungated[-1]["u_applied"] - base[-1]["u_applied"]).max() > 1e-3
+    # the perturbed aircraft of the paper's off-nominal case, and a fault on the nominal one, open it
+    for options in ({"scenario": "offnominal_II"}, {"scenario": "nominal", "fault": "loss_of_effectiveness:aileron:0:0.5"}):
+        _, _, infos = rollout(ManeuverEnv(residual_gate_deg_s2=(1.0, 5.0), **kw), options=options, n=50)
+        assert infos[-1]["residual_gate"] == 1.0, options
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(residual_gate_deg_s2=(3.0, 1.0)), r"residual_gate_deg_s2 must satisfy 0 <= low < high"),
+    (dict(residual_gate_deg_s2=(-1.0, 1.0)), r"residual_gate_deg_s2 must satisfy 0 <= low < high"),
+    (dict(residual_gate_deg_s2=(1.0, float("nan"))), r"residual_gate_deg_s2 must satisfy"),
+    (dict(residual_gate_deg_s2=2.0), r"residual_gate_deg_s2 must be None or two numbers"),
+    (dict(residual_gate_deg_s2=("a", 1)), r"residual_gate_deg_s2 must be None or two numbers"),
+    (dict(residual_gate_deg_s2=(1.0, 3.0), action_mode="direct"), r"residual_gate_deg_s2 applies to action_mode='residual' only"),
+])  # fmt: skip
+def test_bad_residual_gate(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ManeuverEnv(**kwargs)
+
+
+def test_clip_inversion_keeps_the_residual_authority_in_saturation():
+    lim = np.radians([21.5, 30.0, 25.0])
+    a = np.array([-1.0, 0.5, 0.0])
+    for clip_inversion in (True, False):
+        env = ManeuverEnv(clip_inversion=clip_inversion, residual_scale_deg=10.0, duration=0.5)
+        env.reset(seed=0)
+        env._s[K.S_X + 5] -= 60 * D  # a large roll error: the law asks for far more aileron than there is
+        env._s[K.S_X + 0] -= 2.0
+        _, _, _, _, info = env.step(np.zeros(3))
+        u_inv = env._s[K.S_UINV:K.S_UINV + 3].copy()
+        assert abs(u_inv[0]) > 2 * lim[0]
+        _, _, _, _, info = env.step(a)
+        base = np.clip(u_inv, -lim, lim) if clip_inversion else u_inv
+        np.testing.assert_allclose(info["u_applied"], base + np.radians(10.0) * a, rtol=1e-12)
+    with pytest.raises(ValueError, match="clip_inversion must be True or False"):
+        ManeuverEnv(clip_inversion="yes")

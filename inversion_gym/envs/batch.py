@@ -28,19 +28,21 @@ def _common_constants(cfg: EnvConfig) -> np.ndarray:
     c[K.G_DUR] = cfg.duration
     c[K.G_MODE] = 0.0 if cfg.action_mode == "residual" else 1.0
     c[K.G_RSCALE:K.G_RSCALE + 3] = np.radians(cfg.residual_scale_deg)
+    c[K.G_GATE:K.G_GATE + 2] = cfg.residual_gate_deg_s2 or (0.0, 0.0)
     c[K.G_LIM:K.G_LIM + 3] = np.radians(cfg.position_limits_deg)
     c[K.G_RATE:K.G_RATE + 3] = np.radians(cfg.rate_limits_deg_s)
     c[K.G_TAU] = cfg.actuator_tau
     c[K.G_ACT] = 1.0 if cfg.actuators == "realistic" else 0.0
     c[K.G_DELAY] = cfg.delay_steps
-    err = d(cfg.reward_error_scale_deg)
-    c[K.G_ESCALE:K.G_ESCALE + 3] = (d(cfg.reward_rate_scale_deg_s) if cfg.task == "p_alpha_beta" else err, err, err)
+    err = [d(v) for v in cfg.reward_error_scale_deg]
+    c[K.G_ESCALE:K.G_ESCALE + 3] = (d(cfg.reward_rate_scale_deg_s) if cfg.task == "p_alpha_beta" else err[0], err[1], err[2])
     c[K.G_RPEN] = cfg.residual_penalty
     c[K.G_DPEN] = cfg.departure_penalty
     c[K.G_AMAX] = d(cfg.alpha_limit_deg)
     c[K.G_BMAX] = d(cfg.beta_limit_deg)
     c[K.G_THMAX] = d(cfg.theta_limit_deg)
     c[K.G_CLIP] = 1.0 if cfg.clip_command else 0.0
+    c[K.G_CLIPINV] = 1.0 if cfg.clip_inversion else 0.0
     c[K.G_OSCALE:K.G_OSCALE + K.OBS_DIM] = 1.0 / K.OBS_SCALE[task_index(cfg.task)]
     return c
 
@@ -100,6 +102,7 @@ def info_from_out(out: np.ndarray, ep: Episode) -> dict:
         "tracking_error_deg": out[K.O_ERR:K.O_ERR + 3],
         "rms_error_deg": v[K.O_RMS],
         "nmae": v[K.O_NMAE],
+        "residual_gate": v[K.O_GATE],
         "plant_params": ep.plant,
         "design_params": ep.design,
         "scenario": ep.scenario,

@@ -65,12 +65,15 @@ def _positive(name: str, value, allow_zero: bool = False) -> float:
     return float(value)
 
 
-def _triplet(name: str, value, allow_zero: bool = False) -> tuple[float, float, float]:
+def _triplet(name: str, value, allow_zero: bool = False, what: str = "aileron, rudder, elevator") -> tuple[float, float, float]:
     if isinstance(value, (int, float, np.integer, np.floating)):
         value = (value, value, value)
-    arr = tuple(value)
+    try:
+        arr = tuple(value)
+    except TypeError:
+        arr = ()
     if len(arr) != 3:
-        raise ValueError(f"{name} must be a number or 3 numbers (aileron, rudder, elevator), got {value!r}")
+        raise ValueError(f"{name} must be a number or 3 numbers ({what}), got {value!r}")
     return tuple(_positive(f"{name}[{i}]", v, allow_zero) for i, v in enumerate(arr))
 
 
@@ -136,8 +139,10 @@ class EnvConfig:
     design_condition: str = "I"
     action_mode: str = "residual"
     residual_scale_deg: tuple[float, float, float] = (4.0, 4.0, 4.0)
+    residual_gate_deg_s2: tuple[float, float] | None = None
     actuators: str = "ideal"
     clip_command: bool = False
+    clip_inversion: bool = False
     position_limits_deg: tuple[float, float, float] = (21.5, 30.0, 25.0)
     rate_limits_deg_s: tuple[float, float, float] = (80.0, 120.0, 60.0)
     actuator_tau: float = 1.0 / 20.2
@@ -146,7 +151,7 @@ class EnvConfig:
     substeps: int = 1
     action_repeat: int = 1
     duration: float = 8.0
-    reward_error_scale_deg: float = 1.0
+    reward_error_scale_deg: float | tuple[float, float, float] = 1.0
     reward_rate_scale_deg_s: float = 5.0
     residual_penalty: float = 0.1
     departure_penalty: float = 100.0
@@ -177,7 +182,10 @@ class EnvConfig:
         object.__setattr__(self, "uncertain_derivatives", names)
         for name in ("residual_scale_deg", "position_limits_deg", "rate_limits_deg_s"):
             object.__setattr__(self, name, _triplet(name, getattr(self, name), allow_zero=name == "residual_scale_deg"))
-        for name in ("actuator_tau", "control_dt", "duration", "reward_error_scale_deg", "reward_rate_scale_deg_s",
+        object.__setattr__(self, "residual_gate_deg_s2", self._checked_gate(self.residual_gate_deg_s2))
+        object.__setattr__(self, "reward_error_scale_deg",
+                           _triplet("reward_error_scale_deg", self.reward_error_scale_deg, what="one per tracked output"))
+        for name in ("actuator_tau", "control_dt", "duration", "reward_rate_scale_deg_s",
                      "alpha_limit_deg", "beta_limit_deg", "theta_limit_deg", "singular_tol"):  # fmt: skip
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
         for name in ("residual_penalty", "departure_penalty"):
@@ -193,11 +201,25 @@ class EnvConfig:
             raise ValueError(f"theta_limit_deg must be < 90 (Euler kinematics are singular there), got {self.theta_limit_deg}")
         if self.singular_tol >= 1:
             raise ValueError(f"singular_tol must lie in (0, 1), got {self.singular_tol}")
-        if not isinstance(self.clip_command, (bool, np.bool_)):
-            raise ValueError(f"clip_command must be True or False, got {self.clip_command!r}")
+        for name in ("clip_command", "clip_inversion"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         object.__setattr__(self, "envelope", self._checked_envelope(self.envelope))
         if self.fault is not None:
             object.__setattr__(self, "fault", Fault.parse(self.fault))
+
+    def _checked_gate(self, gate) -> tuple[float, float] | None:
+        if gate is None:
+            return None
+        if self.action_mode != "residual":
+            raise ValueError("residual_gate_deg_s2 applies to action_mode='residual' only")
+        try:
+            low, high = (float(v) for v in gate)
+        except (TypeError, ValueError):
+            raise ValueError(f"residual_gate_deg_s2 must be None or two numbers (low, high), got {gate!r}") from None
+        if not (math.isfinite(low) and math.isfinite(high) and 0.0 <= low < high):
+            raise ValueError(f"residual_gate_deg_s2 must satisfy 0 <= low < high (finite), got {gate!r}")
+        return (low, high)
 
     def _checked_envelope(self, envelope) -> dict:
         base = dict(DEFAULT_ENVELOPES[self.task])

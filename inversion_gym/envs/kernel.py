@@ -33,27 +33,27 @@ def _layout(*fields):
 
 # ---- S: dynamic state (the delay FIFO, 3 x delay_steps, comes last) ---------------------------------
 (S_X, S_XI, S_T, S_ACT, S_PREV, S_UINV, S_YC, S_REF, S_PHASE, S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX,
- S_HEAD, S_FPOS, S_FLAT, S_DELAY) = _layout(
+ S_HEAD, S_FPOS, S_FLAT, S_GATE, S_DELAY) = _layout(
     ("x", 7), ("xi", 4), ("t", 1), ("actuators", 3), ("applied", 3), ("u_inv", 3), ("yc", 3),
     ("ref at t", 9), ("ref phase at t", 4), ("sum sq surfaces", 3), ("max abs surfaces", 3), ("sum sq err", 3),
     ("sum abs err", 3), ("n", 1), ("ref min", 3), ("ref max", 3), ("fifo head", 1), ("stuck position", 3),
-    ("fault latched", 1))  # fmt: skip
+    ("fault latched", 1), ("residual gate", 1))  # fmt: skip
 # ---- C: constants of one env's episode -------------------------------------------------------------
 (C_PP, C_PD, C_REF, C_HALF, C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC) = _layout(
     ("plant", PARAM_SIZE), ("design", PARAM_SIZE), ("reference", 10), ("phase half-step", 4),
     ("fault type", 1), ("fault surface", 1), ("fault time", 1), ("fault value", 1), ("fault has value", 1))
 # ---- G: constants shared by all envs (the config) ---------------------------------------------------
-(G_GAINS, G_TASK, G_DT, G_NSUB, G_REPEAT, G_DUR, G_MODE, G_RSCALE, G_LIM, G_RATE, G_TAU, G_ACT, G_DELAY,
- G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX, G_CLIP, G_OSCALE, NG) = _layout(
+(G_GAINS, G_TASK, G_DT, G_NSUB, G_REPEAT, G_DUR, G_MODE, G_RSCALE, G_GATE, G_LIM, G_RATE, G_TAU, G_ACT,
+ G_DELAY, G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX, G_CLIP, G_CLIPINV, G_OSCALE, NG) = _layout(
     ("gains", 7), ("task", 1), ("dt", 1), ("substeps", 1), ("repeat", 1), ("duration", 1), ("mode", 1),
-    ("residual scale", 3), ("limits", 3), ("rate limits", 3), ("tau", 1), ("actuator model", 1), ("delay", 1),
+    ("residual scale", 3), ("residual gate (low, high) deg/s^2; high 0 = off", 2), ("limits", 3), ("rate limits", 3), ("tau", 1), ("actuator model", 1), ("delay", 1),
     ("reward scales", 3), ("residual penalty", 1), ("departure penalty", 1), ("alpha max", 1), ("beta max", 1),
-    ("theta max", 1), ("clip command", 1), ("observation inverse scales", 36))  # fmt: skip
+    ("theta max", 1), ("clip command", 1), ("clip inversion", 1), ("observation inverse scales", 36))  # fmt: skip
 # ---- OUT --------------------------------------------------------------------------------------------
 (O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP, O_RMS, O_NMAE, O_T, O_RMSO, O_UMAX, O_URMS, O_N,
- NOUT) = _layout(("reward", 1), ("terminated", 1), ("truncated", 1), ("reason", 1), ("errors", 3), ("u_inv", 3),
-                 ("u_applied", 3), ("rms", 1), ("nmae", 1), ("t", 1), ("rms per output", 3), ("max abs u", 3),
-                 ("rms u", 3), ("samples", 1))  # fmt: skip
+ O_GATE, NOUT) = _layout(("reward", 1), ("terminated", 1), ("truncated", 1), ("reason", 1), ("errors", 3),
+                         ("u_inv", 3), ("u_applied", 3), ("rms", 1), ("nmae", 1), ("t", 1), ("rms per output", 3),
+                         ("max abs u", 3), ("rms u", 3), ("samples", 1), ("residual gate", 1))  # fmt: skip
 OBS_DIM = 36
 # reason codes (TERMINATION_REASONS in config.py)
 R_NONE, R_TIME, R_ALPHA, R_BETA, R_THETA, R_SING, R_NONFINITE = 0, 1, 2, 3, 4, 5, 8
@@ -76,8 +76,8 @@ OBS_SCALE[2, 0] = 10 * _D  # p - p_c
 OBS_SCALE[2, 17] = 3.0  # p_c
 OBS_CLIP = 10.0
 # Workspace layout: [0:16] law (drift, reference), [16:76] RK4 stages, [76:89] law outputs, [89:92] errors,
-# [92:128] observation values, [128:151] step temporaries.
-WORK = 160
+# [92:128] observation values, [128:151] step temporaries, [151:165] residual gate.
+WORK = 168
 
 
 def state_size(delay_steps: int) -> int:
@@ -165,6 +165,23 @@ def _output_errors(task, s, ref, err):
         err[0] = x[5] - ref[0]
     err[1] = (x[6] if task == 1 else x[3]) - ref[1]
     err[2] = x[4] - ref[2]
+
+
+@njit(cache=True, error_model="numpy")
+def update_residual_gate(s, c, g, x, applied, effective, W):
+    """Raise the residual gate s[S_GATE] on the model mismatch at the end of a control step.
+
+    The mismatch is max over (p, q, r) of |measured angular acceleration - the design model's|, deg/s^2:
+    the plant's f + B u with the surfaces in effect against the design model's with the measured
+    surface positions, both at the present state. The gate is the running maximum over the episode of
+    clip((mismatch - low) / (high - low), 0, 1), (low, high) = g[G_GATE:G_GATE + 2].
+    """
+    measured, predicted = W[151:158], W[158:165]
+    xdot_kernel(x, effective, c[C_PP:C_PP + PARAM_SIZE], measured)
+    xdot_kernel(x, applied, c[C_PD:C_PD + PARAM_SIZE], predicted)
+    m = max(abs(measured[0] - predicted[0]), abs(measured[1] - predicted[1]), abs(measured[2] - predicted[2])) / _D
+    low, high = g[G_GATE], g[G_GATE + 1]
+    s[S_GATE] = max(s[S_GATE], min(max((m - low) / (high - low), 0.0), 1.0))
 
 
 @njit(cache=True, error_model="numpy")
@@ -269,12 +286,12 @@ def step_one(s, c, g, a_in, obs, out, W):
     dt = g[G_DT]
     nsub = int(g[G_NSUB])
     a = W[128:131]
-    pen = 0.0
+    asq = 0.0
     for i in range(3):
         ai = min(max(a_in[i], -1.0), 1.0)
         a[i] = ai
-        pen += ai * ai
-    pen *= g[G_RPEN] / 3.0
+        asq += ai * ai
+    pen = 0.0
     ucmd, applied, effective = W[131:134], W[134:137], W[137:140]
     err = W[89:92]
     x = s[S_X:S_X + 7]
@@ -287,10 +304,15 @@ def step_one(s, c, g, a_in, obs, out, W):
     done_reps = 0
     delay = int(g[G_DELAY])
     for _rep in range(nrep):
+        gate = s[S_GATE]
+        pen += gate * gate * asq
         for i in range(3):
             out[O_UINV + i] = s[S_UINV + i]
             if g[G_MODE] == 0.0:
-                ucmd[i] = s[S_UINV + i] + g[G_RSCALE + i] * a[i]
+                base = s[S_UINV + i]
+                if g[G_CLIPINV] > 0.0:
+                    base = min(max(base, -g[G_LIM + i]), g[G_LIM + i])
+                ucmd[i] = base + gate * g[G_RSCALE + i] * a[i]
             else:
                 ucmd[i] = g[G_LIM + i] * a[i]
             if g[G_CLIP] > 0.0:
@@ -339,6 +361,8 @@ def step_one(s, c, g, a_in, obs, out, W):
             for i in range(4):
                 xi[i] = xiold[i]
             reason = R_NONFINITE
+        elif g[G_GATE + 1] > 0.0:
+            update_residual_gate(s, c, g, x, applied, effective, W)
         elif abs(x[3]) > g[G_AMAX]:
             reason = R_ALPHA
         elif abs(x[4]) > g[G_BMAX]:
@@ -370,7 +394,7 @@ def step_one(s, c, g, a_in, obs, out, W):
         done_reps += 1
         if reason != R_NONE:
             break
-    reward = track / done_reps - pen
+    reward = (track - pen * g[G_RPEN] / 3.0) / done_reps
     truncated = reason == R_NONE and s[S_T] >= g[G_DUR] - 1e-9
     if reason != R_NONE:
         reward -= g[G_DPEN]
@@ -379,6 +403,7 @@ def step_one(s, c, g, a_in, obs, out, W):
     out[O_TRUNC] = 1.0 if truncated else 0.0
     out[O_REASON] = float(R_TIME if truncated else reason)
     out[O_T] = s[S_T]
+    out[O_GATE] = s[S_GATE]
     _stats(task, s, err, out, reason != R_NONE or truncated)
     _write_obs(s, c, g, obs, W)
 
@@ -406,6 +431,8 @@ def reset_one(s, c, g, obs, out, W):
         out[O_UINV + i] = s[S_UINV + i]
         out[O_UAPP + i] = 0.0
     out[O_T] = 0.0
+    s[S_GATE] = 0.0 if g[G_GATE + 1] > 0.0 else 1.0
+    out[O_GATE] = s[S_GATE]
     _stats(task, s, err, out, False)
     _write_obs(s, c, g, obs, W)
     return status

@@ -54,9 +54,18 @@ class ManeuverEnv(gym.Env):
 
     * ``action_mode="residual"``: surface command = inversion command + ``action * residual_scale_deg``
       (default 4 deg per surface). A zero action is exactly the inversion baseline.
+      ``residual_gate_deg_s2=(low, high)`` engages the residual where the design model is wrong: the
+      residual is multiplied by a gate, the running maximum over the episode of
+      ``clip((m - low) / (high - low), 0, 1)`` with m the model mismatch at the end of each control
+      step, ``max over (p, q, r) of |measured angular acceleration - the design model's|`` in deg/s^2
+      (the design model fed the measured state and surface positions). Once engaged it stays engaged
+      (``info["residual_gate"]``). On the nominal aircraft the design model's moment equations are
+      exact, m = 0 and any action is the baseline. Default None: no gate, authority 1.
     * ``action_mode="direct"``: surface command = ``action * position_limits_deg``.
     * ``clip_command=True`` clips the total command to ``position_limits_deg`` (default False; the
-      realistic actuators limit the position in any case).
+      realistic actuators limit the position in any case). ``clip_inversion=True`` (residual mode)
+      clips the inversion command to the limits before the residual is added, so that the residual
+      keeps its authority when the law asks for more than a surface has (default False).
 
     ## Observation Space
 
@@ -82,9 +91,10 @@ class ManeuverEnv(gym.Env):
     ## Rewards
 
     Per control sample, ``1 - mean_i min(|e_i| / s_i, 1)`` with the three tracking errors e_i and
-    ``s_i = reward_error_scale_deg`` (default 1 deg; ``reward_rate_scale_deg_s`` = 5 deg/s for p - p_c);
+    ``s_i = reward_error_scale_deg`` (one number or one per output; default 1 deg;
+    ``reward_rate_scale_deg_s`` = 5 deg/s for p - p_c);
     averaged over the ``action_repeat`` samples, minus ``residual_penalty * mean(action^2)`` (default
-    0.1), minus ``departure_penalty`` (default 100) on a termination. The best possible step reward
+    0.1; times the gate squared, averaged over the samples, with ``residual_gate_deg_s2``), minus ``departure_penalty`` (default 100) on a termination. The best possible step reward
     is 1; the inversion baseline on the nominal aircraft earns about 0.98 to 0.995 per step.
 
     ## Starting State
@@ -131,7 +141,7 @@ class ManeuverEnv(gym.Env):
       first-order lag ``actuator_tau`` = 1/20.2 s (AeroBench F-16 figures). ``delay_steps``: transport
       delay of k control steps. The inversion law does not know the limits.
     * ``control_dt`` (0.005 s), ``substeps`` (1), ``action_repeat`` (1), ``duration`` (8 s).
-    * ``residual_scale_deg``, ``reward_error_scale_deg``, ``reward_rate_scale_deg_s``,
+    * ``residual_scale_deg``, ``residual_gate_deg_s2``, ``reward_error_scale_deg``, ``reward_rate_scale_deg_s``,
       ``residual_penalty``, ``departure_penalty``, ``alpha_limit_deg``, ``beta_limit_deg``,
       ``theta_limit_deg``, ``singular_tol``, ``envelope``, ``fault``: as above.
     * ``render_mode``: ``"rgb_array"`` returns the episode so far as paper-style time histories;
@@ -143,7 +153,8 @@ class ManeuverEnv(gym.Env):
     (surfaces, rad), ``tracking_error_deg`` (deg; deg/s for p - p_c), ``rms_error_deg`` (running RMS
     over the tracked angles: phi/alpha|theta/beta, or alpha/beta for the p task), ``nmae`` (running mean
     absolute error of each tracked angle divided by the range its reference has covered, at least 1
-    deg, averaged), ``plant_params``, ``design_params`` and ``scenario``; on the episode's last step
+    deg, averaged), ``residual_gate`` (the residual's present authority, 1 without a gate),
+    ``plant_params``, ``design_params`` and ``scenario``; on the episode's last step
     also ``rms_error_deg_per_output``, ``max_abs_u_deg``, ``rms_u_deg`` (per output or surface, over
     every control sample of the episode) and ``samples``.
     """

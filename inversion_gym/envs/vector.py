@@ -32,7 +32,7 @@ class ManeuverVectorEnv(VectorEnv):
       its first observation and info; the last observation and info of the ended episode are in
       ``info["final_obs"]`` and ``info["final_info"]`` (masks ``_final_obs``, ``_final_info``); ``"Disabled"`` — ended sub-envs stay ended until ``reset(options={"reset_mask": m})``.
     * ``info`` holds arrays over the sub-envs: ``t``, ``termination``, ``u_inv``, ``u_applied``,
-      ``tracking_error_deg``, ``rms_error_deg``, ``nmae``, ``samples``, and the episode summaries
+      ``tracking_error_deg``, ``rms_error_deg``, ``nmae``, ``residual_gate``, ``samples``, and the episode summaries
       ``rms_error_deg_per_output``, ``max_abs_u_deg``, ``rms_u_deg`` (filled on a sub-env's last step,
       zero otherwise).
     * Steps run in parallel threads (numba) from ``parallel_threshold`` sub-envs on (default 64).
@@ -148,6 +148,7 @@ class ManeuverVectorEnv(VectorEnv):
             "tracking_error_deg": out[:, K.O_ERR:K.O_ERR + 3],
             "rms_error_deg": out[:, K.O_RMS],
             "nmae": out[:, K.O_NMAE],
+            "residual_gate": out[:, K.O_GATE],
             "rms_error_deg_per_output": out[:, K.O_RMSO:K.O_RMSO + 3],
             "max_abs_u_deg": out[:, K.O_UMAX:K.O_UMAX + 3],
             "rms_u_deg": out[:, K.O_URMS:K.O_URMS + 3],
