@@ -551,7 +551,7 @@ def test_closed_residual_gate_makes_any_action_the_baseline():
     _, _, gated = rollout(ManeuverEnv(residual_gate_deg_s2=(1.0, 5.0), **kw), options={"scenario": "nominal"},
                           actions=lambda k, obs: rng.uniform(-1, 1, 3))  # fmt: skip
     assert len(gated) == len(base) == 401
-    for b, g in zip(base, gated):
+    for b, g in zip(base, gated, strict=True):
         np.testing.assert_array_equal(g["u_applied"], b["u_applied"])
         assert g["residual_gate"] == 0.0 and b["residual_gate"] == 1.0
     # without the gate the same actions move the surfaces
