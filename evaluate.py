@@ -90,7 +90,7 @@ def run_suite(args) -> int:
 
     import numpy as np
 
-    from agents.io import load_agent
+    from agents.io import load_agent, parse_kv
     from agents.suite import agent_method, baseline_method, parse_faults, run_method, summarise
     from inversion_gym.envs.config import EnvConfig
 
@@ -100,15 +100,21 @@ def run_suite(args) -> int:
         raise CLIError(f"--seed must be >= {SUITE_MIN_SEED} so that the suite's draws stay apart from training's")
     methods = [baseline_method()]
     task = args.task
+    trained_envelopes = []
     for path in args.agent or []:
         model, meta = load_agent(path)  # only the paths the user names; SB3 zips hold pickled data
         methods.append(agent_method(Path(path).stem, model, meta))
-        task = task or (meta.get("env_kwargs") or {}).get("task") or _task_of(meta.get("env_id"))
+        trained_on = meta.get("env_kwargs") or {}
+        task = task or trained_on.get("task") or _task_of(meta.get("env_id"))
+        trained_envelopes.append(trained_on.get("envelope"))
     task = task or "phi_alpha_beta"
+    envelope = parse_kv(args.envelope, "--envelope") if args.envelope else (trained_envelopes or [None])[0]
     names = [m.name for m in methods]
     if len(set(names)) != len(names):
         raise CLIError(f"two agents share a file name {names}; rename one")
     suite_kwargs = {"task": task, "uncertainty": args.uncertainty, "spread": args.spread, "actuators": args.actuators}
+    if envelope:
+        suite_kwargs["envelope"] = envelope
     try:
         EnvConfig(**suite_kwargs)
         faults = parse_faults(args.faults)
@@ -176,7 +182,8 @@ def _task_of(env_id):
 def _print_tables(results: dict, task: str) -> None:
     s = results["settings"]
     print(f"held-out suite: task {task}, uncertainty {s['uncertainty']} (spread {s['spread']}), actuators "
-          f"{s['actuators']}, {s['episodes']} episodes from seed {s['seed']}\n")  # fmt: skip
+          f"{s['actuators']}, envelope overrides {s.get('envelope') or 'none'}, {s['episodes']} episodes from seed "
+          f"{s['seed']}\n")  # fmt: skip
     head = ["method", "RMS err deg [95% CI]", "per output", "mean episode RMS [95% CI]", "nominal RMS", "nMAE",
             "max |u| deg", "effort deg", "departures [95% CI]"]  # fmt: skip
     print("| " + " | ".join(head) + " |")
@@ -246,6 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--uncertainty", default="uniform")
     suite.add_argument("--spread", type=float, default=0.3)
     suite.add_argument("--actuators", default="realistic")
+    suite.add_argument("--envelope", nargs="+", metavar="KEY:[LOW,HIGH]",
+                       help="maneuver envelope overrides, e.g. lambda_c:[1,2] (default: the first agent's training "
+                            "envelope, else the env's)")  # fmt: skip
     suite.add_argument("--faults", nargs="+", metavar="TYPE:SURFACE[:TIME[:VALUE]]",
                        help="also fly every draw with each fault (stuck, loss_of_effectiveness, floating)")
     suite.add_argument("--json", metavar="PATH")

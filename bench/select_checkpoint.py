@@ -37,12 +37,13 @@ def main() -> None:
     ckpts = sorted(run.glob("rl_model_*_steps.zip"), key=lambda q: int(re.findall(r"\d+", q.name)[0]))
     ckpts += [q for q in (run / "best_model.zip",) if q.is_file()]
     seeds = [args.seed + i for i in range(args.episodes)]
-    kwargs = {"task": "phi_alpha_beta", "uncertainty": "uniform", "spread": 0.3, "actuators": "realistic"}
+    trained_on = load_agent(ckpts[0])[1].get("env_kwargs") or {}  # the run's task and maneuver envelope
+    kwargs = {"task": trained_on.get("task", "phi_alpha_beta"), "uncertainty": "uniform", "spread": 0.3,
+              "actuators": "realistic", "envelope": trained_on.get("envelope")}  # fmt: skip
     base = evaluate(baseline_method(), kwargs, seeds)
     rows = {"inversion": base}
     for ck in ckpts:
         model, meta = load_agent(ck)
-        kwargs["task"] = (meta.get("env_kwargs") or {}).get("task", "phi_alpha_beta")
         rows[ck.name] = evaluate(agent_method(ck.stem, model, meta), kwargs, seeds)
         r = rows[ck.name]
         print(f"{ck.name:32s} rms {r['rms']:.3f} (base {base['rms']:.3f})  departures {r['departures']} "
@@ -51,7 +52,7 @@ def main() -> None:
           and r["nominal_rms"] <= 1.05 * base["nominal_rms"]]  # fmt: skip
     pool = ok or [k for k in rows if k != "inversion"]
     best = min(pool, key=lambda k: rows[k]["rms"])
-    out = {"validation_seed": args.seed, "episodes": args.episodes, "rows": rows, "selected": best,
+    out = {"validation_seed": args.seed, "episodes": args.episodes, "settings": kwargs, "rows": rows, "selected": best,
            "selected_meets_constraints": bool(ok)}  # fmt: skip
     (run / "selection.json").write_text(json.dumps(out, indent=2))
     print(f"selected {best} (meets the departure and nominal constraints: {bool(ok)})")

@@ -150,6 +150,7 @@ def test_cli_errors_are_one_line(tmp_path):
     _one_line_error(_cli(ev, "suite", "--agent", str(corrupt), "--episodes", "1"), "corrupt model file")
     _one_line_error(_cli(ev, "suite", "--faults", "stuck:wing", "--episodes", "1"), "unknown fault surface 'wing'")
     _one_line_error(_cli(ev, "suite", "--seed", "5", "--episodes", "1"), "--seed must be >=")
+    _one_line_error(_cli(ev, "suite", "--envelope", "lambda:[1,2]", "--episodes", "1"), "envelope: unknown key(s) ['lambda']")
 
 
 def test_train_cli_saves_run_and_resume_continues_the_count(tmp_path):
@@ -192,6 +193,7 @@ def test_a_residual_agent_is_shipped():
     model, meta = load_agent(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
     assert meta["env_kwargs"].get("action_mode", "residual") == "residual"
     assert meta["env_kwargs"]["uncertainty"] == "uniform" and meta["env_kwargs"]["actuators"] == "realistic"
+    assert meta["env_kwargs"]["residual_gate_deg_s2"] and meta["env_kwargs"]["clip_inversion"] is True
 
 
 @pytest.mark.skipif(not PRETRAINED, reason="no shipped agent")
@@ -212,3 +214,13 @@ def test_suite_on_the_shipped_agents(tmp_path):
     assert csv_path.read_text().count("\n") == 1 + 2 * len(names)
     assert (plots / "suite_error_distribution.png").is_file() and (plots / "suite_maneuver.png").is_file()
     assert "| inversion |" in proc.stdout
+    # the gated residual agent is the baseline on the nominal aircraft (the 5 % target)
+    base_nominal = res["methods"]["inversion"]["nominal_rms_error_deg"]
+    assert res["methods"]["sac_residual_phi_alpha_beta"]["nominal_rms_error_deg"] <= 1.05 * base_nominal
+    # the draws follow the first agent's training envelope unless --envelope says otherwise
+    trained = load_agent(PRETRAINED[0])[1]["env_kwargs"].get("envelope")
+    assert res["settings"].get("envelope") == trained
+    proc = _cli(str(ROOT / "evaluate.py"), "suite", "--agent", str(PRETRAINED[0]), "--episodes", "2", "--no-plots",
+                "--envelope", "lambda_c:[1.5,1.5]", "--json", str(js), cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(js.read_text())["settings"]["envelope"] == {"lambda_c": [1.5, 1.5]}
