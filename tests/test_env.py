@@ -593,3 +593,13 @@ def test_clip_inversion_keeps_the_residual_authority_in_saturation():
         np.testing.assert_allclose(info["u_applied"], base + np.radians(10.0) * a, rtol=1e-12)
     with pytest.raises(ValueError, match="clip_inversion must be True or False"):
         ManeuverEnv(clip_inversion="yes")
+
+
+@pytest.mark.parametrize("gate", [None, (1.0, 5.0)])
+@pytest.mark.parametrize("index, limit_deg, reason", [(3, 35.0, "alpha_limit"), (4, 15.0, "beta_limit"), (6, 80.0, "theta_limit")])
+def test_envelope_limits_end_the_episode_with_or_without_the_gate(gate, index, limit_deg, reason):
+    env = ManeuverEnv(uncertainty="paper", residual_gate_deg_s2=gate)
+    env.reset(seed=0)
+    env._s[K.S_X + index] = (limit_deg + 1.0) * D
+    _, _, term, _, info = env.step(np.zeros(3))
+    assert term and info["termination"] == reason

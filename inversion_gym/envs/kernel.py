@@ -361,14 +361,14 @@ def step_one(s, c, g, a_in, obs, out, W):
             for i in range(4):
                 xi[i] = xiold[i]
             reason = R_NONFINITE
-        elif g[G_GATE + 1] > 0.0:
-            update_residual_gate(s, c, g, x, applied, effective, W)
         elif abs(x[3]) > g[G_AMAX]:
             reason = R_ALPHA
         elif abs(x[4]) > g[G_BMAX]:
             reason = R_BETA
         elif abs(x[6]) > g[G_THMAX]:
             reason = R_THETA
+        if g[G_GATE + 1] > 0.0 and reason != R_NONFINITE:
+            update_residual_gate(s, c, g, x, applied, effective, W)
         status = _evaluate_law(s, c, g, W)
         if status != 0 and reason == R_NONE:
             reason = R_SING + status - 1
