@@ -88,10 +88,8 @@ def _ci(values) -> str:
 def run_suite(args) -> int:
     import csv
 
-    import numpy as np
-
     from agents.io import load_agent, parse_kv
-    from agents.suite import agent_method, baseline_method, parse_faults, run_method, summarise
+    from agents.suite import agent_method, baseline_method, episode_rms, parse_faults, run_method, summarise
     from inversion_gym.envs.config import EnvConfig
 
     if args.episodes < 1:
@@ -128,8 +126,7 @@ def run_suite(args) -> int:
     for m in methods:
         records = run_method(m, suite_kwargs, seeds, trace=0)
         traces[m.name] = records[0].trace
-        per_episode[m.name] = [float(np.sqrt(np.sum(r.rms_per_output[(1 if task == "p_alpha_beta" else 0):] ** 2)
-                                             / (2 if task == "p_alpha_beta" else 3))) for r in records]  # fmt: skip
+        per_episode[m.name] = episode_rms(records, task).tolist()
         summary = summarise(records, task, seed=args.seed)
         nominal = run_method(m, {**suite_kwargs, "uncertainty": "none"}, [args.seed], options={"scenario": "nominal"})
         nominal_summary = summarise(nominal, task)

@@ -32,7 +32,7 @@ from inversion_gym.envs.config import Fault
 
 from .expert import InversionExpert
 
-__all__ = ["Method", "EpisodeRecord", "run_method", "summarise"]
+__all__ = ["Method", "EpisodeRecord", "run_method", "episode_rms", "summarise"]
 
 _ENV_KEYS_FROM_AGENT = ("action_mode", "residual_scale_deg", "residual_gate_deg_s2", "action_repeat", "clip_command",
                         "clip_inversion", "control_dt", "substeps", "position_limits_deg", "rate_limits_deg_s",
@@ -106,6 +106,12 @@ def _bootstrap(stat: Callable[[np.ndarray], float], n: int, rng: np.random.Gener
     return [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]
 
 
+def episode_rms(records: list[EpisodeRecord], task: str) -> np.ndarray:
+    """Each episode's RMS tracking error (deg) over the tracked angles."""
+    first = 1 if task == "p_alpha_beta" else 0
+    return np.array([math.sqrt(np.mean(r.rms_per_output[first:] ** 2)) for r in records])
+
+
 def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
     """Metrics over episodes with 95 % bootstrap intervals (see the module docstring)."""
     first = 1 if task == "p_alpha_beta" else 0
@@ -117,7 +123,7 @@ def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
     dep = np.array([r.termination != "time_limit" for r in records])
     rng = np.random.default_rng(seed)
     n = len(records)
-    ep_rms = np.sqrt(sq[:, first:].sum(1) / (ns * (3 - first)))
+    ep_rms = episode_rms(records, task)
 
     def pooled(rows, cols=slice(first, 3)):
         return float(math.sqrt(sq[rows][:, cols].sum() / (ns[rows].sum() * sq[:, cols].shape[1])))
