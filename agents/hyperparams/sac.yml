@@ -18,14 +18,14 @@ default:
   policy_kwargs:
     net_arch: [128, 128]
 # The hard profile of the shipped residual agent (agents/pretrained/sac_residual_phi_alpha_beta.zip,
-# the 50k-step checkpoint of this configuration with --seed 12, chosen on validation draws by
+# the 225k-step checkpoint of this configuration with --seed 12, chosen on validation draws by
 # bench/select_checkpoint.py): derivatives uncertain by +-30 %, realistic actuators, random
 # (phi, alpha, beta) maneuvers with lambda_c in [1, 2], agent at 50 Hz over the 200 Hz inversion,
 # residual authority (10, 15, 10) deg added to the clipped inversion command and engaged by the model
 # mismatch (gate 1 to 5 deg/s^2: never on the nominal aircraft), total command clipped to the limits,
 # reward error scales (180, 10, 10) deg for (phi, alpha, beta).
 InversionGym/PhiAlphaBeta-v0:
-  n_timesteps: 400000
+  n_timesteps: 250000
   policy: MlpPolicy
   n_envs: 8
   learning_rate: 0.0003
