@@ -89,7 +89,15 @@ def run_suite(args) -> int:
     import csv
 
     from agents.io import load_agent, parse_kv
-    from agents.suite import agent_method, baseline_method, episode_rms, parse_faults, run_method, summarise
+    from agents.suite import (
+        agent_method,
+        baseline_method,
+        episode_rms,
+        incremental_method,
+        parse_faults,
+        run_method,
+        summarise,
+    )
     from inversion_gym.envs.config import EnvConfig
 
     if args.episodes < 1:
@@ -106,6 +114,9 @@ def run_suite(args) -> int:
         task = task or trained_on.get("task") or _task_of(meta.get("env_id"))
         trained_envelopes.append(trained_on.get("envelope"))
     task = task or "phi_alpha_beta"
+    if args.incremental:
+        first = load_agent(args.agent[0])[1] if args.agent else {}
+        methods.insert(1, incremental_method(first.get("env_kwargs")))
     envelope = parse_kv(args.envelope, "--envelope") if args.envelope else (trained_envelopes or [None])[0]
     names = [m.name for m in methods]
     if len(set(names)) != len(names):
@@ -255,6 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "envelope, else the env's)")  # fmt: skip
     suite.add_argument("--faults", nargs="+", metavar="TYPE:SURFACE[:TIME[:VALUE]]",
                        help="also fly every draw with each fault (stuck, loss_of_effectiveness, floating)")
+    suite.add_argument("--incremental", action="store_true",
+                       help="also fly agents.IncrementalExpert (INDI-style mismatch canceller; the first agent's "
+                            "residual settings if given)")
     suite.add_argument("--json", metavar="PATH")
     suite.add_argument("--csv", metavar="PATH")
     suite.add_argument("--plots", default="figures", help="folder for the plots (default: figures)")

@@ -7,7 +7,8 @@
 Hyperparameters come from ``agents/hyperparams/{algo}.yml`` (the env id's entry, else ``default``),
 overridden by ``--hyperparams k:v``. A run is saved under ``{log-folder}/{algo}/{env}_{N}/`` (the env id
 with "/" written "-"): the final model ``{env}.zip``, ``best_model.zip`` (on held-out evaluation draws),
-checkpoints ``rl_model_{steps}_steps.zip`` (and replay buffers for SAC/TD3), ``config.yml``,
+checkpoints ``rl_model_{steps}_steps.zip`` (and replay buffers for SAC/TD3), ``pretrained.zip`` (the
+actor behaviour-cloned from an expert before RL, with the ``pretrain`` hyperparameter), ``config.yml``,
 ``args.yml``, ``evaluations.npz``; TensorBoard logs go to ``-tb``. Ctrl-C saves the model and a
 checkpoint; ``--resume PATH`` continues from a saved zip with its timestep count (and replay buffer).
 """
@@ -30,7 +31,8 @@ HYPERPARAMS = ROOT / "agents" / "hyperparams"
 EVAL_SEED_OFFSET = 500_000
 MAX_TRAIN_SEED = 400_000
 _SPECIAL = ("n_timesteps", "n_envs", "env_kwargs", "policy", "policy_kwargs", "residual", "warmup_steps",
-            "initial_log_std")
+            "initial_log_std", "pretrain")
+_PRETRAIN_KEYS = ("expert", "samples", "epochs", "learning_rate", "anchor_steps", "anchor_learning_rate")
 _ACTIVATIONS = {"relu": "ReLU", "tanh": "Tanh", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
 
 
@@ -39,10 +41,19 @@ def env_folder_name(env_id: str) -> str:
 
 
 def next_run_dir(log_folder: Path, algo: str, env_id: str) -> Path:
+    """Create and return ``{log_folder}/{algo}/{env}_{N}`` with N one above the highest present. The
+    directory is made atomically, so runs started together never share one."""
     base = log_folder / algo
+    base.mkdir(parents=True, exist_ok=True)
     name = env_folder_name(env_id)
     runs = [int(m.group(1)) for p in base.glob(f"{name}_*") if (m := re.fullmatch(rf"{re.escape(name)}_(\d+)", p.name))]
-    return base / f"{name}_{max(runs, default=0) + 1}"
+    n = max(runs, default=0) + 1
+    while True:
+        try:
+            (base / f"{name}_{n}").mkdir()
+            return base / f"{name}_{n}"
+        except FileExistsError:
+            n += 1
 
 
 def resolve_hyperparams(args) -> dict:
@@ -106,6 +117,29 @@ def _replay_buffer_for(path: Path) -> Path | None:
     return next((c for c in candidates if c.is_file()), None)
 
 
+def pretrain(model, env, spec, seed: int, verbose: int):
+    """Behaviour-clone the actor from an expert on the training env before RL (hyperparameter
+    ``pretrain: {expert: NAME, samples: N, epochs: E, learning_rate: LR, anchor_steps: K,
+    anchor_learning_rate: LR}``, see ``agents.bc``; with anchor_steps > 0 an ``ExpertAnchor`` keeps the
+    actor near the expert during RL). Returns the expert."""
+    from agents.bc import behaviour_clone, collect_expert_data
+    from agents.expert import make_expert
+
+    if not isinstance(spec, dict) or "expert" not in spec or set(spec) - set(_PRETRAIN_KEYS):
+        raise CLIError(f"pretrain must be a mapping with 'expert' and optionally {list(_PRETRAIN_KEYS[1:])}, got {spec!r}")
+    try:
+        expert = make_expert(spec["expert"], env.venv.venv.config)
+    except ValueError as exc:
+        raise CLIError(f"pretrain: {exc}") from None
+    obs, act = collect_expert_data(env, expert, int(spec.get("samples", 100_000)))
+    losses = behaviour_clone(model, obs, act, epochs=int(spec.get("epochs", 20)),
+                             learning_rate=float(spec.get("learning_rate", 1e-3)), seed=seed)  # fmt: skip
+    if verbose:
+        print(f"pretrained on {len(obs)} samples of the {spec['expert']} expert: MSE {losses[0]:.3g} -> {losses[-1]:.3g}"
+              f" (expert action mean square {float((act ** 2).mean()):.3g})", flush=True)
+    return expert
+
+
 def train(args) -> int:
     import gymnasium as gym
     import torch
@@ -133,7 +167,7 @@ def train(args) -> int:
         saved = load_yml(run_dir / "config.yml") if (run_dir / "config.yml").is_file() else {}
         hyper = saved or resolve_hyperparams(args)
     else:
-        run_dir = next_run_dir(Path(args.log_folder), args.algo, args.env)
+        run_dir = None  # made once the env is known to build
         hyper = resolve_hyperparams(args)
 
     hyper = dict(hyper)
@@ -151,7 +185,7 @@ def train(args) -> int:
         raise CLIError(f"env: {exc}") from None
     action_mode = env.venv.venv.config.action_mode
 
-    run_dir.mkdir(parents=True, exist_ok=True)
+    run_dir = run_dir or next_run_dir(Path(args.log_folder), args.algo, args.env)
     tb = args.tensorboard_log or None
     if resume is not None:
         from agents.io import load_agent
@@ -161,7 +195,8 @@ def train(args) -> int:
         if buffer is not None and hasattr(model, "load_replay_buffer"):
             model.load_replay_buffer(str(buffer))
             if args.verbose:
-                print(f"replay buffer restored from {buffer} ({model.replay_buffer.size()} transitions)")
+                rb = model.replay_buffer
+                print(f"replay buffer restored from {buffer} ({rb.size() * rb.n_envs} transitions)")
     else:
         try:
             model = ALGOS[args.algo](
@@ -169,10 +204,15 @@ def train(args) -> int:
                 device=args.device, policy_kwargs=policy_kwargs_from(hyper.get("policy_kwargs")), **algo_kwargs,
             )  # fmt: skip
         except TypeError as exc:
+            if not any(run_dir.iterdir()):
+                run_dir.rmdir()
             raise CLIError(f"unknown or invalid hyperparameter for {args.algo}: {exc}") from None
         if action_mode == "residual" and hyper.get("residual", True):
             zero_init_actor(model, hyper.get("initial_log_std"))
         setattr(model, META_KEY, {"algo": args.algo, "env_id": args.env, "env_kwargs": env_kwargs})
+        if hyper.get("pretrain"):
+            pretrain(model, env, hyper["pretrain"], args.seed, args.verbose)
+            model.save(run_dir / "pretrained.zip")
         (run_dir / "config.yml").write_text(yaml.safe_dump(hyper, sort_keys=True))
     (run_dir / "args.yml").write_text(yaml.safe_dump({k: v for k, v in vars(args).items() if k != "func"}))
 
@@ -188,6 +228,16 @@ def train(args) -> int:
     warmup = int(hyper.get("warmup_steps", 0) or 0)
     if warmup > 0:
         callbacks.append(ActorWarmup(warmup, verbose=args.verbose))
+    spec = hyper.get("pretrain") or {}
+    if int(spec.get("anchor_steps", 0) or 0) > 0:
+        from agents.bc import ExpertAnchor
+        from agents.expert import make_expert
+
+        if not off_policy:
+            raise CLIError(f"pretrain.anchor_steps needs an off-policy algorithm (sac, td3), not {args.algo}")
+        expert = make_expert(spec["expert"], env.venv.venv.config)
+        callbacks.append(ExpertAnchor(expert, steps=int(spec["anchor_steps"]), start=warmup,
+                                      learning_rate=float(spec.get("anchor_learning_rate", 1e-4))))  # fmt: skip
     progress = sys.stdout.isatty() if args.progress is None else args.progress
     remaining = n_timesteps - model.num_timesteps
     name = env_folder_name(args.env)

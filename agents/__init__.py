@@ -1,5 +1,5 @@
 """Agents: the inversion expert, residual SB3 learning and behaviour cloning."""
 
-from .expert import InversionExpert
+from .expert import IncrementalExpert, InversionExpert
 
-__all__ = ["InversionExpert"]
+__all__ = ["InversionExpert", "IncrementalExpert"]

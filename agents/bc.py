@@ -1,13 +1,15 @@
-"""Behaviour cloning from the inversion expert (pretraining an SB3 policy by regression)."""
+"""Behaviour cloning from an expert (pretraining an SB3 policy by regression), and an anchor that keeps
+an off-policy actor near the expert while it learns."""
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+from stable_baselines3.common.callbacks import BaseCallback
 
 from .residual import actor_modules
 
-__all__ = ["collect_expert_data", "behaviour_clone"]
+__all__ = ["collect_expert_data", "behaviour_clone", "ExpertAnchor"]
 
 
 def collect_expert_data(venv, expert, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
@@ -51,3 +53,46 @@ def behaviour_clone(model, observations: np.ndarray, actions: np.ndarray, epochs
     if hasattr(model, "actor_target"):
         model.actor_target.load_state_dict(model.actor.state_dict())
     return losses
+
+
+class ExpertAnchor(BaseCallback):
+    """Keep an off-policy actor (SAC, TD3) near an expert while RL fine-tunes it.
+
+    After every rollout from ``start`` steps on, ``steps`` gradient steps of the behaviour-cloning loss
+    ``|pi(s) - expert(s)|^2`` on states s drawn from the replay buffer, with an optimiser of its own
+    (the demonstration-augmented policy gradient idea of Rajeswaran et al. 2018, with the expert queried
+    on the agent's own states as in DAgger). RL moves the actor only where the critic's gradient
+    outweighs the pull back to the expert.
+    """
+
+    def __init__(self, expert, steps: int = 1, start: int = 0, batch_size: int = 256, learning_rate: float = 1e-4,
+                 verbose: int = 0):  # fmt: skip
+        super().__init__(verbose)
+        self.expert, self.steps, self.start = expert, int(steps), int(start)
+        self.batch_size, self.learning_rate = int(batch_size), float(learning_rate)
+        self._opt = None
+        self.losses: list[float] = []
+
+    def _on_training_start(self) -> None:
+        if not hasattr(self.model, "replay_buffer"):
+            raise ValueError(f"ExpertAnchor needs an off-policy algorithm (SAC, TD3), got {type(self.model).__name__}")
+        params = [p for m in actor_modules(self.model) for p in m.parameters()]
+        self._opt = torch.optim.Adam(params, lr=self.learning_rate)
+
+    def _on_rollout_end(self) -> None:
+        buf = self.model.replay_buffer
+        if self.model.num_timesteps < self.start or buf.size() < self.batch_size:
+            return
+        self.model.policy.set_training_mode(True)
+        for _ in range(self.steps):
+            obs = buf.sample(self.batch_size).observations
+            target = torch.as_tensor(self.expert.predict(obs.cpu().numpy())[0], device=obs.device)
+            loss = torch.nn.functional.mse_loss(_policy_action(self.model, obs), target)
+            self._opt.zero_grad()
+            loss.backward()
+            self._opt.step()
+            self.losses.append(loss.item())
+        self.model.policy.set_training_mode(False)
+
+    def _on_step(self) -> bool:
+        return True

@@ -6,7 +6,7 @@ import numpy as np
 
 from inversion_gym.envs import kernel as K
 
-__all__ = ["InversionExpert"]
+__all__ = ["InversionExpert", "IncrementalExpert", "EXPERTS", "make_expert"]
 
 _UINV = slice(26, 29)  # observation entries: inversion command / position limits (see ManeuverEnv's card)
 
@@ -35,8 +35,67 @@ class InversionExpert:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
-        if obs.shape[-1] != K.OBS_DIM:
-            raise ValueError(f"observation must end in {K.OBS_DIM} entries, got shape {obs.shape}")
+        if obs.shape[-1] not in (K.OBS_DIM, K.OBS_DIM_MISMATCH):
+            raise ValueError(f"observation must end in {K.OBS_DIM} or {K.OBS_DIM_MISMATCH} entries, got shape {obs.shape}")
         if self.action_mode == "residual":
             return np.zeros(obs.shape[:-1] + (3,), np.float32), state
         return np.clip(obs[..., _UINV], -1.0, 1.0).astype(np.float32), state
+
+
+class IncrementalExpert:
+    """A model-mismatch canceller in the style of incremental nonlinear dynamic inversion (INDI;
+    Sieberling, Chu and Mulder 2010): the residual ``-B_d(alpha)^-1 (omega_dot_measured -
+    omega_dot_model)``, with B_d the (p, q, r) rows of Eq. (1)'s input matrix of the design model.
+
+    The inversion law of Eqs. (6) / (31) assumes the design model's angular accelerations; the env's
+    ``observe_mismatch`` entries 36-38 give how far the aircraft's differ (rad/s^2, at the measured state
+    and surface positions). Adding ``du = -B_d^-1 * mismatch`` to the command cancels that difference
+    to first order (it converges over the steps while ``|B_d^-1 (B - B_d)| < 1``). On the nominal aircraft
+    the mismatch is zero and so is the action. Used as a teacher for behaviour cloning a residual agent
+    (``agents.bc``), and as a reference point in the suite; it is not the paper's controller.
+
+    ``residual_scale_deg``: the env's, to turn the correction into an action in [-1, 1] (clipped).
+    """
+
+    def __init__(self, residual_scale_deg, design_condition: str = "I"):
+        from inversion_gym.aircraft import load_condition
+
+        self.scale = np.radians(np.asarray(residual_scale_deg, dtype=float).reshape(3))
+        self._p = load_condition(design_condition).design_model()
+
+    def correction(self, obs: np.ndarray) -> np.ndarray:
+        """The surface correction (rad), shape (N, 3), from observations (N, 39)."""
+        p = self._p
+        alpha = obs[:, 13].astype(float) * 0.5  # entry 13: alpha / 0.5 rad
+        dalpha = alpha - p.alpha0
+        b = np.zeros((len(obs), 3, 3))
+        b[:, 0, 0] = p.l_da + p.l_alphada * dalpha
+        b[:, 0, 1] = p.l_dr
+        b[:, 1, 2] = p.mbar_de
+        b[:, 2, 0] = p.n_da + p.n_alphada * dalpha
+        b[:, 2, 1] = p.n_dr
+        mismatch = obs[:, K.OBS_DIM:K.OBS_DIM_MISMATCH].astype(float)  # scale 1 rad/s^2
+        return -np.linalg.solve(b, mismatch[:, :, None])[:, :, 0]
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.shape[-1] != K.OBS_DIM_MISMATCH:
+            raise ValueError(f"IncrementalExpert needs the env's observe_mismatch=True ({K.OBS_DIM_MISMATCH} entries), "
+                             f"got shape {obs.shape}")
+        flat = obs.reshape(-1, obs.shape[-1])
+        act = np.clip(self.correction(flat) / self.scale, -1.0, 1.0).astype(np.float32)
+        return act.reshape(obs.shape[:-1] + (3,)), state
+
+
+EXPERTS = ("inversion", "incremental")
+
+
+def make_expert(name: str, config):
+    """The expert ``name`` (one of ``EXPERTS``) for an env of ``config`` (an ``EnvConfig``)."""
+    if name == "inversion":
+        return InversionExpert(config.action_mode)
+    if name == "incremental":
+        if config.action_mode != "residual" or not config.observe_mismatch:
+            raise ValueError("the incremental expert needs action_mode='residual' and observe_mismatch=True")
+        return IncrementalExpert(config.residual_scale_deg, config.design_condition)
+    raise ValueError(f"unknown expert {name!r}; valid choices are {list(EXPERTS)}")

@@ -30,12 +30,13 @@ from inversion_gym.envs import ManeuverVectorEnv
 from inversion_gym.envs import kernel as K
 from inversion_gym.envs.config import Fault
 
-from .expert import InversionExpert
+from .expert import IncrementalExpert, InversionExpert
 
-__all__ = ["Method", "EpisodeRecord", "run_method", "episode_rms", "summarise"]
+__all__ = ["Method", "EpisodeRecord", "baseline_method", "incremental_method", "agent_method", "run_method",
+           "episode_rms", "summarise"]
 
 _ENV_KEYS_FROM_AGENT = ("action_mode", "residual_scale_deg", "residual_gate_deg_s2", "action_repeat", "clip_command",
-                        "clip_inversion", "control_dt", "substeps", "position_limits_deg", "rate_limits_deg_s",
+                        "clip_inversion", "observe_mismatch", "control_dt", "substeps", "position_limits_deg", "rate_limits_deg_s",
                         "actuator_tau", "delay_steps")  # fmt: skip
 
 
@@ -60,6 +61,16 @@ class EpisodeRecord:
 def baseline_method() -> Method:
     expert = InversionExpert("residual")
     return Method("inversion", lambda obs: expert.predict(obs)[0], {})
+
+
+def incremental_method(env_kwargs: dict | None = None) -> Method:
+    """The ``IncrementalExpert`` (INDI-style mismatch canceller), by default with a 20 deg residual at
+    200 Hz; ``env_kwargs`` (e.g. an agent's) override, observe_mismatch forced on."""
+    kwargs = {"residual_scale_deg": (20.0, 20.0, 20.0), "clip_command": True}
+    kwargs.update({k: v for k, v in (env_kwargs or {}).items() if k in _ENV_KEYS_FROM_AGENT})
+    kwargs.update(observe_mismatch=True, action_mode="residual")
+    expert = IncrementalExpert(kwargs["residual_scale_deg"])
+    return Method("incremental", lambda obs: expert.predict(obs)[0], kwargs)
 
 
 def agent_method(name: str, model, meta: dict) -> Method:

@@ -34,7 +34,8 @@ def main() -> None:
     p.add_argument("--copy-to", default=None)
     args = p.parse_args()
     run = Path(args.run_dir)
-    ckpts = sorted(run.glob("rl_model_*_steps.zip"), key=lambda q: int(re.findall(r"\d+", q.name)[0]))
+    ckpts = [q for q in (run / "pretrained.zip",) if q.is_file()]
+    ckpts += sorted(run.glob("rl_model_*_steps.zip"), key=lambda q: int(re.findall(r"\d+", q.name)[0]))
     ckpts += [q for q in (run / "best_model.zip",) if q.is_file()]
     seeds = [args.seed + i for i in range(args.episodes)]
     trained_on = load_agent(ckpts[0])[1].get("env_kwargs") or {}  # the run's task and maneuver envelope
@@ -46,7 +47,7 @@ def main() -> None:
         model, meta = load_agent(ck)
         rows[ck.name] = evaluate(agent_method(ck.stem, model, meta), kwargs, seeds)
         r = rows[ck.name]
-        print(f"{ck.name:32s} rms {r['rms']:.3f} (base {base['rms']:.3f})  departures {r['departures']} "
+        print(f"{ck.name:32s} rms {r['rms']:.4g} (base {base['rms']:.4g})  departures {r['departures']} "
               f"(base {base['departures']})  nominal {r['nominal_rms']:.4f} (base {base['nominal_rms']:.4f})", flush=True)
     ok = [k for k, r in rows.items() if k != "inversion" and r["departures"] <= base["departures"]
           and r["nominal_rms"] <= 1.05 * base["nominal_rms"]]  # fmt: skip

@@ -13,8 +13,9 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecMonitor
 
 import inversion_gym  # noqa: F401
-from agents import InversionExpert
-from agents.bc import behaviour_clone, collect_expert_data
+from agents import IncrementalExpert, InversionExpert
+from agents.bc import ExpertAnchor, behaviour_clone, collect_expert_data
+from agents.expert import make_expert
 from agents.io import CLIError, algo_of, load_agent, parse_kv
 from agents.residual import ALGOS, ActorWarmup, actor_modules, zero_init_actor
 from inversion_gym.envs.sb3 import make_sb3_vec_env
@@ -111,6 +112,93 @@ def test_behaviour_cloning_learns_the_direct_expert():
     assert np.abs(pred - act[:100]).mean() < 0.05
 
 
+def test_incremental_expert_cancels_the_model_mismatch():
+    """The correction is -B_d^-1 (mismatch) with B_d from ``dynamics.B`` of the design model; zero on the
+    nominal aircraft; on the paper's off-nominal case it cuts the tracking error of the inversion law."""
+    from agents.suite import Method, baseline_method, run_method, summarise
+    from inversion_gym.dynamics import B
+    from inversion_gym.envs import ManeuverEnv
+    from inversion_gym.envs.config import EnvConfig
+
+    scale = (20.0, 20.0, 20.0)
+    expert = IncrementalExpert(scale)
+    env = ManeuverEnv(uncertainty="uniform", observe_mismatch=True, residual_scale_deg=scale)
+    obs, info = env.reset(seed=2)
+    design = info["design_params"]
+    for _ in range(40):
+        obs, *_ = env.step(expert.predict(obs)[0])
+        x = env._s[0:7]
+        want = -np.linalg.solve(B(x, design)[:3], obs[36:39].astype(float))
+        np.testing.assert_allclose(expert.correction(obs[None])[0], want, rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(expert.predict(obs)[0], np.clip(want / np.radians(scale), -1, 1), rtol=1e-4, atol=1e-6)
+    assert np.abs(want).max() > 1e-4
+    nominal = ManeuverEnv(observe_mismatch=True, residual_scale_deg=scale)
+    obs, _ = nominal.reset(seed=0, options={"scenario": "nominal"})
+    for _ in range(50):
+        act = expert.predict(obs)[0]
+        assert np.all(act == 0.0)
+        obs, *_ = nominal.step(act)
+    kw = dict(observe_mismatch=True, residual_scale_deg=scale)
+    case = dict(uncertainty="paper")
+    base = summarise(run_method(baseline_method(), case, [0], options={"scenario": "offnominal_II"}), "phi_alpha_beta")
+    indi = summarise(run_method(Method("indi", lambda o: expert.predict(o)[0], kw), case, [0],
+                                options={"scenario": "offnominal_II"}), "phi_alpha_beta")  # fmt: skip
+    assert indi["departures"] == base["departures"] == 0
+    assert indi["rms_error_deg"] < 0.4 * base["rms_error_deg"]
+    with pytest.raises(ValueError, match="observe_mismatch=True"):
+        expert.predict(np.zeros(36, np.float32))
+    with pytest.raises(ValueError, match="needs action_mode='residual' and observe_mismatch=True"):
+        make_expert("incremental", EnvConfig())
+    with pytest.raises(ValueError, match="unknown expert 'pid'"):
+        make_expert("pid", EnvConfig())
+    assert isinstance(make_expert("inversion", EnvConfig(action_mode="direct")), InversionExpert)
+
+
+def test_train_cli_pretrains_on_the_incremental_expert(tmp_path):
+    train = str(ROOT / "train.py")
+    common = ["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0", "--n-envs", "2", "--log-folder", str(tmp_path),
+              "--eval-freq", "-1", "--no-progress", "--env-kwargs", "uncertainty:uniform", "observe_mismatch:true",
+              "residual_scale_deg:5", "duration:1.0"]  # fmt: skip
+    hyper = ["learning_starts:50", "batch_size:32", "policy_kwargs:{net_arch: [32, 32]}", "warmup_steps:100"]
+    proc = _cli(train, *common, "-n", "100", "--hyperparams", *hyper,
+                "pretrain:{expert: incremental, samples: 4000, epochs: 60}")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "pretrained on 4000 samples of the incremental expert" in proc.stdout
+    run = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_1"
+    assert load_agent(run / "pretrained.zip")[0].num_timesteps == 0
+    model, meta = load_agent(run / "InversionGym-PhiAlphaBeta-v0.zip")
+    assert meta["env_kwargs"]["observe_mismatch"] is True
+    env = small_env(n=4, seed=99, uncertainty="uniform", observe_mismatch=True, residual_scale_deg=5, duration=1.0)
+    expert = IncrementalExpert((5, 5, 5))
+    obs, _ = collect_expert_data(env, expert, 400)
+    want = expert.predict(obs)[0]
+    got = model.predict(obs, deterministic=True)[0]
+    assert np.abs(want).mean() > 0.01
+    assert np.abs(got - want).mean() < 0.5 * np.abs(want).mean()  # cloned, and the warm-up held it
+    _one_line_error(_cli(train, *common, "-n", "10", "--hyperparams", "pretrain:{expert: pid}"), "pretrain: unknown expert 'pid'")
+    _one_line_error(_cli(train, *common, "-n", "10", "--hyperparams", "pretrain:{samples: 10}"), "pretrain must be a mapping")
+
+
+def test_expert_anchor_pulls_the_actor_to_the_expert():
+    """With RL's own learning rate at zero only the anchor moves the actor: toward the direct expert."""
+    env = small_env(n=4, action_mode="direct")
+    model = ALGOS["sac"]("MlpPolicy", env, seed=0, device="cpu", learning_rate=0.0, learning_starts=50, buffer_size=2000,
+                         batch_size=32, policy_kwargs=dict(net_arch=[32, 32]))  # fmt: skip
+    expert = InversionExpert("direct")
+    obs, act = collect_expert_data(small_env(n=4, seed=5, action_mode="direct"), expert, 400)
+
+    def gap():
+        return float(np.mean((model.predict(obs, deterministic=True)[0] - act) ** 2))
+
+    before = gap()
+    anchor = ExpertAnchor(expert, steps=4, start=100, batch_size=64, learning_rate=1e-3)
+    model.learn(600, callback=anchor)
+    assert anchor.losses and gap() < 0.3 * before
+    ppo = make_model("ppo", small_env())
+    with pytest.raises(ValueError, match="ExpertAnchor needs an off-policy algorithm"):
+        ppo.learn(64, callback=ExpertAnchor(expert))
+
+
 def test_parse_kv_is_typed_and_safe():
     got = parse_kv(["a:1", "b:0.5", "c:[1, 2]", "d:{x: 1}", "e:text", "f:true"], "--x")
     assert got == {"a": 1, "b": 0.5, "c": [1, 2], "d": {"x": 1}, "e": "text", "f": True}
@@ -176,6 +264,17 @@ def test_train_cli_saves_run_and_resume_continues_the_count(tmp_path):
     # a second run gets the next number
     proc = _cli(train, *common, "-n", "100", "--eval-freq", "-1")
     assert proc.returncode == 0 and (tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_2").is_dir()
+
+
+def test_runs_started_together_get_their_own_folders(tmp_path):
+    """Two runs that look for the next number before either has written anything still get two folders."""
+    sys.path.insert(0, str(ROOT))
+    from train import next_run_dir
+
+    first = next_run_dir(tmp_path, "sac", "InversionGym/PhiAlphaBeta-v0")
+    second = next_run_dir(tmp_path, "sac", "InversionGym/PhiAlphaBeta-v0")
+    assert first.name == "InversionGym-PhiAlphaBeta-v0_1" and second.name == "InversionGym-PhiAlphaBeta-v0_2"
+    assert first.is_dir() and second.is_dir() and not any(first.iterdir())
 
 
 def test_hyperparameter_files_have_defaults_and_the_hard_profile():

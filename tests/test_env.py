@@ -298,7 +298,7 @@ def test_observation_holds_what_the_expert_needs():
     for task, tid in (("phi_alpha_beta", 0), ("p_alpha_beta", 2)):
         env = ManeuverEnv(task=task, uncertainty="paper")
         obs, rew, infos = rollout(env, options={"scenario": "nominal"}, n=300)
-        o = obs[-2].astype(np.float64) * K.OBS_SCALE[tid]
+        o = obs[-2].astype(np.float64) * K.OBS_SCALE[tid, :K.OBS_DIM]
         x, xi = o[10:17], o[3:7]
         ref = np.stack([o[17:20], o[20:23], o[23:26]])
         ctrl = InversionController(env.episode.design, task)
@@ -603,3 +603,38 @@ def test_envelope_limits_end_the_episode_with_or_without_the_gate(gate, index, l
     env._s[K.S_X + index] = (limit_deg + 1.0) * D
     _, _, term, _, info = env.step(np.zeros(3))
     assert term and info["termination"] == reason
+
+
+def test_observe_mismatch_appends_the_model_mismatch():
+    """Entries 36-38 against an independent numpy evaluation (plant vs design model angular accelerations
+    at the state and surfaces, rad/s^2); entries 0-35 as without the option; zero on the nominal aircraft."""
+    from inversion_gym.dynamics import state_derivative
+
+    kw = dict(uncertainty="uniform", actuators="realistic", action_repeat=2, residual_scale_deg=3.0)
+    env, plain = ManeuverEnv(observe_mismatch=True, **kw), ManeuverEnv(**kw)
+    assert env.observation_space.shape == (39,) and plain.observation_space.shape == (36,)
+    obs, info = env.reset(seed=5)
+    obs0, _ = plain.reset(seed=5)
+    np.testing.assert_array_equal(obs[:36], obs0)
+    plant, design = info["plant_params"], info["design_params"]
+    rng = np.random.default_rng(1)
+    big = 0.0
+    for _ in range(80):
+        a = rng.uniform(-1, 1, 3)
+        obs, _, _, _, info = env.step(a)
+        obs0, _, _, _, _ = plain.step(a)
+        np.testing.assert_array_equal(obs[:36], obs0)
+        x, u = env._s[K.S_X:K.S_X + 7], info["u_applied"]
+        m = state_derivative(x, u, plant)[:3] - state_derivative(x, u, design)[:3]
+        np.testing.assert_allclose(obs[36:], np.clip(m, -10, 10), rtol=1e-5, atol=1e-6)
+        big = max(big, np.abs(m).max())
+    assert big > 0.05  # the check is not vacuous
+    nominal = ManeuverEnv(observe_mismatch=True, actuators="realistic")
+    nominal.reset(seed=0, options={"scenario": "nominal"})
+    for _ in range(100):
+        obs, *_ = nominal.step(rng.uniform(-1, 1, 3))
+        assert np.all(obs[36:] == 0.0)
+    vec = ManeuverVectorEnv(3, observe_mismatch=True, **kw)
+    assert vec.reset(seed=5)[0].shape == (3, 39) and vec.single_observation_space.shape == (39,)
+    with pytest.raises(ValueError, match="observe_mismatch must be True or False"):
+        ManeuverEnv(observe_mismatch=1)

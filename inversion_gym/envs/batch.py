@@ -43,7 +43,7 @@ def _common_constants(cfg: EnvConfig) -> np.ndarray:
     c[K.G_THMAX] = d(cfg.theta_limit_deg)
     c[K.G_CLIP] = 1.0 if cfg.clip_command else 0.0
     c[K.G_CLIPINV] = 1.0 if cfg.clip_inversion else 0.0
-    c[K.G_OSCALE:K.G_OSCALE + K.OBS_DIM] = 1.0 / K.OBS_SCALE[task_index(cfg.task)]
+    c[K.G_OSCALE:K.G_OSCALE + K.OBS_DIM_MISMATCH] = 1.0 / K.OBS_SCALE[task_index(cfg.task)]
     return c
 
 

@@ -17,6 +17,7 @@ from ..aircraft import CONDITIONS, UNCERTAIN_DERIVATIVES, AircraftParams, load_c
 from ..inversion import TASKS
 from ..reference import ROLL_RATE, Reference
 from ..simulation import CASE_CONDITIONS, CASES, paper_reference
+from .kernel import OBS_DIM, OBS_DIM_MISMATCH
 
 __all__ = [
     "ACTION_MODES",
@@ -143,6 +144,7 @@ class EnvConfig:
     actuators: str = "ideal"
     clip_command: bool = False
     clip_inversion: bool = False
+    observe_mismatch: bool = False
     position_limits_deg: tuple[float, float, float] = (21.5, 30.0, 25.0)
     rate_limits_deg_s: tuple[float, float, float] = (80.0, 120.0, 60.0)
     actuator_tau: float = 1.0 / 20.2
@@ -201,7 +203,7 @@ class EnvConfig:
             raise ValueError(f"theta_limit_deg must be < 90 (Euler kinematics are singular there), got {self.theta_limit_deg}")
         if self.singular_tol >= 1:
             raise ValueError(f"singular_tol must lie in (0, 1), got {self.singular_tol}")
-        for name in ("clip_command", "clip_inversion"):
+        for name in ("clip_command", "clip_inversion", "observe_mismatch"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         object.__setattr__(self, "envelope", self._checked_envelope(self.envelope))
@@ -236,6 +238,11 @@ class EnvConfig:
         if base["lambda_c"][0] <= 0:
             raise ValueError("envelope['lambda_c'] must be > 0")
         return base
+
+    @property
+    def obs_dim(self) -> int:
+        """36, or 39 with ``observe_mismatch`` (the model mismatch in p, q, r accelerations appended)."""
+        return OBS_DIM_MISMATCH if self.observe_mismatch else OBS_DIM
 
     @property
     def steps_per_episode(self) -> int:

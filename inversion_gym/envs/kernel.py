@@ -48,19 +48,20 @@ def _layout(*fields):
     ("gains", 7), ("task", 1), ("dt", 1), ("substeps", 1), ("repeat", 1), ("duration", 1), ("mode", 1),
     ("residual scale", 3), ("residual gate (low, high) deg/s^2; high 0 = off", 2), ("limits", 3), ("rate limits", 3), ("tau", 1), ("actuator model", 1), ("delay", 1),
     ("reward scales", 3), ("residual penalty", 1), ("departure penalty", 1), ("alpha max", 1), ("beta max", 1),
-    ("theta max", 1), ("clip command", 1), ("clip inversion", 1), ("observation inverse scales", 36))  # fmt: skip
+    ("theta max", 1), ("clip command", 1), ("clip inversion", 1), ("observation inverse scales", 39))  # fmt: skip
 # ---- OUT --------------------------------------------------------------------------------------------
 (O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP, O_RMS, O_NMAE, O_T, O_RMSO, O_UMAX, O_URMS, O_N,
  O_GATE, NOUT) = _layout(("reward", 1), ("terminated", 1), ("truncated", 1), ("reason", 1), ("errors", 3),
                          ("u_inv", 3), ("u_applied", 3), ("rms", 1), ("nmae", 1), ("t", 1), ("rms per output", 3),
                          ("max abs u", 3), ("rms u", 3), ("samples", 1), ("residual gate", 1))  # fmt: skip
 OBS_DIM = 36
+OBS_DIM_MISMATCH = 39  # with observe_mismatch: + the model mismatch in (p, q, r) accelerations
 # reason codes (TERMINATION_REASONS in config.py)
 R_NONE, R_TIME, R_ALPHA, R_BETA, R_THETA, R_SING, R_NONFINITE = 0, 1, 2, 3, 4, 5, 8
 
 _D = math.pi / 180.0
 # Observation scales per task (rows follow TASKS; copied into C); see ManeuverEnv's card.
-OBS_SCALE = np.ones((3, OBS_DIM))
+OBS_SCALE = np.ones((3, OBS_DIM_MISMATCH))  # entries 36-38 (mismatch): 1 rad/s^2
 for _k in range(3):
     _s = OBS_SCALE[_k]
     _s[0:3] = 2 * _D
@@ -76,7 +77,8 @@ OBS_SCALE[2, 0] = 10 * _D  # p - p_c
 OBS_SCALE[2, 17] = 3.0  # p_c
 OBS_CLIP = 10.0
 # Workspace layout: [0:16] law (drift, reference), [16:76] RK4 stages, [76:89] law outputs, [89:92] errors,
-# [92:128] observation values, [128:151] step temporaries, [151:165] residual gate.
+# [92:128] observation values, [128:151] step temporaries, [151:165] model mismatch (measured and design-model
+# x'), [165:168] mismatch observation values.
 WORK = 168
 
 
@@ -168,18 +170,24 @@ def _output_errors(task, s, ref, err):
 
 
 @njit(cache=True, error_model="numpy")
-def update_residual_gate(s, c, g, x, applied, effective, W):
-    """Raise the residual gate s[S_GATE] on the model mismatch at the end of a control step.
-
-    The mismatch is max over (p, q, r) of |measured angular acceleration - the design model's|, deg/s^2:
-    the plant's f + B u with the surfaces in effect against the design model's with the measured
-    surface positions, both at the present state. The gate is the running maximum over the episode of
-    clip((mismatch - low) / (high - low), 0, 1), (low, high) = g[G_GATE:G_GATE + 2].
-    """
+def model_mismatch(c, x, applied, effective, W):
+    """Measured angular acceleration - the design model's, (p, q, r) into W[165:168] (rad/s^2): the
+    plant's f + B u with the surfaces in effect against the design model's with the measured surface
+    positions, both at the present state x."""
     measured, predicted = W[151:158], W[158:165]
     xdot_kernel(x, effective, c[C_PP:C_PP + PARAM_SIZE], measured)
     xdot_kernel(x, applied, c[C_PD:C_PD + PARAM_SIZE], predicted)
-    m = max(abs(measured[0] - predicted[0]), abs(measured[1] - predicted[1]), abs(measured[2] - predicted[2])) / _D
+    for i in range(3):
+        W[165 + i] = measured[i] - predicted[i]
+
+
+@njit(cache=True, error_model="numpy")
+def update_residual_gate(s, g, W):
+    """Raise the residual gate s[S_GATE] on the model mismatch W[165:168] (``model_mismatch``) at the end
+    of a control step: the running maximum over the episode of clip((m - low) / (high - low), 0, 1), m the
+    max over (p, q, r) of |mismatch| in deg/s^2, (low, high) = g[G_GATE:G_GATE + 2].
+    """
+    m = max(abs(W[165]), abs(W[166]), abs(W[167])) / _D
     low, high = g[G_GATE], g[G_GATE + 1]
     s[S_GATE] = max(s[S_GATE], min(max((m - low) / (high - low), 0.0), 1.0))
 
@@ -205,8 +213,8 @@ def _write_obs(s, c, g, obs, W):
     for i in range(7):
         v[10 + i] = s[S_X + i]
     v[35] = s[S_T] / g[G_DUR]
-    for i in range(OBS_DIM):
-        o = v[i] * g[G_OSCALE + i]
+    for i in range(obs.shape[0]):  # OBS_DIM, or OBS_DIM_MISMATCH with the mismatch of W[165:168]
+        o = (v[i] if i < OBS_DIM else W[165 + i - OBS_DIM]) * g[G_OSCALE + i]
         if not (o <= OBS_CLIP):  # also NaN
             o = OBS_CLIP if o > 0 else (-OBS_CLIP if o < 0 else 0.0)
         elif o < -OBS_CLIP:
@@ -367,8 +375,10 @@ def step_one(s, c, g, a_in, obs, out, W):
             reason = R_BETA
         elif abs(x[6]) > g[G_THMAX]:
             reason = R_THETA
-        if g[G_GATE + 1] > 0.0 and reason != R_NONFINITE:
-            update_residual_gate(s, c, g, x, applied, effective, W)
+        if g[G_GATE + 1] > 0.0 or obs.shape[0] > OBS_DIM:  # x is finite here (restored if need be)
+            model_mismatch(c, x, applied, effective, W)
+            if g[G_GATE + 1] > 0.0 and reason != R_NONFINITE:
+                update_residual_gate(s, g, W)
         status = _evaluate_law(s, c, g, W)
         if status != 0 and reason == R_NONE:
             reason = R_SING + status - 1
@@ -433,6 +443,11 @@ def reset_one(s, c, g, obs, out, W):
     out[O_T] = 0.0
     s[S_GATE] = 0.0 if g[G_GATE + 1] > 0.0 else 1.0
     out[O_GATE] = s[S_GATE]
+    if obs.shape[0] > OBS_DIM:  # at rest in trim: surfaces zero
+        zero = W[128:131]
+        for i in range(3):
+            zero[i] = 0.0
+        model_mismatch(c, s[S_X:S_X + 7], zero, zero, W)
     _stats(task, s, err, out, False)
     _write_obs(s, c, g, obs, W)
     return status

@@ -69,7 +69,8 @@ class ManeuverEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(-10, 10, (36,), float32)``, each entry divided by a fixed scale and clipped to [-10, 10]:
+    ``Box(-10, 10, (36,), float32)`` (``(39,)`` with ``observe_mismatch=True``), each entry divided by a
+    fixed scale and clipped to [-10, 10]:
 
     | index | entry | scale |
     |---|---|---|
@@ -84,9 +85,12 @@ class ManeuverEnv(gym.Env):
     | 29-31 | surfaces applied in the previous step | position limits |
     | 32-34 | rate command y_c = (p_c, q_c, r_c) | 3, 1, 1 rad/s |
     | 35 | t / duration | 1 |
+    | 36-38 | only with ``observe_mismatch``: model mismatch, measured (p, q, r) accelerations - the design model's at the measured state and surface positions | 1 rad/s^2 |
 
     Everything the inversion law reads (state, integrators, reference and its derivatives) is in it,
-    and so is the command the law produced.
+    and so is the command the law produced. The mismatch (entries 36-38) is what incremental NDI feeds
+    back (``agents.IncrementalExpert``); it is zero on the nominal aircraft, where the design model's
+    moment equations are exact.
 
     ## Rewards
 
@@ -141,6 +145,7 @@ class ManeuverEnv(gym.Env):
       first-order lag ``actuator_tau`` = 1/20.2 s (AeroBench F-16 figures). ``delay_steps``: transport
       delay of k control steps. The inversion law does not know the limits.
     * ``control_dt`` (0.005 s), ``substeps`` (1), ``action_repeat`` (1), ``duration`` (8 s).
+    * ``observe_mismatch`` (False): append the model mismatch to the observation (39 entries).
     * ``residual_scale_deg``, ``residual_gate_deg_s2``, ``reward_error_scale_deg``, ``reward_rate_scale_deg_s``,
       ``residual_penalty``, ``departure_penalty``, ``alpha_limit_deg``, ``beta_limit_deg``,
       ``theta_limit_deg``, ``singular_tol``, ``envelope``, ``fault``: as above.
@@ -167,7 +172,7 @@ class ManeuverEnv(gym.Env):
         self.config = EnvConfig(**kwargs)
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.observation_space = spaces.Box(-K.OBS_CLIP, K.OBS_CLIP, (K.OBS_DIM,), np.float32)
+        self.observation_space = spaces.Box(-K.OBS_CLIP, K.OBS_CLIP, (self.config.obs_dim,), np.float32)
         self._batch = EpisodeBatch(self.config, 1)
         self._s, self._c = self._batch.S[0], self._batch.C[0]
         self._history: list | None = None
@@ -181,7 +186,7 @@ class ManeuverEnv(gym.Env):
         super().reset(seed=seed)
         ep = draw_episode(self.config, self.np_random, options)
         self._batch.load(0, ep)
-        obs = np.empty((1, K.OBS_DIM), np.float32)
+        obs = np.empty((1, self.config.obs_dim), np.float32)
         out = np.zeros((1, K.NOUT))
         self._batch.reset_rows(np.zeros(1, dtype=np.int64), obs, out)
         if self.render_mode is not None:
@@ -193,7 +198,7 @@ class ManeuverEnv(gym.Env):
         if self._batch.episodes[0] is None:
             raise RuntimeError("call reset() before step()")
         a = check_action(action, (3,))
-        obs = np.empty(K.OBS_DIM, np.float32)
+        obs = np.empty(self.config.obs_dim, np.float32)
         out = np.empty(K.NOUT)
         if not K.step_single(self._s, self._c, self._batch.G, a, obs, out):
             raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")

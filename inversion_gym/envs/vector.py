@@ -56,12 +56,12 @@ class ManeuverVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode = None
         self.single_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.single_observation_space = spaces.Box(-K.OBS_CLIP, K.OBS_CLIP, (K.OBS_DIM,), np.float32)
+        self.single_observation_space = spaces.Box(-K.OBS_CLIP, K.OBS_CLIP, (self.config.obs_dim,), np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._batch = EpisodeBatch(self.config, self.num_envs)
         self._rngs = [None] * self.num_envs
-        self._obs = np.zeros((self.num_envs, K.OBS_DIM), np.float32)
+        self._obs = np.zeros((self.num_envs, self.config.obs_dim), np.float32)
         self._pending = np.zeros(self.num_envs, dtype=bool)  # NextStep: reset on the next step
         self._parallel = self.num_envs >= parallel_threshold
         self._options = None
@@ -105,7 +105,7 @@ class ManeuverVectorEnv(VectorEnv):
         A = check_action(actions, (self.num_envs, 3))
         if not A.flags.c_contiguous:
             A = np.ascontiguousarray(A)
-        obs = np.empty((self.num_envs, K.OBS_DIM), np.float32)
+        obs = np.empty((self.num_envs, self.config.obs_dim), np.float32)
         out = np.empty((self.num_envs, K.NOUT))
         if self._parallel:
             bad = K.step_parallel(self._batch.S, self._batch.C, self._batch.G, A, obs, out, 8 * numba.get_num_threads())
