@@ -116,7 +116,7 @@ def run_suite(args) -> int:
     task = task or "phi_alpha_beta"
     if args.incremental:
         first = load_agent(args.agent[0])[1] if args.agent else {}
-        methods.insert(1, incremental_method(first.get("env_kwargs")))
+        methods.append(incremental_method(first.get("env_kwargs")))
     envelope = parse_kv(args.envelope, "--envelope") if args.envelope else (trained_envelopes or [None])[0]
     names = [m.name for m in methods]
     if len(set(names)) != len(names):
@@ -238,7 +238,7 @@ def _suite_plots(out: Path, per_episode: dict, traces: dict, task: str) -> None:
     overlay = None
     if len(names) > 1:
         tr = traces[names[1]]
-        overlay = (names[1], tr["t"], tr["x"], tr["u"])
+        overlay = (names[1], tr["t"], tr["x"], tr["u"], tr["err"][:, 1:] if task == "p_alpha_beta" else tr["err"])
     err = first["err"][:, 1:] if task == "p_alpha_beta" else first["err"]
     title = f"held-out episode 0, {task}\nsolid: {names[0]}" + (f"\ndashed: {names[1]}" if overlay else "")
     fig = time_history_figure(first["t"], first["x"], first["u"], first["yc"], err, task, title=title, overlay=overlay)

@@ -15,11 +15,12 @@ __all__ = ["collect_expert_data", "behaviour_clone", "ExpertAnchor"]
 def collect_expert_data(venv, expert, n_samples: int) -> tuple[np.ndarray, np.ndarray]:
     """Observations and expert actions from running the expert on an SB3 VecEnv."""
     obs = venv.reset()
-    xs, ys = [], []
-    while sum(len(x) for x in xs) < n_samples:
+    xs, ys, n = [], [], 0
+    while n < n_samples:
         act, _ = expert.predict(obs)
         xs.append(obs.copy())
         ys.append(act.copy())
+        n += len(obs)
         obs, _, _, _ = venv.step(act)
     return np.concatenate(xs)[:n_samples], np.concatenate(ys)[:n_samples]
 

@@ -20,7 +20,8 @@ _ERR_LABELS = {
 def time_history_figure(t, x, u, yc, tracking_error, task: str, title: str = "", overlay=None):
     """A matplotlib Figure of one run. Arrays in rad (rad/s); plotted in degrees.
 
-    ``overlay``: optional ``(label, t, x, u)`` of a second run drawn dashed (e.g. baseline vs agent).
+    ``overlay``: optional ``(label, t, x, u)`` or ``(label, t, x, u, tracking_error)`` of a second run
+    drawn dashed (e.g. baseline vs agent).
     """
     from matplotlib.figure import Figure
 
@@ -50,7 +51,10 @@ def time_history_figure(t, x, u, yc, tracking_error, task: str, title: str = "",
         ax.plot(t, d(u[:, i]), label=name)
     ax.set_title("e) control deflections (deg)")
     if overlay is not None:
-        label, t2, x2, u2 = overlay
+        label, t2, x2, u2 = overlay[:4]
+        if len(overlay) > 4:
+            for j, name in enumerate(_ERR_LABELS[task]):
+                axes[1].plot(t2, d(overlay[4][:, j]), "--", color=f"C{j}", alpha=0.7, label=f"{name} ({label})")
         for i in range(3):
             axes[4].plot(t2, d(u2[:, i]), "--", color=f"C{i}", alpha=0.7)
         axes[2].plot(t2, d(x2[:, 5]), "--", color="C0", alpha=0.7, label=f"phi ({label})")

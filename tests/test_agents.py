@@ -244,7 +244,7 @@ def test_cli_errors_are_one_line(tmp_path):
 def test_train_cli_saves_run_and_resume_continues_the_count(tmp_path):
     train = str(ROOT / "train.py")
     common = ["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0", "--env-kwargs", "duration:0.2",
-              "--hyperparams", "learning_starts:50", "batch_size:32", "policy_kwargs:{net_arch: [32, 32]}",
+              "--hyperparams", "pretrain:null", "learning_starts:50", "batch_size:32", "policy_kwargs:{net_arch: [32, 32]}",
               "--n-envs", "2", "--log-folder", str(tmp_path), "--eval-episodes", "2", "--n-eval-envs", "2",
               "--no-progress"]  # fmt: skip
     proc = _cli(train, *common, "-n", "400", "--eval-freq", "200", "--save-freq", "200", "-tb", str(tmp_path / "tb"))
@@ -292,7 +292,7 @@ def test_a_residual_agent_is_shipped():
     model, meta = load_agent(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
     assert meta["env_kwargs"].get("action_mode", "residual") == "residual"
     assert meta["env_kwargs"]["uncertainty"] == "uniform" and meta["env_kwargs"]["actuators"] == "realistic"
-    assert meta["env_kwargs"]["residual_gate_deg_s2"] and meta["env_kwargs"]["clip_inversion"] is True
+    assert meta["env_kwargs"]["residual_gate_deg_s2"] and meta["env_kwargs"]["observe_mismatch"] is True
 
 
 @pytest.mark.skipif(not PRETRAINED, reason="no shipped agent")
@@ -320,6 +320,10 @@ def test_suite_on_the_shipped_agents(tmp_path):
     trained = load_agent(PRETRAINED[0])[1]["env_kwargs"].get("envelope")
     assert res["settings"].get("envelope") == trained
     proc = _cli(str(ROOT / "evaluate.py"), "suite", "--agent", str(PRETRAINED[0]), "--episodes", "2", "--no-plots",
-                "--envelope", "lambda_c:[1.5,1.5]", "--json", str(js), cwd=tmp_path)  # fmt: skip
+                "--envelope", "lambda_c:[1.5,1.5]", "--incremental", "--json", str(js), cwd=tmp_path)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert json.loads(js.read_text())["settings"]["envelope"] == {"lambda_c": [1.5, 1.5]}
+    res = json.loads(js.read_text())
+    assert res["settings"]["envelope"] == {"lambda_c": [1.5, 1.5]}
+    assert sorted(res["methods"]) == sorted(["inversion", PRETRAINED[0].stem, "incremental"])
+    # the mismatch canceller changes nothing on the nominal aircraft
+    assert res["methods"]["incremental"]["nominal_rms_error_deg"] == res["methods"]["inversion"]["nominal_rms_error_deg"]

@@ -180,7 +180,7 @@ def test_fuzz_batched_env(seed, spread, task):
 # ---- interrupted training --------------------------------------------------------------------------------
 def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     args = [sys.executable, str(ROOT / "train.py"), "--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0",
-            "--env-kwargs", "duration:0.5", "--hyperparams", "learning_starts:50", "batch_size:32",
+            "--env-kwargs", "duration:0.5", "--hyperparams", "pretrain:null", "learning_starts:50", "batch_size:32",
             "policy_kwargs:{net_arch: [32, 32]}", "--n-envs", "2", "--log-folder", str(tmp_path), "--eval-freq", "-1",
             "--save-freq", "200", "--no-progress", "-n", "1000000"]  # fmt: skip
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)

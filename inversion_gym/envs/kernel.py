@@ -192,6 +192,14 @@ def update_residual_gate(s, g, W):
     s[S_GATE] = max(s[S_GATE], min(max((m - low) / (high - low), 0.0), 1.0))
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _clipped(o):
+    """o clipped to [-OBS_CLIP, OBS_CLIP]; NaN -> 0."""
+    if not (o <= OBS_CLIP):  # also NaN
+        return OBS_CLIP if o > 0 else (-OBS_CLIP if o < 0 else 0.0)
+    return -OBS_CLIP if o < -OBS_CLIP else o
+
+
 @njit(cache=True, error_model="numpy")
 def _write_obs(s, c, g, obs, W):
     task = int(g[G_TASK])
@@ -213,13 +221,10 @@ def _write_obs(s, c, g, obs, W):
     for i in range(7):
         v[10 + i] = s[S_X + i]
     v[35] = s[S_T] / g[G_DUR]
-    for i in range(obs.shape[0]):  # OBS_DIM, or OBS_DIM_MISMATCH with the mismatch of W[165:168]
-        o = (v[i] if i < OBS_DIM else W[165 + i - OBS_DIM]) * g[G_OSCALE + i]
-        if not (o <= OBS_CLIP):  # also NaN
-            o = OBS_CLIP if o > 0 else (-OBS_CLIP if o < 0 else 0.0)
-        elif o < -OBS_CLIP:
-            o = -OBS_CLIP
-        obs[i] = o
+    for i in range(OBS_DIM):
+        obs[i] = _clipped(v[i] * g[G_OSCALE + i])
+    for i in range(OBS_DIM, obs.shape[0]):  # with observe_mismatch: the mismatch of W[165:168]
+        obs[i] = _clipped(W[165 + i - OBS_DIM] * g[G_OSCALE + i])
 
 
 @njit(cache=True, error_model="numpy")
