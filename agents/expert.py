@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from inversion_gym.aircraft import load_condition
+from inversion_gym.dynamics import B
 from inversion_gym.envs import kernel as K
 
 __all__ = ["InversionExpert", "IncrementalExpert", "EXPERTS", "make_expert"]
@@ -58,23 +60,15 @@ class IncrementalExpert:
     """
 
     def __init__(self, residual_scale_deg, design_condition: str = "I"):
-        from inversion_gym.aircraft import load_condition
-
         self.scale = np.radians(np.asarray(residual_scale_deg, dtype=float).reshape(3))
         self._p = load_condition(design_condition).design_model()
 
     def correction(self, obs: np.ndarray) -> np.ndarray:
         """The surface correction (rad), shape (N, 3), from observations (N, 39)."""
-        p = self._p
-        alpha = obs[:, 13].astype(float) * 0.5  # entry 13: alpha / 0.5 rad
-        dalpha = alpha - p.alpha0
-        b = np.zeros((len(obs), 3, 3))
-        b[:, 0, 0] = p.l_da + p.l_alphada * dalpha
-        b[:, 0, 1] = p.l_dr
-        b[:, 1, 2] = p.mbar_de
-        b[:, 2, 0] = p.n_da + p.n_alphada * dalpha
-        b[:, 2, 1] = p.n_dr
-        mismatch = obs[:, K.OBS_DIM:K.OBS_DIM_MISMATCH].astype(float)  # scale 1 rad/s^2
+        x = np.zeros((len(obs), 7))
+        x[:, 3] = obs[:, 13].astype(float) * K.OBS_SCALE[0, 13]  # B(x) depends on alpha alone
+        b = B(x, self._p)[:, :3, :]
+        mismatch = obs[:, K.OBS_DIM:K.OBS_DIM_MISMATCH].astype(float) * K.OBS_SCALE[0, K.OBS_DIM:]
         return -np.linalg.solve(b, mismatch[:, :, None])[:, :, 0]
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
