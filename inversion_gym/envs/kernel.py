@@ -380,9 +380,9 @@ def step_one(s, c, g, a_in, obs, out, W):
             reason = R_BETA
         elif abs(x[6]) > g[G_THMAX]:
             reason = R_THETA
-        if g[G_GATE + 1] > 0.0 or obs.shape[0] > OBS_DIM:  # x is finite here (restored if need be)
+        if g[G_GATE + 1] > 0.0:  # x is finite here (restored if need be)
             model_mismatch(c, x, applied, effective, W)
-            if g[G_GATE + 1] > 0.0 and reason != R_NONFINITE:
+            if reason != R_NONFINITE:
                 update_residual_gate(s, g, W)
         status = _evaluate_law(s, c, g, W)
         if status != 0 and reason == R_NONE:
@@ -419,6 +419,8 @@ def step_one(s, c, g, a_in, obs, out, W):
     out[O_REASON] = float(R_TIME if truncated else reason)
     out[O_T] = s[S_T]
     out[O_GATE] = s[S_GATE]
+    if obs.shape[0] > OBS_DIM and not g[G_GATE + 1] > 0.0:  # the gate has it from the last control step
+        model_mismatch(c, x, applied, effective, W)
     _stats(task, s, err, out, reason != R_NONE or truncated)
     _write_obs(s, c, g, obs, W)
 
@@ -448,11 +450,8 @@ def reset_one(s, c, g, obs, out, W):
     out[O_T] = 0.0
     s[S_GATE] = 0.0 if g[G_GATE + 1] > 0.0 else 1.0
     out[O_GATE] = s[S_GATE]
-    if obs.shape[0] > OBS_DIM:  # at rest in trim: surfaces zero
-        zero = W[128:131]
-        for i in range(3):
-            zero[i] = 0.0
-        model_mismatch(c, s[S_X:S_X + 7], zero, zero, W)
+    if obs.shape[0] > OBS_DIM:  # at rest in trim: the surfaces (s[S_PREV], zeroed above) are zero
+        model_mismatch(c, s[S_X:S_X + 7], s[S_PREV:S_PREV + 3], s[S_PREV:S_PREV + 3], W)
     _stats(task, s, err, out, False)
     _write_obs(s, c, g, obs, W)
     return status
