@@ -117,27 +117,34 @@ def _replay_buffer_for(path: Path) -> Path | None:
     return next((c for c in candidates if c.is_file()), None)
 
 
-def pretrain(model, env, spec, seed: int, verbose: int):
-    """Behaviour-clone the actor from an expert on the training env before RL (hyperparameter
-    ``pretrain: {expert: NAME, samples: N, epochs: E, learning_rate: LR, anchor_steps: K,
-    anchor_learning_rate: LR}``, see ``agents.bc``; with anchor_steps > 0 an ``ExpertAnchor`` keeps the
-    actor near the expert during RL). Returns the expert."""
-    from agents.bc import behaviour_clone, collect_expert_data
+def pretrain_expert(spec, env, algo: str):
+    """The expert of the ``pretrain`` hyperparameter (``{expert: NAME, samples: N, epochs: E,
+    learning_rate: LR, anchor_steps: K, anchor_learning_rate: LR}``), checked before anything is trained;
+    None without one."""
+    if not spec:
+        return None
     from agents.expert import make_expert
 
     if not isinstance(spec, dict) or "expert" not in spec or set(spec) - set(_PRETRAIN_KEYS):
         raise CLIError(f"pretrain must be a mapping with 'expert' and optionally {list(_PRETRAIN_KEYS[1:])}, got {spec!r}")
+    if int(spec.get("anchor_steps", 0) or 0) > 0 and algo not in ("sac", "td3"):
+        raise CLIError(f"pretrain.anchor_steps needs an off-policy algorithm (sac, td3), not {algo}")
     try:
-        expert = make_expert(spec["expert"], env.venv.venv.config)
+        return make_expert(spec["expert"], env.venv.venv.config)
     except ValueError as exc:
         raise CLIError(f"pretrain: {exc}") from None
+
+
+def pretrain(model, env, expert, spec, seed: int, verbose: int) -> None:
+    """Behaviour-clone the actor from ``expert`` on the training env before RL (see ``agents.bc``)."""
+    from agents.bc import behaviour_clone, collect_expert_data
+
     obs, act = collect_expert_data(env, expert, int(spec.get("samples", 100_000)))
     losses = behaviour_clone(model, obs, act, epochs=int(spec.get("epochs", 20)),
                              learning_rate=float(spec.get("learning_rate", 1e-3)), seed=seed)  # fmt: skip
     if verbose:
         print(f"pretrained on {len(obs)} samples of the {spec['expert']} expert: MSE {losses[0]:.3g} -> {losses[-1]:.3g}"
               f" (expert action mean square {float((act ** 2).mean()):.3g})", flush=True)
-    return expert
 
 
 def train(args) -> int:
@@ -184,6 +191,8 @@ def train(args) -> int:
     except (ValueError, TypeError) as exc:
         raise CLIError(f"env: {exc}") from None
     action_mode = env.venv.venv.config.action_mode
+    spec = hyper.get("pretrain") or {}
+    expert = pretrain_expert(spec, env, args.algo)
 
     run_dir = run_dir or next_run_dir(Path(args.log_folder), args.algo, args.env)
     tb = args.tensorboard_log or None
@@ -210,8 +219,8 @@ def train(args) -> int:
         if action_mode == "residual" and hyper.get("residual", True):
             zero_init_actor(model, hyper.get("initial_log_std"))
         setattr(model, META_KEY, {"algo": args.algo, "env_id": args.env, "env_kwargs": env_kwargs})
-        if hyper.get("pretrain"):
-            pretrain(model, env, hyper["pretrain"], args.seed, args.verbose)
+        if expert is not None:
+            pretrain(model, env, expert, spec, args.seed, args.verbose)
             model.save(run_dir / "pretrained.zip")
         (run_dir / "config.yml").write_text(yaml.safe_dump(hyper, sort_keys=True))
     (run_dir / "args.yml").write_text(yaml.safe_dump({k: v for k, v in vars(args).items() if k != "func"}))
@@ -228,14 +237,9 @@ def train(args) -> int:
     warmup = int(hyper.get("warmup_steps", 0) or 0)
     if warmup > 0:
         callbacks.append(ActorWarmup(warmup, verbose=args.verbose))
-    spec = hyper.get("pretrain") or {}
-    if int(spec.get("anchor_steps", 0) or 0) > 0:
+    if expert is not None and int(spec.get("anchor_steps", 0) or 0) > 0:
         from agents.bc import ExpertAnchor
-        from agents.expert import make_expert
 
-        if not off_policy:
-            raise CLIError(f"pretrain.anchor_steps needs an off-policy algorithm (sac, td3), not {args.algo}")
-        expert = make_expert(spec["expert"], env.venv.venv.config)
         callbacks.append(ExpertAnchor(expert, steps=int(spec["anchor_steps"]), start=warmup,
                                       learning_rate=float(spec.get("anchor_learning_rate", 1e-4))))  # fmt: skip
     progress = sys.stdout.isatty() if args.progress is None else args.progress
