@@ -18,10 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-from agents.io import CLIError
-
-SUITE_MIN_SEED = 900_000  # training (train.py) and its evaluation draws use seeds below this
-SUITE_SEED = 1_000_000  # default first held-out seed
+from inversion_gym.agents.io import CLIError
+from inversion_gym.agents.seeds import SUITE_MIN_SEED, TEST_SEED
 
 
 def _fmt(values, nd=3) -> str:
@@ -31,7 +29,8 @@ def _fmt(values, nd=3) -> str:
 
 
 def run_paper(args) -> int:
-    from inversion_gym.simulation import CASE_CONDITIONS, PAPER_REPORTED, paper_scenarios, simulate_scenario
+    from inversion_gym.scenarios import CASE_CONDITIONS, PAPER_REPORTED, paper_scenarios
+    from inversion_gym.simulation import simulate_scenario
 
     records, rows = [], []
     out_dir = Path(args.out)
@@ -85,94 +84,124 @@ def _ci(values) -> str:
     return f"[{values[0]:.3g}, {values[1]:.3g}]"
 
 
-def run_suite(args) -> int:
-    import csv
+def _load_agents(paths) -> list:
+    """(name, model, meta) per zip, each unpickled once (only the paths the user names: SB3 zips hold
+    pickled data)."""
+    from inversion_gym.agents.io import load_agent
 
-    from agents.io import load_agent, parse_kv
-    from agents.suite import (
-        agent_method,
-        baseline_method,
-        episode_rms,
-        incremental_method,
-        parse_faults,
-        run_method,
-        summarise,
-    )
+    return [(Path(path).stem, *load_agent(path)) for path in paths or []]
+
+
+def _suite_settings(args, agents) -> dict:
+    """The env arguments the suite flies every method with (each agent adds its own interface)."""
+    from inversion_gym.agents.io import parse_kv
+
     from inversion_gym.envs.config import EnvConfig
 
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.seed < SUITE_MIN_SEED:
-        raise CLIError(f"--seed must be >= {SUITE_MIN_SEED} so that the suite's draws stay apart from training's")
-    methods = [baseline_method()]
-    task = args.task
-    trained_envelopes = []
-    for path in args.agent or []:
-        model, meta = load_agent(path)  # only the paths the user names; SB3 zips hold pickled data
-        methods.append(agent_method(Path(path).stem, model, meta))
+    task, envelope = args.task, None
+    for _, _, meta in agents:
         trained_on = meta.get("env_kwargs") or {}
         task = task or trained_on.get("task") or _task_of(meta.get("env_id"))
-        trained_envelopes.append(trained_on.get("envelope"))
-    task = task or "phi_alpha_beta"
+    if args.envelope:
+        envelope = parse_kv(args.envelope, "--envelope")
+    elif agents:
+        envelope = (agents[0][2].get("env_kwargs") or {}).get("envelope")
+    settings = {"task": task or "phi_alpha_beta", "uncertainty": args.uncertainty, "spread": args.spread,
+                "actuators": args.actuators}  # fmt: skip
+    if envelope:
+        settings["envelope"] = envelope
+    try:
+        EnvConfig(**settings)
+    except (TypeError, ValueError) as exc:
+        raise CLIError(str(exc)) from None
+    return settings
+
+
+def _suite_methods(args, agents) -> list:
+    from inversion_gym.agents.suite import agent_method, baseline_method, incremental_method
+
+    methods = [baseline_method()] + [agent_method(name, model, meta) for name, model, meta in agents]
     if args.incremental:
-        first = load_agent(args.agent[0])[1] if args.agent else {}
-        methods.append(incremental_method(first.get("env_kwargs")))
-    envelope = parse_kv(args.envelope, "--envelope") if args.envelope else (trained_envelopes or [None])[0]
+        methods.append(incremental_method(agents[0][2].get("env_kwargs") if agents else None))
     names = [m.name for m in methods]
     if len(set(names)) != len(names):
         raise CLIError(f"two agents share a file name {names}; rename one")
-    suite_kwargs = {"task": task, "uncertainty": args.uncertainty, "spread": args.spread, "actuators": args.actuators}
-    if envelope:
-        suite_kwargs["envelope"] = envelope
-    try:
-        EnvConfig(**suite_kwargs)
-        faults = parse_faults(args.faults)
-    except ValueError as exc:
-        raise CLIError(str(exc)) from None
-    seeds = [args.seed + i for i in range(args.episodes)]
-    results: dict = {"settings": {**suite_kwargs, "episodes": args.episodes, "seed": args.seed,
-                                  "faults": [dataclasses.asdict(f) for f in faults]},
-                     "methods": {}, "faults": {}}  # fmt: skip
+    return methods
+
+
+def _fault_key(f) -> str:
+    return f"{f.type}:{f.surface}:{f.time:g}" + ("" if f.value is None else f":{f.value:g}")
+
+
+def _fly_suite(methods, settings, seeds, faults, seed) -> tuple[dict, dict, dict]:
+    """Every method on the held-out draws, the nominal scenario and each fault: (results, traces, per-episode
+    RMS)."""
+    from inversion_gym.agents.suite import episode_rms, evaluate_method, run_method, summarise
+
+    results = {"methods": {}, "faults": {}}
     traces, per_episode = {}, {}
     for m in methods:
-        records = run_method(m, suite_kwargs, seeds, trace=0)
-        traces[m.name] = records[0].trace
-        per_episode[m.name] = episode_rms(records, task).tolist()
-        summary = summarise(records, task, seed=args.seed)
-        nominal = run_method(m, {**suite_kwargs, "uncertainty": "none"}, [args.seed], options={"scenario": "nominal"})
-        nominal_summary = summarise(nominal, task)
-        summary["nominal_rms_error_deg"] = nominal_summary["rms_error_deg"]
-        summary["nominal_departures"] = nominal_summary["departures"]
+        summary, records = evaluate_method(m, settings, seeds, seed=seed, trace=0)
         results["methods"][m.name] = summary
+        traces[m.name] = records[0].trace
+        per_episode[m.name] = episode_rms(records, settings["task"]).tolist()
         for f in faults:
-            key = f"{f.type}:{f.surface}:{f.time:g}" + ("" if f.value is None else f":{f.value:g}")
-            fr = summarise(run_method(m, suite_kwargs, seeds, options={"fault": f}), task, seed=args.seed)
-            results["faults"].setdefault(key, {})[m.name] = fr
-    _print_tables(results, task)
+            fr = summarise(run_method(m, settings, seeds, options={"fault": f}), settings["task"], seed=seed)
+            results["faults"].setdefault(_fault_key(f), {})[m.name] = fr
     base = results["methods"]["inversion"]
     for name, r in results["methods"].items():
         if name != "inversion":
             r["rms_change_vs_inversion"] = r["rms_error_deg"] / base["rms_error_deg"] - 1.0
             r["nominal_rms_change_vs_inversion"] = r["nominal_rms_error_deg"] / base["nominal_rms_error_deg"] - 1.0
+    return results, traces, per_episode
+
+
+def _write_suite_csv(path: Path, results: dict) -> None:
+    import csv
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["fault", "method", "episodes", "rms_error_deg", "rms_ci_low", "rms_ci_high",
+                    "nominal_rms_error_deg", "nmae", "control_effort_deg", "max_abs_da_deg", "max_abs_dr_deg",
+                    "max_abs_de_deg", "departures"])  # fmt: skip
+        rows = [("", n, r) for n, r in results["methods"].items()]
+        rows += [(k, n, r) for k, per in results["faults"].items() for n, r in per.items()]
+        for fault, name, r in rows:
+            w.writerow([fault, name, r["episodes"], r["rms_error_deg"], *r["rms_error_deg_ci95"],
+                        r.get("nominal_rms_error_deg", ""), r["nmae"], r["control_effort_deg"], *r["max_abs_u_deg"],
+                        r["departures"]])  # fmt: skip
+
+
+def run_suite(args) -> int:
+
+    from inversion_gym.agents.suite import parse_faults
+
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.seed < SUITE_MIN_SEED:
+        raise CLIError(f"--seed must be >= {SUITE_MIN_SEED} so that the suite's draws stay apart from training's")
+    try:
+        faults = parse_faults(args.faults)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    agents = _load_agents(args.agent)
+    settings = _suite_settings(args, agents)
+    methods = _suite_methods(args, agents)
+    seeds = [args.seed + i for i in range(args.episodes)]
+    results, traces, per_episode = _fly_suite(methods, settings, seeds, faults, args.seed)
+    results = {"settings": {**settings, "episodes": args.episodes, "seed": args.seed,
+                            "faults": [dataclasses.asdict(f) for f in faults]}, **results}  # fmt: skip
+    _print_tables(results, settings["task"])
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(results, indent=2))
         print(f"JSON written to {args.json}")
     if args.csv:
-        Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-        with open(args.csv, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["fault", "method", "episodes", "rms_error_deg", "rms_ci_low", "rms_ci_high", "nominal_rms_error_deg",
-                        "nmae", "control_effort_deg", "max_abs_da_deg", "max_abs_dr_deg", "max_abs_de_deg", "departures"])
-            rows = [("", n, r) for n, r in results["methods"].items()]
-            rows += [(k, n, r) for k, per in results["faults"].items() for n, r in per.items()]
-            for fault, name, r in rows:
-                w.writerow([fault, name, r["episodes"], r["rms_error_deg"], *r["rms_error_deg_ci95"],
-                            r.get("nominal_rms_error_deg", ""), r["nmae"], r["control_effort_deg"], *r["max_abs_u_deg"],
-                            r["departures"]])  # fmt: skip
+        _write_suite_csv(Path(args.csv), results)
         print(f"CSV written to {args.csv}")
     if not args.no_plots:
-        _suite_plots(Path(args.plots), per_episode, traces, task)
+        _suite_plots(Path(args.plots), per_episode, traces, settings["task"])
         print(f"plots written to {args.plots}/")
     return 0
 
@@ -219,6 +248,7 @@ def _suite_plots(out: Path, per_episode: dict, traces: dict, task: str) -> None:
     import numpy as np
     from matplotlib.figure import Figure
 
+    from inversion_gym.inversion import tracked_slots
     from inversion_gym.plotting import time_history_figure
 
     out.mkdir(parents=True, exist_ok=True)
@@ -238,8 +268,8 @@ def _suite_plots(out: Path, per_episode: dict, traces: dict, task: str) -> None:
     overlay = None
     if len(names) > 1:
         tr = traces[names[1]]
-        overlay = (names[1], tr["t"], tr["x"], tr["u"], tr["err"][:, 1:] if task == "p_alpha_beta" else tr["err"])
-    err = first["err"][:, 1:] if task == "p_alpha_beta" else first["err"]
+        overlay = (names[1], tr["t"], tr["x"], tr["u"], tr["err"][:, tracked_slots(task)])
+    err = first["err"][:, tracked_slots(task)]
     title = f"held-out episode 0, {task}\nsolid: {names[0]}" + (f"\ndashed: {names[1]}" if overlay else "")
     fig = time_history_figure(first["t"], first["x"], first["u"], first["yc"], err, task, title=title, overlay=overlay)
     fig.savefig(out / "suite_maneuver.png")
@@ -256,7 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
     suite = sub.add_parser("suite", help="held-out robustness suite of the baseline and agents")
     suite.add_argument("--agent", nargs="+", metavar="PATH", help="SB3 model zip(s); loads only these paths")
     suite.add_argument("--episodes", type=int, default=50)
-    suite.add_argument("--seed", type=int, default=SUITE_SEED, help=f"first held-out seed (>= {SUITE_MIN_SEED})")
+    suite.add_argument("--seed", type=int, default=TEST_SEED, help=f"first held-out seed (>= {SUITE_MIN_SEED})")
     suite.add_argument("--task", default=None, help="default: the first agent's task, else phi_alpha_beta")
     suite.add_argument("--uncertainty", default="uniform")
     suite.add_argument("--spread", type=float, default=0.3)

@@ -20,16 +20,12 @@ import re
 import sys
 from pathlib import Path
 
+import inversion_gym.agents
 import yaml
+from inversion_gym.agents.io import META_KEY, CLIError, algo_of, load_yml, parse_kv
+from inversion_gym.agents.seeds import EVAL_SEED_OFFSET, TRAIN_SEED_LIMIT
 
-from agents.io import META_KEY, CLIError, algo_of, load_yml, parse_kv
-
-ROOT = Path(__file__).resolve().parent
-HYPERPARAMS = ROOT / "agents" / "hyperparams"
-#: Evaluation draws (EvalCallback) come from seed + EVAL_SEED_OFFSET; evaluate.py's suite uses seeds
-#: from 1,000,000 up. Training seeds must stay below both.
-EVAL_SEED_OFFSET = 500_000
-MAX_TRAIN_SEED = 400_000
+HYPERPARAMS = Path(inversion_gym.agents.__file__).parent / "hyperparams"
 _SPECIAL = ("n_timesteps", "n_envs", "env_kwargs", "policy", "policy_kwargs", "residual", "warmup_steps",
             "initial_log_std", "pretrain")
 _PRETRAIN_KEYS = ("expert", "samples", "epochs", "learning_rate", "anchor_steps", "anchor_learning_rate")
@@ -46,14 +42,19 @@ def next_run_dir(log_folder: Path, algo: str, env_id: str) -> Path:
     base = log_folder / algo
     base.mkdir(parents=True, exist_ok=True)
     name = env_folder_name(env_id)
-    runs = [int(m.group(1)) for p in base.glob(f"{name}_*") if (m := re.fullmatch(rf"{re.escape(name)}_(\d+)", p.name))]
-    n = max(runs, default=0) + 1
-    while True:
+    n = highest_run(base, name) + 1
+    while True:  # another run may take N between the scan and the mkdir
         try:
             (base / f"{name}_{n}").mkdir()
             return base / f"{name}_{n}"
         except FileExistsError:
             n += 1
+
+
+def highest_run(base: Path, name: str) -> int:
+    """The highest N of the ``{name}_{N}`` folders in ``base`` (0 if none)."""
+    runs = [int(m.group(1)) for p in base.glob(f"{name}_*") if (m := re.fullmatch(rf"{re.escape(name)}_(\d+)", p.name))]
+    return max(runs, default=0)
 
 
 def resolve_hyperparams(args) -> dict:
@@ -90,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", default="sac", help="sac, td3 or ppo (default sac)")
     p.add_argument("--env", default="InversionGym/Maneuver-v0", help="registered env id")
     p.add_argument("--env-kwargs", nargs="+", metavar="K:V", help="env arguments, values read as YAML")
-    p.add_argument("--seed", type=int, default=0, help=f"training seed, 0 <= seed < {MAX_TRAIN_SEED}")
+    p.add_argument("--seed", type=int, default=0, help=f"training seed, 0 <= seed < {TRAIN_SEED_LIMIT}")
     p.add_argument("-n", "--timesteps", dest="n_timesteps", type=int, default=-1,
                    help="total env steps (default: the hyperparameters' n_timesteps)")
     p.add_argument("--n-envs", type=int, default=-1, help="parallel envs (default: hyperparameters' n_envs)")
@@ -123,7 +124,7 @@ def pretrain_expert(spec, env, algo: str):
     None without one."""
     if not spec:
         return None
-    from agents.expert import make_expert
+    from inversion_gym.agents.expert import make_expert
 
     if not isinstance(spec, dict) or "expert" not in spec or set(spec) - set(_PRETRAIN_KEYS):
         raise CLIError(f"pretrain must be a mapping with 'expert' and optionally {list(_PRETRAIN_KEYS[1:])}, got {spec!r}")
@@ -137,7 +138,7 @@ def pretrain_expert(spec, env, algo: str):
 
 def pretrain(model, env, expert, spec, seed: int, verbose: int) -> None:
     """Behaviour-clone the actor from ``expert`` on the training env before RL (see ``agents.bc``)."""
-    from agents.bc import behaviour_clone, collect_expert_data
+    from inversion_gym.agents.bc import behaviour_clone, collect_expert_data
 
     obs, act = collect_expert_data(env, expert, int(spec.get("samples", 100_000)))
     losses = behaviour_clone(model, obs, act, epochs=int(spec.get("epochs", 20)),
@@ -147,58 +148,62 @@ def pretrain(model, env, expert, spec, seed: int, verbose: int) -> None:
               f" (expert action mean square {float((act ** 2).mean()):.3g})", flush=True)
 
 
-def train(args) -> int:
+def check_args(args) -> None:
     import gymnasium as gym
-    import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
-    from stable_baselines3.common.vec_env import VecMonitor
+    from inversion_gym.agents.io import ALGO_NAMES
 
     import inversion_gym  # noqa: F401  (registers the ids)
-    from agents.residual import ALGOS, ActorWarmup, zero_init_actor
-    from inversion_gym.envs.sb3 import make_sb3_vec_env
 
-    torch.set_num_threads(1)  # small MLPs: one thread is fastest, and the env kernel keeps its own
-    if args.algo not in ALGOS:
-        raise CLIError(f"unknown algorithm {args.algo!r}; valid choices are {sorted(ALGOS)}")
+    if args.algo not in ALGO_NAMES:
+        raise CLIError(f"unknown algorithm {args.algo!r}; valid choices are {sorted(ALGO_NAMES)}")
     if args.env not in gym.registry:
         ours = [e for e in gym.registry if e.startswith("InversionGym/")]
         raise CLIError(f"unknown env {args.env!r}; inversion_gym ids are {ours}")
-    if not 0 <= args.seed < MAX_TRAIN_SEED:
-        raise CLIError(f"--seed must lie in [0, {MAX_TRAIN_SEED}) to stay apart from evaluation seeds")
+    if not 0 <= args.seed < TRAIN_SEED_LIMIT:
+        raise CLIError(f"--seed must lie in [0, {TRAIN_SEED_LIMIT}) to stay apart from evaluation seeds")
 
-    resume = Path(args.resume) if args.resume else None
+
+def setup_hyperparams(args, resume: Path | None) -> dict:
+    """The run's hyperparameters (the saved config.yml of a resumed run), with the CLI's overrides."""
     if resume is not None:
         if algo_of(resume) != args.algo:
             raise CLIError(f"--resume {resume} was trained with {algo_of(resume)}, not {args.algo}")
-        run_dir = resume.parent
-        saved = load_yml(run_dir / "config.yml") if (run_dir / "config.yml").is_file() else {}
-        hyper = saved or resolve_hyperparams(args)
+        saved = resume.parent / "config.yml"
+        hyper = load_yml(saved) if saved.is_file() else {}
+        hyper = dict(hyper or resolve_hyperparams(args))
     else:
-        run_dir = None  # made once the env is known to build
         hyper = resolve_hyperparams(args)
-
-    hyper = dict(hyper)
     n_timesteps = int(args.n_timesteps if args.n_timesteps > 0 else hyper.get("n_timesteps", 100_000))
     n_envs = int(args.n_envs if args.n_envs > 0 else hyper.get("n_envs", 1))
     env_kwargs = dict(hyper.get("env_kwargs") or {})
     env_kwargs.update(parse_kv(args.env_kwargs, "--env-kwargs"))
     hyper.update({"n_timesteps": n_timesteps, "n_envs": n_envs, "env_kwargs": env_kwargs})
-    algo_kwargs = {k: v for k, v in hyper.items() if k not in _SPECIAL}
+    return hyper
+
+
+def create_envs(args, hyper):
+    """The training env and the evaluation env (its own seeds, reset to the same draws every evaluation)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from inversion_gym.envs.sb3 import make_sb3_vec_env
+
+    kwargs = hyper["env_kwargs"]
     try:
-        env = VecMonitor(make_sb3_vec_env(args.env, n_envs=n_envs, seed=args.seed, **env_kwargs))
+        env = VecMonitor(make_sb3_vec_env(args.env, n_envs=hyper["n_envs"], seed=args.seed, **kwargs))
         eval_env = VecMonitor(make_sb3_vec_env(args.env, n_envs=args.n_eval_envs,
-                                               reset_seed=args.seed + EVAL_SEED_OFFSET, **env_kwargs))  # fmt: skip
+                                               reset_seed=args.seed + EVAL_SEED_OFFSET, **kwargs))  # fmt: skip
     except (ValueError, TypeError) as exc:
         raise CLIError(f"env: {exc}") from None
-    action_mode = env.venv.venv.config.action_mode
-    spec = hyper.get("pretrain") or {}
-    expert = pretrain_expert(spec, env, args.algo)
+    return env, eval_env
 
-    run_dir = run_dir or next_run_dir(Path(args.log_folder), args.algo, args.env)
+
+def create_model(args, hyper, env, run_dir: Path, resume: Path | None, expert):
+    """A new model (zero residual, optionally cloned from the expert) or the resumed one."""
+    from inversion_gym.agents.io import load_agent
+    from inversion_gym.agents.residual import ALGOS, zero_init_actor
+
     tb = args.tensorboard_log or None
     if resume is not None:
-        from agents.io import load_agent
-
         model, _ = load_agent(resume, env=env, tensorboard_log=tb)
         buffer = _replay_buffer_for(resume)
         if buffer is not None and hasattr(model, "load_replay_buffer"):
@@ -206,52 +211,70 @@ def train(args) -> int:
             if args.verbose:
                 rb = model.replay_buffer
                 print(f"replay buffer restored from {buffer} ({rb.size() * rb.n_envs} transitions)")
-    else:
-        try:
-            model = ALGOS[args.algo](
-                hyper.get("policy", "MlpPolicy"), env, seed=args.seed, tensorboard_log=tb, verbose=args.verbose,
-                device=args.device, policy_kwargs=policy_kwargs_from(hyper.get("policy_kwargs")), **algo_kwargs,
-            )  # fmt: skip
-        except TypeError as exc:
-            if not any(run_dir.iterdir()):
-                run_dir.rmdir()
-            raise CLIError(f"unknown or invalid hyperparameter for {args.algo}: {exc}") from None
-        if action_mode == "residual" and hyper.get("residual", True):
-            zero_init_actor(model, hyper.get("initial_log_std"))
-        setattr(model, META_KEY, {"algo": args.algo, "env_id": args.env, "env_kwargs": env_kwargs})
-        if expert is not None:
-            pretrain(model, env, expert, spec, args.seed, args.verbose)
-            model.save(run_dir / "pretrained.zip")
-        (run_dir / "config.yml").write_text(yaml.safe_dump(hyper, sort_keys=True))
-    (run_dir / "args.yml").write_text(yaml.safe_dump({k: v for k, v in vars(args).items() if k != "func"}))
+        return model
+    algo_kwargs = {k: v for k, v in hyper.items() if k not in _SPECIAL}
+    try:
+        model = ALGOS[args.algo](
+            hyper.get("policy", "MlpPolicy"), env, seed=args.seed, tensorboard_log=tb, verbose=args.verbose,
+            device=args.device, policy_kwargs=policy_kwargs_from(hyper.get("policy_kwargs")), **algo_kwargs,
+        )  # fmt: skip
+    except TypeError as exc:
+        if not any(run_dir.iterdir()):
+            run_dir.rmdir()
+        raise CLIError(f"unknown or invalid hyperparameter for {args.algo}: {exc}") from None
+    if env.venv.venv.config.action_mode == "residual" and hyper.get("residual", True):
+        zero_init_actor(model, hyper.get("initial_log_std"))
+    setattr(model, META_KEY, {"algo": args.algo, "env_id": args.env, "env_kwargs": hyper["env_kwargs"]})
+    if expert is not None:
+        pretrain(model, env, expert, hyper["pretrain"], args.seed, args.verbose)
+        model.save(run_dir / "pretrained.zip")
+    (run_dir / "config.yml").write_text(yaml.safe_dump(hyper, sort_keys=True))
+    return model
 
-    off_policy = hasattr(model, "replay_buffer")
+
+def create_callbacks(args, hyper, model, eval_env, run_dir: Path, expert) -> list:
+    """Checkpoints, evaluation on held-out draws, the critic warm-up and the expert anchor."""
+    from inversion_gym.agents.residual import ActorWarmup
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+
+    n_envs = hyper["n_envs"]
     callbacks = []
     if args.save_freq > 0:
         callbacks.append(CheckpointCallback(max(args.save_freq // n_envs, 1), str(run_dir), name_prefix="rl_model",
-                                            save_replay_buffer=off_policy, verbose=args.verbose))  # fmt: skip
+                                            save_replay_buffer=hasattr(model, "replay_buffer"),
+                                            verbose=args.verbose))  # fmt: skip
     if args.eval_freq > 0:
-        callbacks.append(EvalCallback(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n_envs, 1),
-                                      best_model_save_path=str(run_dir), log_path=str(run_dir), deterministic=True,
-                                      verbose=args.verbose))  # fmt: skip
+        callbacks.append(EvalCallback(eval_env, n_eval_episodes=args.eval_episodes,
+                                      eval_freq=max(args.eval_freq // n_envs, 1), best_model_save_path=str(run_dir),
+                                      log_path=str(run_dir), deterministic=True, verbose=args.verbose))  # fmt: skip
     warmup = int(hyper.get("warmup_steps", 0) or 0)
     if warmup > 0:
         callbacks.append(ActorWarmup(warmup, verbose=args.verbose))
+    spec = hyper.get("pretrain") or {}
     if expert is not None and int(spec.get("anchor_steps", 0) or 0) > 0:
-        from agents.bc import ExpertAnchor
+        from inversion_gym.agents.bc import ExpertAnchor
 
         callbacks.append(ExpertAnchor(expert, steps=int(spec["anchor_steps"]), start=warmup,
                                       learning_rate=float(spec.get("anchor_learning_rate", 1e-4))))  # fmt: skip
+    return callbacks
+
+
+def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resumed: bool) -> bool:
+    """Train to ``n_timesteps`` and save the model (and replay buffer); Ctrl-C also saves a checkpoint.
+    Returns whether the run was interrupted."""
+    from stable_baselines3.common.callbacks import CallbackList
+
     progress = sys.stdout.isatty() if args.progress is None else args.progress
     remaining = n_timesteps - model.num_timesteps
     name = env_folder_name(args.env)
+    off_policy = hasattr(model, "replay_buffer")
     interrupted = False
     if args.verbose:
         print(f"training {args.algo} on {args.env} for {remaining} steps -> {run_dir}", flush=True)
     try:
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress,
-                        reset_num_timesteps=resume is None, tb_log_name=run_dir.name)  # fmt: skip
+                        reset_num_timesteps=not resumed, tb_log_name=run_dir.name)  # fmt: skip
     except KeyboardInterrupt:
         interrupted = True
     model.save(run_dir / f"{name}.zip")
@@ -265,6 +288,24 @@ def train(args) -> int:
         print(f"interrupted at {model.num_timesteps} steps; saved {run_dir / (name + '.zip')} and {ckpt}", flush=True)
     elif args.verbose:
         print(f"saved {run_dir / (name + '.zip')} after {model.num_timesteps} steps", flush=True)
+    return interrupted
+
+
+def train(args) -> int:
+    """rl_zoo3's order: setup, env, model, callbacks, learn and save."""
+    import torch
+
+    torch.set_num_threads(1)  # small MLPs: one thread is fastest, and the env kernel keeps its own
+    check_args(args)
+    resume = Path(args.resume) if args.resume else None
+    hyper = setup_hyperparams(args, resume)
+    env, eval_env = create_envs(args, hyper)
+    expert = pretrain_expert(hyper.get("pretrain") or {}, env, args.algo)
+    run_dir = resume.parent if resume is not None else next_run_dir(Path(args.log_folder), args.algo, args.env)
+    model = create_model(args, hyper, env, run_dir, resume, expert)
+    (run_dir / "args.yml").write_text(yaml.safe_dump({k: v for k, v in vars(args).items() if k != "func"}))
+    callbacks = create_callbacks(args, hyper, model, eval_env, run_dir, expert)
+    interrupted = learn_and_save(args, model, callbacks, run_dir, hyper["n_timesteps"], resume is not None)
     env.close()
     eval_env.close()
     return 130 if interrupted else 0

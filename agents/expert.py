@@ -5,12 +5,15 @@ from __future__ import annotations
 import numpy as np
 
 from inversion_gym.aircraft import load_condition
-from inversion_gym.dynamics import B
-from inversion_gym.envs import kernel as K
+from inversion_gym.dynamics import X_ALPHA, B
+from inversion_gym.envs.layout import OBS, OBS_DIM, OBS_DIM_MISMATCH, OBS_SCALE
 
 __all__ = ["InversionExpert", "IncrementalExpert", "EXPERTS", "make_expert"]
 
-_UINV = slice(26, 29)  # observation entries: inversion command / position limits (see ManeuverEnv's card)
+_UINV = OBS["u_inv"]  # the inversion command / position limits (see ManeuverEnv's card)
+_ALPHA = OBS.state + X_ALPHA
+_MISMATCH = OBS["mismatch"]
+_SCALE = OBS_SCALE[0]  # alpha and the mismatch have the same scale in every task
 
 
 class InversionExpert:
@@ -37,8 +40,8 @@ class InversionExpert:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
-        if obs.shape[-1] not in (K.OBS_DIM, K.OBS_DIM_MISMATCH):
-            raise ValueError(f"observation must end in {K.OBS_DIM} or {K.OBS_DIM_MISMATCH} entries, got shape {obs.shape}")
+        if obs.shape[-1] not in (OBS_DIM, OBS_DIM_MISMATCH):
+            raise ValueError(f"observation must end in {OBS_DIM} or {OBS_DIM_MISMATCH} entries, got shape {obs.shape}")
         if self.action_mode == "residual":
             return np.zeros(obs.shape[:-1] + (3,), np.float32), state
         return np.clip(obs[..., _UINV], -1.0, 1.0).astype(np.float32), state
@@ -66,15 +69,15 @@ class IncrementalExpert:
     def correction(self, obs: np.ndarray) -> np.ndarray:
         """The surface correction (rad), shape (N, 3), from observations (N, 39)."""
         x = np.zeros((len(obs), 7))
-        x[:, 3] = obs[:, 13].astype(float) * K.OBS_SCALE[0, 13]  # B(x) depends on alpha alone
-        b = B(x, self._p)[:, :3, :]
-        mismatch = obs[:, K.OBS_DIM:K.OBS_DIM_MISMATCH].astype(float) * K.OBS_SCALE[0, K.OBS_DIM:]
+        x[:, X_ALPHA] = obs[:, _ALPHA].astype(float) * _SCALE[_ALPHA]  # B(x) depends on alpha alone
+        b = B(x, self._p)[:, :3, :]  # the (p, q, r) rows: D1 of Eq. (4)
+        mismatch = obs[:, _MISMATCH].astype(float) * _SCALE[_MISMATCH]
         return -np.linalg.solve(b, mismatch[:, :, None])[:, :, 0]
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
-        if obs.shape[-1] != K.OBS_DIM_MISMATCH:
-            raise ValueError(f"IncrementalExpert needs the env's observe_mismatch=True ({K.OBS_DIM_MISMATCH} entries), "
+        if obs.shape[-1] != OBS_DIM_MISMATCH:
+            raise ValueError(f"IncrementalExpert needs the env's observe_mismatch=True ({OBS_DIM_MISMATCH} entries), "
                              f"got shape {obs.shape}")
         flat = obs.reshape(-1, obs.shape[-1])
         act = np.clip(self.correction(flat) / self.scale, -1.0, 1.0).astype(np.float32)

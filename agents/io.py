@@ -16,7 +16,10 @@ import yaml
 
 __all__ = ["CLIError", "parse_kv", "load_yml", "algo_of", "load_agent", "META_KEY", "ALGO_NAMES"]
 
-ALGO_NAMES = ("sac", "td3", "ppo")  # agents.residual.ALGOS (imported lazily: torch is slow to import)
+#: The algorithms, by their CLI names: the Stable-Baselines3 class of each (``residual.ALGOS`` imports them;
+#: importing SB3 pulls in torch, so this module names them only).
+ALGO_CLASSES = {"sac": "SAC", "td3": "TD3", "ppo": "PPO"}
+ALGO_NAMES = tuple(ALGO_CLASSES)
 
 #: Attribute saved with each model: {"algo", "env_id", "env_kwargs"}.
 META_KEY = "inversion_gym_meta"

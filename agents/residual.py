@@ -11,14 +11,17 @@ from __future__ import annotations
 
 import copy
 
+import stable_baselines3
 import torch
 from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
+from .io import ALGO_CLASSES
+
 __all__ = ["ALGOS", "actor_modules", "zero_init_actor", "ActorWarmup"]
 
-ALGOS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "td3": TD3, "ppo": PPO}
+ALGOS: dict[str, type[BaseAlgorithm]] = {name: getattr(stable_baselines3, cls) for name, cls in ALGO_CLASSES.items()}
 
 
 def _last_linear(module: torch.nn.Module) -> torch.nn.Linear:

@@ -26,18 +26,17 @@ from collections.abc import Callable
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from inversion_gym.envs import ManeuverVectorEnv
-from inversion_gym.envs import kernel as K
+from inversion_gym.envs import EnvConfig, ManeuverVectorEnv
 from inversion_gym.envs.config import Fault
+from inversion_gym.inversion import tracked_slots
 
 from .expert import IncrementalExpert, InversionExpert
 
 __all__ = ["Method", "EpisodeRecord", "baseline_method", "incremental_method", "agent_method", "run_method",
-           "episode_rms", "summarise"]
+           "episode_rms", "summarise", "evaluate_method"]  # fmt: skip
 
-_ENV_KEYS_FROM_AGENT = ("action_mode", "residual_scale_deg", "residual_gate_deg_s2", "action_repeat", "clip_command",
-                        "clip_inversion", "observe_mismatch", "control_dt", "substeps", "position_limits_deg", "rate_limits_deg_s",
-                        "actuator_tau", "delay_steps")  # fmt: skip
+#: The env arguments an agent brings with it (its interface); the suite sets the rest.
+_AGENT_FIELDS = EnvConfig.agent_fields()
 
 
 @dataclasses.dataclass
@@ -67,14 +66,14 @@ def incremental_method(env_kwargs: dict | None = None) -> Method:
     """The ``IncrementalExpert`` (INDI-style mismatch canceller), by default with a 20 deg residual at
     200 Hz; ``env_kwargs`` (e.g. an agent's) override, observe_mismatch forced on."""
     kwargs = {"residual_scale_deg": (20.0, 20.0, 20.0), "clip_command": True}
-    kwargs.update({k: v for k, v in (env_kwargs or {}).items() if k in _ENV_KEYS_FROM_AGENT})
+    kwargs.update({k: v for k, v in (env_kwargs or {}).items() if k in _AGENT_FIELDS})
     kwargs.update(observe_mismatch=True, action_mode="residual")
     expert = IncrementalExpert(kwargs["residual_scale_deg"])
     return Method("incremental", lambda obs: expert.predict(obs)[0], kwargs)
 
 
 def agent_method(name: str, model, meta: dict) -> Method:
-    kwargs = {k: v for k, v in (meta.get("env_kwargs") or {}).items() if k in _ENV_KEYS_FROM_AGENT}
+    kwargs = {k: v for k, v in (meta.get("env_kwargs") or {}).items() if k in _AGENT_FIELDS}
     return Method(name, lambda obs: model.predict(obs, deterministic=True)[0], kwargs)
 
 
@@ -93,11 +92,10 @@ def run_method(method: Method, suite_kwargs: dict, seeds: list[int], options: di
         actions = np.asarray(method.predict(obs), dtype=np.float32).reshape(n, 3)
         obs, _, term, trunc, info = venv.step(actions)
         if hist is not None and not done[trace]:
-            s = venv._batch.S[trace]
             hist["t"].append(info["t"][trace])
-            hist["x"].append(s[K.S_X:K.S_X + 7].copy())
+            hist["x"].append(venv.states[trace])
             hist["u"].append(info["u_applied"][trace].copy())
-            hist["yc"].append(s[K.S_YC:K.S_YC + 3].copy())
+            hist["yc"].append(venv.rate_commands[trace])
             hist["err"].append(np.radians(info["tracking_error_deg"][trace]))
         ended = (term | trunc) & ~done
         for i in np.flatnonzero(ended):
@@ -119,13 +117,13 @@ def _bootstrap(stat: Callable[[np.ndarray], float], n: int, rng: np.random.Gener
 
 def episode_rms(records: list[EpisodeRecord], task: str) -> np.ndarray:
     """Each episode's RMS tracking error (deg) over the tracked angles."""
-    first = 1 if task == "p_alpha_beta" else 0
-    return np.array([math.sqrt(np.mean(r.rms_per_output[first:] ** 2)) for r in records])
+    tracked = tracked_slots(task)
+    return np.array([math.sqrt(np.mean(r.rms_per_output[tracked] ** 2)) for r in records])
 
 
 def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
     """Metrics over episodes with 95 % bootstrap intervals (see the module docstring)."""
-    first = 1 if task == "p_alpha_beta" else 0
+    tracked = tracked_slots(task)
     sq = np.array([r.rms_per_output**2 * r.samples for r in records])  # (E, 3) sums of squares
     ns = np.array([r.samples for r in records], dtype=float)
     nmae = np.array([r.nmae for r in records])
@@ -136,7 +134,7 @@ def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
     n = len(records)
     ep_rms = episode_rms(records, task)
 
-    def pooled(rows, cols=slice(first, 3)):
+    def pooled(rows, cols=tracked):
         return float(math.sqrt(sq[rows][:, cols].sum() / (ns[rows].sum() * sq[:, cols].shape[1])))
 
     all_rows = np.arange(n)
@@ -161,6 +159,19 @@ def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
         "terminations": {k: int(v) for k, v in zip(*np.unique([r.termination for r in records], return_counts=True), strict=False)},
     }
     return out
+
+
+def evaluate_method(method: Method, suite_kwargs: dict, seeds: list[int], seed: int = 0, trace: int | None = None):
+    """The suite's summary of one method on the held-out draws ``seeds`` plus the task's nominal paper
+    scenario (``nominal_rms_error_deg``, ``nominal_departures``); returns (summary, records)."""
+    task = suite_kwargs["task"]
+    records = run_method(method, suite_kwargs, seeds, trace=trace)
+    summary = summarise(records, task, seed=seed)
+    nominal_kwargs = {**suite_kwargs, "uncertainty": "none"}
+    nominal = summarise(run_method(method, nominal_kwargs, seeds[:1], options={"scenario": "nominal"}), task)
+    summary["nominal_rms_error_deg"] = nominal["rms_error_deg"]
+    summary["nominal_departures"] = nominal["departures"]
+    return summary, records
 
 
 def parse_faults(specs: list[str] | None) -> list[Fault]:

@@ -29,7 +29,8 @@ def end_to_end(cache_dir: str) -> float:
 
 
 def main() -> None:
-    from inversion_gym.simulation import paper_scenarios, simulate_scenario
+    from inversion_gym.scenarios import paper_scenarios
+    from inversion_gym.simulation import simulate_scenario
 
     for sc in paper_scenarios():  # compile / load the cache
         simulate_scenario(sc)

@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from inversion_gym.envs import ManeuverEnv
-from inversion_gym.simulation import scenario, simulate_scenario
+from inversion_gym.scenarios import PAPER_TASK_ORDER, scenario
+from inversion_gym.simulation import simulate_scenario
 
-TASKS = ("phi_alpha_beta", "p_alpha_beta", "phi_theta_beta")
+TASKS = PAPER_TASK_ORDER
 RATES_HZ = (1000, 400, 200, 100, 50)
 
 

@@ -14,23 +14,22 @@ import re
 import shutil
 from pathlib import Path
 
-from agents.io import load_agent
-from agents.suite import agent_method, baseline_method, run_method, summarise
+from inversion_gym.agents.io import load_agent
+from inversion_gym.agents.seeds import VALIDATION_SEED
+from inversion_gym.agents.suite import agent_method, baseline_method, evaluate_method
 
 
 def evaluate(method, kwargs, seeds) -> dict:
-    res = summarise(run_method(method, kwargs, seeds), kwargs["task"])
-    nominal = summarise(run_method(method, {**kwargs, "uncertainty": "none"}, [seeds[0]], options={"scenario": "nominal"}),
-                        kwargs["task"])  # fmt: skip
+    res, _ = evaluate_method(method, kwargs, seeds)
     return {"rms": res["rms_error_deg"], "mean_episode_rms": res["mean_episode_rms_error_deg"],
-            "departures": res["departures"], "nominal_rms": nominal["rms_error_deg"]}  # fmt: skip
+            "departures": res["departures"], "nominal_rms": res["nominal_rms_error_deg"]}  # fmt: skip
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run_dir")
     p.add_argument("--episodes", type=int, default=50)
-    p.add_argument("--seed", type=int, default=950_000)
+    p.add_argument("--seed", type=int, default=VALIDATION_SEED)
     p.add_argument("--copy-to", default=None)
     args = p.parse_args()
     run = Path(args.run_dir)

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from inversion_gym import TASKS
 from inversion_gym.envs import ManeuverEnv
 
-TASKS = ("phi_alpha_beta", "phi_theta_beta", "p_alpha_beta")
 EXTREMES = np.array([-1e300, -1e6, -1.0, 0.0, 1.0, 1e6, 1e300])
 
 

@@ -19,14 +19,14 @@ from importlib import resources
 
 import numpy as np
 
+from .validation import number
+
 __all__ = [
     "AircraftParams",
     "CONDITIONS",
     "PARAM_NAMES",
     "PARAM_SIZE",
     "UNCERTAIN_DERIVATIVES",
-    "d1_trim_determinant",
-    "design_model",
     "load_condition",
     "provenance",
 ]
@@ -75,12 +75,7 @@ class AircraftParams:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise ValueError(f"AircraftParams.{field.name} must be a real number, got {value!r}")
-            if not math.isfinite(float(value)):
-                raise ValueError(f"AircraftParams.{field.name} must be finite, got {value!r}")
-            object.__setattr__(self, field.name, float(value))
+            object.__setattr__(self, field.name, number(f"AircraftParams.{field.name}", getattr(self, field.name)))
         lateral = self.l_da * self.n_dr - self.n_da * self.l_dr
         scale = abs(self.l_da * self.n_dr) + abs(self.n_da * self.l_dr)
         if scale == 0.0 or abs(lateral) <= 1e-9 * scale:
@@ -154,10 +149,7 @@ class AircraftParams:
         derivative; not the inertia ratios, g/V or trim angles). ``rng`` is a numpy Generator or a seed,
         so equal seeds give equal aircraft. ``spread`` must lie in [0, 1).
         """
-        if not isinstance(spread, (int, float, np.floating)) or not math.isfinite(float(spread)):
-            raise ValueError(f"perturbed: spread must be a finite number, got {spread!r}")
-        if not 0.0 <= float(spread) < 1.0:
-            raise ValueError(f"perturbed: spread must lie in [0, 1), got {spread!r}")
+        spread = number("perturbed: spread", spread, low=0.0, high=1.0, high_open=True)
         names = tuple(UNCERTAIN_DERIVATIVES if names is None else names)
         unknown = sorted(set(names) - set(PARAM_NAMES))
         if unknown:
@@ -213,13 +205,3 @@ def load_condition(name: str) -> AircraftParams:
     raw["alpha0"] = math.radians(raw.pop("alpha0_deg"))
     raw["theta0"] = math.radians(raw.pop("theta0_deg"))
     return AircraftParams.from_mapping(raw)
-
-
-def design_model(params: AircraftParams) -> AircraftParams:
-    """Function form of ``AircraftParams.design_model``."""
-    return params.design_model()
-
-
-def d1_trim_determinant(params: AircraftParams) -> float:
-    """det D1 at trim (Eq. 4 with dalpha = 0), the scale against which nearness to set M is measured."""
-    return -(params.l_da * params.n_dr - params.n_da * params.l_dr) * params.mbar_de

@@ -15,11 +15,14 @@ import numpy as np
 from numba import njit
 
 from .aircraft import AircraftParams
+from .jit import kernel
 
 __all__ = ["f", "B", "state_derivative", "rk4_step", "STATE_NAMES", "INPUT_NAMES"]
 
 STATE_NAMES = ("p", "q", "r", "alpha", "beta", "phi", "theta")
 INPUT_NAMES = ("da", "dr", "de")
+#: Indices into the state x.
+X_P, X_Q, X_R, X_ALPHA, X_BETA, X_PHI, X_THETA = range(7)
 
 # Indices into AircraftParams.array (the dataclass field order; tests check it).
 L_BETA, L_Q, L_R, L_BETAALPHA, L_RALPHA, L_P, I1 = 0, 1, 2, 3, 4, 5, 6
@@ -31,13 +34,13 @@ Z_DE, Y_DA, Y_DR, G_OVER_V, ALPHA0, THETA0 = 26, 27, 28, 29, 30, 31
 SIN_ALPHA0, COS_ALPHA0, COS_THETA0 = 32, 33, 34  # derived entries of AircraftParams.array
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def drift_kernel(x, P, out):
     """f(x) of Eq. (1) into ``out`` (7,)."""
     drift_trig_kernel(x, P, out, math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6]))
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def drift_trig_kernel(x, P, out, sphi, cphi, sth, cth):
     """``drift_kernel`` given sin, cos of phi and theta (so that callers can share them)."""
     p, q, r, alpha, beta = x[0], x[1], x[2], x[3], x[4]
@@ -63,53 +66,77 @@ def drift_trig_kernel(x, P, out, sphi, cphi, sth, cth):
     out[6] = q * cphi - r * sphi
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
+def control_derivatives(x, P):
+    """The entries of B(x) that Eq. (1) makes nonzero, as a tuple: (B_p,da, B_p,dr, B_q,de, B_r,da, B_r,dr,
+    B_alpha,de, B_beta,da, B_beta,dr). Rows (p, q, r) are the decoupling matrix D1 of Eq. (4); only the
+    aileron entries depend on the state (through dalpha)."""
+    dalpha = x[3] - P[ALPHA0]
+    return (
+        P[L_DA] + P[L_ALPHADA] * dalpha,
+        P[L_DR],
+        P[MBAR_DE],
+        P[N_DA] + P[N_ALPHADA] * dalpha,
+        P[N_DR],
+        P[Z_DE],
+        P[Y_DA],
+        P[Y_DR],
+    )
+
+
+@kernel
 def input_matrix_kernel(x, P, out):
     """B(x) of Eq. (1) into ``out`` (7, 3)."""
-    dalpha = x[3] - P[ALPHA0]
+    b_pa, b_pr, b_qe, b_ra, b_rr, b_ae, b_ba, b_br = control_derivatives(x, P)
     out[:] = 0.0
-    out[0, 0] = P[L_DA] + P[L_ALPHADA] * dalpha
-    out[0, 1] = P[L_DR]
-    out[1, 2] = P[MBAR_DE]
-    out[2, 0] = P[N_DA] + P[N_ALPHADA] * dalpha
-    out[2, 1] = P[N_DR]
-    out[3, 2] = P[Z_DE]
-    out[4, 0] = P[Y_DA]
-    out[4, 1] = P[Y_DR]
+    out[0, 0], out[0, 1] = b_pa, b_pr
+    out[1, 2] = b_qe
+    out[2, 0], out[2, 1] = b_ra, b_rr
+    out[3, 2] = b_ae
+    out[4, 0], out[4, 1] = b_ba, b_br
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def xdot_kernel(x, u, P, out):
     """x' = f(x) + B(x) u into ``out`` (7,)."""
     drift_kernel(x, P, out)
-    dalpha = x[3] - P[ALPHA0]
-    out[0] += (P[L_DA] + P[L_ALPHADA] * dalpha) * u[0] + P[L_DR] * u[1]
-    out[1] += P[MBAR_DE] * u[2]
-    out[2] += (P[N_DA] + P[N_ALPHADA] * dalpha) * u[0] + P[N_DR] * u[1]
-    out[3] += P[Z_DE] * u[2]
-    out[4] += P[Y_DA] * u[0] + P[Y_DR] * u[1]
+    b_pa, b_pr, b_qe, b_ra, b_rr, b_ae, b_ba, b_br = control_derivatives(x, P)
+    out[0] += b_pa * u[0] + b_pr * u[1]
+    out[1] += b_qe * u[2]
+    out[2] += b_ra * u[0] + b_rr * u[1]
+    out[3] += b_ae * u[2]
+    out[4] += b_ba * u[0] + b_br * u[1]
 
 
-@njit(cache=True, error_model="numpy")
-def rk4_kernel(x, u, dt, P, out):
-    """One classical RK4 step of Eq. (1) with u held, from x into ``out`` (out may alias x)."""
-    k1 = np.empty(7)
-    k2 = np.empty(7)
-    k3 = np.empty(7)
-    k4 = np.empty(7)
-    xs = np.empty(7)
-    xdot_kernel(x, u, P, k1)
+#: Rows of the RK4 scratch array (``rk4_kernel``): the four stage states, then the four derivatives.
+RK4_STAGES, RK4_SLOPES, RK4_ROWS = 0, 4, 8
+
+
+@kernel
+def rk4_kernel(x, u, h, P, W):
+    """One classical RK4 step of Eq. (1) with u held, advancing x (7,) in place.
+
+    ``W`` (``RK4_ROWS``, 7) is scratch; on return its rows ``RK4_STAGES + k`` hold the states at which the
+    four slopes were taken (at t, t + h/2, t + h/2, t + h) and rows ``RK4_SLOPES + k`` the slopes, so that a
+    caller can integrate quantities driven by the state (the controller's integrators) with the same
+    stages.
+    """
+    x1, x2, x3, x4 = W[RK4_STAGES], W[RK4_STAGES + 1], W[RK4_STAGES + 2], W[RK4_STAGES + 3]
+    k1, k2, k3, k4 = W[RK4_SLOPES], W[RK4_SLOPES + 1], W[RK4_SLOPES + 2], W[RK4_SLOPES + 3]
     for i in range(7):
-        xs[i] = x[i] + 0.5 * dt * k1[i]
-    xdot_kernel(xs, u, P, k2)
+        x1[i] = x[i]
+    xdot_kernel(x1, u, P, k1)
     for i in range(7):
-        xs[i] = x[i] + 0.5 * dt * k2[i]
-    xdot_kernel(xs, u, P, k3)
+        x2[i] = x[i] + 0.5 * h * k1[i]
+    xdot_kernel(x2, u, P, k2)
     for i in range(7):
-        xs[i] = x[i] + dt * k3[i]
-    xdot_kernel(xs, u, P, k4)
+        x3[i] = x[i] + 0.5 * h * k2[i]
+    xdot_kernel(x3, u, P, k3)
     for i in range(7):
-        out[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        x4[i] = x[i] + h * k3[i]
+    xdot_kernel(x4, u, P, k4)
+    for i in range(7):
+        x[i] = x1[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -133,10 +160,11 @@ def _batched_B(X, P, out):
 @njit(cache=True, error_model="numpy")
 def _batched_rk4(X, U, dt, P, substeps, out):
     h = dt / substeps
+    W = np.empty((RK4_ROWS, 7))
     for n in range(X.shape[0]):
         out[n] = X[n]
         for _ in range(substeps):
-            rk4_kernel(out[n], U[n], h, P, out[n])
+            rk4_kernel(out[n], U[n], h, P, W)
 
 
 def _as_states(x) -> tuple[np.ndarray, bool]:

@@ -32,7 +32,6 @@ import dataclasses
 import math
 
 import numpy as np
-from numba import njit
 
 from .aircraft import AircraftParams
 from .dynamics import (
@@ -40,24 +39,27 @@ from .dynamics import (
     COS_ALPHA0,
     COS_THETA0,
     G_OVER_V,
-    L_ALPHADA,
     L_DA,
     L_DR,
-    MBAR_DE,
-    N_ALPHADA,
     N_DA,
     N_DR,
     SIN_ALPHA0,
     Y_BETA,
     Z_ALPHA,
+    control_derivatives,
     drift_trig_kernel,
-)  # fmt: skip
+)
+from .jit import kernel
 from .reference import Reference, reference_kernel
+from .validation import number
 
 __all__ = [
     "TASKS",
-    "TASK_OUTPUTS",
+    "TASK_PHI_ALPHA_BETA",
+    "TASK_PHI_THETA_BETA",
+    "TASK_P_ALPHA_BETA",
     "OUTPUT_INDEX",
+    "XI_SLOT",
     "SINGULAR_SETS",
     "Gains",
     "SingularSetError",
@@ -65,16 +67,21 @@ __all__ = [
     "ControlOutput",
     "control_kernel",
     "task_index",
+    "tracked_slots",
 ]
 
 TASKS: tuple[str, ...] = ("phi_alpha_beta", "phi_theta_beta", "p_alpha_beta")
-TASK_OUTPUTS: dict[str, tuple[str, ...]] = {
-    "phi_alpha_beta": ("phi", "alpha", "beta"),
-    "phi_theta_beta": ("phi", "theta", "beta"),
-    "p_alpha_beta": ("p", "alpha", "beta"),
-}
-#: State index of each task's three outputs (rows follow TASKS).
+#: Task ids (index into TASKS), as the kernels take them.
+TASK_PHI_ALPHA_BETA, TASK_PHI_THETA_BETA, TASK_P_ALPHA_BETA = 0, 1, 2
+#: State index of each task's three outputs z (rows follow TASKS): (phi, alpha, beta), (phi, theta, beta),
+#: (p, alpha, beta).
 OUTPUT_INDEX = np.array([[5, 3, 4], [5, 6, 4], [0, 3, 4]], dtype=np.int64)
+#: Integrator slot (index into xi) of each output's error: the phi tasks (w_1, w_2, w_3, 0); the p task
+#: (w_alpha, w_beta, 0, w_p) with w_p the roll-rate integral of Eq. (31).
+XI_SLOT = np.array([[0, 1, 2], [0, 1, 2], [3, 0, 1]], dtype=np.int64)
+#: First output slot whose error is a tracked angle: the p task tracks (alpha, beta) and flies p - p_c as
+#: a rate (slot 0), so its scores and tracking integrators skip slot 0.
+FIRST_TRACKED = np.array([0, 0, 1], dtype=np.int64)
 #: Status codes of the kernels: 0 regular, then the singular set reached.
 SINGULAR_SETS: tuple[str, ...] = ("", "M", "M1", "M2")
 STATUS_OK, STATUS_M, STATUS_M1, STATUS_M2 = 0, 1, 2, 3
@@ -84,6 +91,11 @@ def task_index(task: str) -> int:
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; valid tasks are {list(TASKS)}")
     return TASKS.index(task)
+
+
+def tracked_slots(task: str) -> slice:
+    """The output slots scored as tracked angles: all three, or (alpha, beta) for the p task."""
+    return slice(int(FIRST_TRACKED[task_index(task)]), 3)
 
 
 class SingularSetError(RuntimeError):
@@ -110,12 +122,9 @@ class Gains:
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if not isinstance(value, (int, float, np.floating)) or not math.isfinite(value) or value < 0:
-                raise ValueError(f"Gains.{field.name} must be a finite number >= 0, got {value!r}")
-            object.__setattr__(self, field.name, float(value))
-        if min(self.lambda1, self.lambda2, self.lambda3, self.mu0) <= 0:
-            raise ValueError("Gains: lambda1..3 and mu0 must be > 0")
+            positive = field.name in ("lambda1", "lambda2", "lambda3", "mu0")
+            value = number(f"Gains.{field.name}", getattr(self, field.name), low=0.0, low_open=positive)
+            object.__setattr__(self, field.name, value)
 
     @classmethod
     def paper(cls, task: str) -> Gains:
@@ -133,7 +142,41 @@ class Gains:
 # ---------------------------------------------------------------------------------------------------
 # Kernels
 # ---------------------------------------------------------------------------------------------------
-@njit(cache=True, error_model="numpy")
+@kernel
+def z_tilde(task, x, ref):
+    """The output error z - z_c of the task's three outputs (``OUTPUT_INDEX``) against the reference values
+    ``ref`` (slots 0-2), as a tuple; for the p task slot 0 is p - p_c."""
+    return (
+        x[OUTPUT_INDEX[task, 0]] - ref[0],
+        x[OUTPUT_INDEX[task, 1]] - ref[1],
+        x[OUTPUT_INDEX[task, 2]] - ref[2],
+    )
+
+
+@kernel
+def integrator_rate(task, x, ref, out):
+    """xi' (4,): each output's error z - z_c in its integrator slot (``XI_SLOT``), the unused slot 0."""
+    e = z_tilde(task, x, ref)
+    for i in range(4):
+        out[i] = 0.0
+    for j in range(3):
+        out[XI_SLOT[task, j]] = e[j]
+
+
+@kernel
+def integrate_over_rk4_step(task, stages, ref_start, ref_mid, ref_end, h, xi):
+    """Advance the integrators xi by one RK4 step of length h, in place, with xi' = z - z_c taken at the
+    plant's four RK4 stage states ``stages`` (rows of ``dynamics.rk4_kernel``'s scratch) and the reference
+    at t, t + h/2 (twice) and t + h."""
+    e1 = z_tilde(task, stages[0], ref_start)
+    e2 = z_tilde(task, stages[1], ref_mid)
+    e3 = z_tilde(task, stages[2], ref_mid)
+    e4 = z_tilde(task, stages[3], ref_end)
+    for j in range(3):
+        xi[XI_SLOT[task, j]] += h / 6.0 * (e1[j] + 2.0 * e2[j] + 2.0 * e3[j] + e4[j])
+
+
+@kernel
 def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, cth):
     """Outer loop: (yc, yc_dot, xi_dot) into the output arrays; returns (status, nearness of G).
 
@@ -141,18 +184,18 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, 
     drift f(x), whose kinematic rows are x' along the design model; then sin, cos of phi and theta.
     Scalar code, no allocation.
     """
-    p, alpha, beta, phi, theta = x[0], x[3], x[4], x[5], x[6]
-    dalpha = alpha - P[ALPHA0]
+    beta = x[4]
+    dalpha = x[3] - P[ALPHA0]
     sa = P[SIN_ALPHA0] + dalpha
     ca = P[COS_ALPHA0]
     gv = P[G_OVER_V]
     mu1, mu0 = gains[4], gains[5]
     alphad, betad, phid, thetad = fd[3], fd[4], fd[5], fd[6]
+    integrator_rate(task, x, ref, xid)
+    zt0, zt1, zt2 = z_tilde(task, x, ref)
 
-    if task == 2:  # (p, alpha, beta): Eqs. (35), (39); G3 = diag(1, -cos alpha0) is regular on M
+    if task == TASK_P_ALPHA_BETA:  # Eqs. (35), (39); G3 = diag(1, -cos alpha0) is regular on M
         pc, pcd = ref[0], ref[3]
-        at = alpha - ref[1]
-        bt = beta - ref[2]
         h31 = P[Z_ALPHA] * dalpha + gv * (cth * cphi - P[COS_THETA0]) - pc * beta
         h32 = P[Y_BETA] * beta + gv * cth * sphi + pc * sa
         dh31 = (
@@ -160,35 +203,31 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, 
         )
         dh32 = pc * alphad + P[Y_BETA] * betad - gv * sth * sphi * thetad + gv * cth * cphi * phid + sa * pcd
         yc[0] = pc
-        yc[1] = -h31 + ref[4] - mu1 * at - mu0 * xi[0]
-        yc[2] = (-h32 + ref[5] - mu1 * bt - mu0 * xi[1]) / (-ca)
+        yc[1] = -h31 + ref[4] - mu1 * zt1 - mu0 * xi[0]
+        yc[2] = (-h32 + ref[5] - mu1 * zt2 - mu0 * xi[1]) / (-ca)
         ycd[0] = pcd
-        ycd[1] = -dh31 + ref[7] - mu1 * (alphad - ref[4]) - mu0 * at
-        ycd[2] = (-dh32 + ref[8] - mu1 * (betad - ref[5]) - mu0 * bt) / (-ca)
-        xid[0] = at
-        xid[1] = bt
-        xid[2] = 0.0
-        xid[3] = p - pc
+        ycd[1] = -dh31 + ref[7] - mu1 * (alphad - ref[4]) - mu0 * zt1
+        ycd[2] = (-dh32 + ref[8] - mu1 * (betad - ref[5]) - mu0 * zt2) / (-ca)
         return STATUS_OK, 1.0
 
-    rc = 1.0 / cth
-    tth = sth * rc
-    sec2 = rc * rc
+    sec_th = 1.0 / cth
+    tan_th = sth * sec_th
+    sec2_th = sec_th * sec_th
     # G = [[1, g01, g02], [g10, g11, g12], [g20, 0, g22]] and its Lie derivative Gd (same pattern).
-    g01, g02 = tth * sphi, tth * cphi  # row phi' (Eqs. 8, 22)
-    d01 = sec2 * thetad * sphi + tth * cphi * phid
-    d02 = sec2 * thetad * cphi - tth * sphi * phid
+    g01, g02 = tan_th * sphi, tan_th * cphi  # row phi' (Eqs. 8, 22)
+    d01 = sec2_th * thetad * sphi + tan_th * cphi * phid
+    d02 = sec2_th * thetad * cphi - tan_th * sphi * phid
     g20, g22, d20 = sa, -ca, alphad  # row beta'
     h2 = P[Y_BETA] * beta + gv * cth * sphi
     hd2 = P[Y_BETA] * betad - gv * sth * sphi * thetad + gv * cth * cphi * phid
-    if task == 0:  # (phi, alpha, beta): Eq. (8), row alpha' = [-beta, 1, 0]
-        z1, zd1 = alpha, alphad
+    if task == TASK_PHI_ALPHA_BETA:  # Eq. (8), row alpha' = [-beta, 1, 0]
+        zd1 = alphad
         h1 = P[Z_ALPHA] * dalpha + gv * (cth * cphi - P[COS_THETA0])
         hd1 = P[Z_ALPHA] * alphad - gv * sth * cphi * thetad - gv * cth * sphi * phid
         g10, g11, g12 = -beta, 1.0, 0.0
         d10, d11, d12 = -betad, 0.0, 0.0
     else:  # (phi, theta, beta): Eq. (22), row theta' = [0, cos phi, -sin phi]
-        z1, zd1 = theta, thetad
+        zd1 = thetad
         h1 = 0.0
         hd1 = 0.0
         g10, g11, g12 = 0.0, cphi, -sphi
@@ -200,13 +239,12 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, 
     det = c00 + g01 * c01 + g02 * c02
     nearness = abs(det) / ca
     if not nearness >= gains[6]:  # also catches NaN
-        return (STATUS_M1 if task == 0 else STATUS_M2), nearness
-    r = 1.0 / det
-    i00, i01, i02 = c00 * r, -(g01 * g22) * r, (g01 * g12 - g02 * g11) * r
-    i10, i11, i12 = c01 * r, (g22 - g02 * g20) * r, (g02 * g10 - g12) * r
-    i20, i21, i22 = c02 * r, (g01 * g20) * r, (g11 - g01 * g10) * r
+        return (STATUS_M1 if task == TASK_PHI_ALPHA_BETA else STATUS_M2), nearness
+    inv_det = 1.0 / det
+    i00, i01, i02 = c00 * inv_det, -(g01 * g22) * inv_det, (g01 * g12 - g02 * g11) * inv_det
+    i10, i11, i12 = c01 * inv_det, (g22 - g02 * g20) * inv_det, (g02 * g10 - g12) * inv_det
+    i20, i21, i22 = c02 * inv_det, (g01 * g20) * inv_det, (g11 - g01 * g10) * inv_det
     # v = -h + zc' - mu1 z~ - mu0 w and its derivative along the design model (Eqs. 12, 21, 25, 30)
-    zt0, zt1, zt2 = phi - ref[0], z1 - ref[1], beta - ref[2]
     v0 = ref[3] - mu1 * zt0 - mu0 * xi[0]
     v1 = -h1 + ref[4] - mu1 * zt1 - mu0 * xi[1]
     v2 = -h2 + ref[5] - mu1 * zt2 - mu0 * xi[2]
@@ -220,37 +258,33 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, 
     ycd[0] = i00 * w0 + i01 * w1 + i02 * w2
     ycd[1] = i10 * w0 + i11 * w1 + i12 * w2
     ycd[2] = i20 * w0 + i21 * w1 + i22 * w2
-    xid[0], xid[1], xid[2], xid[3] = zt0, zt1, zt2, 0.0
     return STATUS_OK, nearness
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
-    """Inner loop, Eq. (6) (Eq. 31 for the p task): u into ``u``; returns (status, nearness of D1)."""
-    dalpha = x[3] - P[ALPHA0]
-    a = P[L_DA] + P[L_ALPHADA] * dalpha
-    b = P[L_DR]
-    c = P[N_DA] + P[N_ALPHADA] * dalpha
-    d = P[N_DR]
-    m = P[MBAR_DE]
-    det2 = a * d - b * c
-    nearness = abs(det2 / (P[L_DA] * P[N_DR] - P[N_DA] * P[L_DR]))
+    """Inner loop, Eq. (6) (Eq. 31 for the p task): u into ``u``; returns (status, nearness of D1).
+
+    D1 (Eq. 4) is the (p, q, r) rows of the design model's B(x) (``dynamics.control_derivatives``)."""
+    b_pa, b_pr, b_qe, b_ra, b_rr, _, _, _ = control_derivatives(x, P)
+    det_lateral = b_pa * b_rr - b_pr * b_ra
+    nearness = abs(det_lateral / (P[L_DA] * P[N_DR] - P[N_DA] * P[L_DR]))
     if not nearness >= gains[6]:
         u[0] = u[1] = u[2] = 0.0
         return STATUS_M, nearness
     w0 = -fd[0] + ycd[0] - gains[0] * (x[0] - yc[0])
-    if task == 2:
-        w0 -= gains[3] * xi[3]
+    if task == TASK_P_ALPHA_BETA:
+        w0 -= gains[3] * xi[XI_SLOT[task, 0]]
     w1 = -fd[1] + ycd[1] - gains[1] * (x[1] - yc[1])
     w2 = -fd[2] + ycd[2] - gains[2] * (x[2] - yc[2])
-    r = 1.0 / det2
-    u[0] = (d * w0 - b * w2) * r
-    u[1] = (a * w2 - c * w0) * r
-    u[2] = w1 / m
+    inv_det = 1.0 / det_lateral
+    u[0] = (b_rr * w0 - b_pr * w2) * inv_det
+    u[1] = (b_pa * w2 - b_ra * w0) * inv_det
+    u[2] = w1 / b_qe
     return STATUS_OK, nearness
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def control_kernel(task, x, xi, t, refp, P, gains, u, yc, ycd, xid, work):
     """Outer then inner loop. ``gains`` = (lambda1, lambda2, lambda3, lambda0, mu1, mu0, singular_tol);
     ``work`` (>= 16,) receives the design drift f(x) in [0:7] and the reference at t in [7:16].
@@ -261,7 +295,7 @@ def control_kernel(task, x, xi, t, refp, P, gains, u, yc, ycd, xid, work):
     return control_given_ref(task, x, xi, work[7:16], P, gains, u, yc, ycd, xid, work[0:7])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def control_given_ref(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd):
     """``control_kernel`` with the reference already evaluated into ``ref`` (9,); ``fd`` (7,) is work."""
     sphi, cphi, sth, cth = math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6])
@@ -305,10 +339,8 @@ class InversionController:
     ):
         if not isinstance(design_params, AircraftParams):
             raise ValueError(f"design_params must be an AircraftParams, got {type(design_params).__name__}")
-        if not (isinstance(singular_tol, (int, float)) and 0 < singular_tol < 1):
-            raise ValueError(f"singular_tol must lie in (0, 1), got {singular_tol!r}")
+        self.singular_tol = number("singular_tol", singular_tol, low=0.0, high=1.0, low_open=True, high_open=True)
         self.design_params = design_params
-        self.singular_tol = float(singular_tol)
         self._xi = np.zeros(4)
         self._set_task(task, reference, gains)
 
@@ -416,8 +448,10 @@ class InversionController:
         terminal = initial if terminal is None else terminal
         rate = roll_rate if task == "p_alpha_beta" else 0.0
         self._set_task(task, Reference(initial, terminal, lambda_c, t0=t, roll_rate=rate), gains)
-        slots = [0, 1] if task == "p_alpha_beta" else [0, 1, 2]
-        rows = [1, 2] if task == "p_alpha_beta" else [0, 1, 2]
+        # The outer integrators drive the rate commands of the tracked outputs: all three, or (q_c, r_c) for
+        # the p task, whose p_c is its reference.
+        rows = np.arange(3)[tracked_slots(task)]
+        slots = XI_SLOT[new_id, rows]
         base = self.command(x, t, xi=np.zeros(4)).yc
         jac = np.empty((len(rows), len(slots)))
         for k, s in enumerate(slots):

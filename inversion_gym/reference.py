@@ -20,27 +20,43 @@ import dataclasses
 import math
 
 import numpy as np
-from numba import njit
 
-__all__ = ["Reference", "command_filter", "roll_rate_profile", "reference_kernel", "ZETA_C", "ROLL_RATE"]
+from .jit import kernel
+from .validation import number
+
+__all__ = [
+    "Reference",
+    "roll_rate_profile",
+    "reference_kernel",
+    "reference_phase",
+    "reference_from_phase",
+    "REF_SIZE",
+    "ZETA_C",
+    "ROLL_RATE",
+]
 
 ZETA_C = 0.707
 ROLL_RATE = 1.5
 
-# Layout of the packed reference vector read by reference_kernel.
-_INITIAL, _TERMINAL, _LAMBDA, _ZETA, _T0, _ROLL = 0, 3, 6, 7, 8, 9
+# Layout of the packed reference vector (``Reference.packed``) read by the kernels: the initial and terminal
+# values of the three slots, lambda_c, zeta_c, t0, the roll-rate constant, then the filter constants derived
+# from lambda_c and zeta_c (wd, C = lambda_c / wd and k = C^2 of the closed form above).
+REF_INITIAL, REF_TERMINAL, REF_LAMBDA, REF_ZETA, REF_T0, REF_ROLL, REF_WD, REF_C, REF_K = 0, 3, 6, 7, 8, 9, 10, 11, 12
+REF_SIZE = 13
 
 
-@njit(cache=True, error_model="numpy")
+def damped_frequency(lambda_c: float, zeta_c: float) -> float:
+    """wd = wn_c sqrt(1 - zeta_c^2) with wn_c = lambda_c / zeta_c (Eq. 40)."""
+    return lambda_c / zeta_c * math.sqrt(1.0 - zeta_c * zeta_c)
+
+
+@kernel
 def reference_from_phase(refp, ex, cs, sn, er, out):
     """The reference from its phase at tau = t - t0: ``ex = exp(-lambda_c tau)``, ``cs, sn = cos, sin(wd
     tau)`` and, for the roll-rate slot, ``er = exp(-roll_rate tau)``; into the flat ``out`` (9,):
     values of the three slots, then first derivatives, then second derivatives. The three filters share
     lambda_c, so one phase serves all of them."""
-    lam, zeta, rate = refp[_LAMBDA], refp[_ZETA], refp[_ROLL]
-    wd = lam / zeta * math.sqrt(1.0 - zeta * zeta)
-    c = lam / wd
-    k = c * c
+    lam, rate, wd, c, k = refp[REF_LAMBDA], refp[REF_ROLL], refp[REF_WD], refp[REF_C], refp[REF_K]
     g = 1.0 + k - k * cs + c * sn  # A + B cos + C sin with A = 1 + k, B = -k, C = lambda_c / wd
     g1 = wd * (k * sn + c * cs)
     g2 = -wd * wd * (-k * cs + c * sn)
@@ -48,39 +64,35 @@ def reference_from_phase(refp, ex, cs, sn, er, out):
     f1 = ex * (g1 - lam * g)
     f2 = ex * (g2 - 2.0 * lam * g1 + lam * lam * g)
     for j in range(3):
-        e0 = refp[_INITIAL + j] - refp[_TERMINAL + j]
-        out[j] = refp[_TERMINAL + j] + e0 * f0
+        e0 = refp[REF_INITIAL + j] - refp[REF_TERMINAL + j]
+        out[j] = refp[REF_TERMINAL + j] + e0 * f0
         out[3 + j] = e0 * f1
         out[6 + j] = e0 * f2
     if rate > 0.0:
-        e0 = refp[_INITIAL] - refp[_TERMINAL]
-        out[0] = refp[_TERMINAL] + e0 * er
+        e0 = refp[REF_INITIAL] - refp[REF_TERMINAL]
+        out[0] = refp[REF_TERMINAL] + e0 * er
         out[3] = -rate * e0 * er
         out[6] = rate * rate * e0 * er
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def reference_phase(refp, tau, out):
     """(exp(-lambda_c tau), cos(wd tau), sin(wd tau), exp(-roll_rate tau)) into ``out`` (4,)."""
-    lam, zeta = refp[_LAMBDA], refp[_ZETA]
-    wd = lam / zeta * math.sqrt(1.0 - zeta * zeta)
-    out[0] = math.exp(-lam * tau)
+    wd = refp[REF_WD]
+    out[0] = math.exp(-refp[REF_LAMBDA] * tau)
     out[1] = math.cos(wd * tau)
     out[2] = math.sin(wd * tau)
-    out[3] = math.exp(-refp[_ROLL] * tau)
+    out[3] = math.exp(-refp[REF_ROLL] * tau)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def reference_kernel(refp, t, out):
     """Evaluate a packed reference at time t into the flat ``out`` (9,) (see ``reference_from_phase``).
     Before ``t0`` it rests at its initial value."""
-    tau = t - refp[_T0]
-    if tau < 0.0:
-        tau = 0.0
-    lam, zeta = refp[_LAMBDA], refp[_ZETA]
-    wd = lam / zeta * math.sqrt(1.0 - zeta * zeta)
-    reference_from_phase(refp, math.exp(-lam * tau), math.cos(wd * tau), math.sin(wd * tau),
-                         math.exp(-refp[_ROLL] * tau), out)
+    tau = max(t - refp[REF_T0], 0.0)
+    wd = refp[REF_WD]
+    reference_from_phase(refp, math.exp(-refp[REF_LAMBDA] * tau), math.cos(wd * tau), math.sin(wd * tau),
+                         math.exp(-refp[REF_ROLL] * tau), out)  # fmt: skip
 
 
 def _check_triplet(name: str, value) -> tuple[float, float, float]:
@@ -111,24 +123,18 @@ class Reference:
     def __post_init__(self) -> None:
         object.__setattr__(self, "initial", _check_triplet("initial", self.initial))
         object.__setattr__(self, "terminal", _check_triplet("terminal", self.terminal))
-        for name in ("lambda_c", "zeta_c", "t0", "roll_rate"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float, np.floating)) or not math.isfinite(value):
-                raise ValueError(f"Reference.{name} must be a finite number, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        if self.lambda_c <= 0:
-            raise ValueError(f"Reference.lambda_c must be > 0, got {self.lambda_c}")
-        if not 0.0 < self.zeta_c < 1.0:
-            raise ValueError(f"Reference.zeta_c must lie in (0, 1), got {self.zeta_c}")
-        if self.roll_rate < 0:
-            raise ValueError(f"Reference.roll_rate must be >= 0, got {self.roll_rate}")
+        bounds = {"lambda_c": {"low": 0.0, "low_open": True}, "t0": {},
+                  "zeta_c": {"low": 0.0, "high": 1.0, "low_open": True, "high_open": True}, "roll_rate": {"low": 0.0}}
+        for name, bound in bounds.items():
+            object.__setattr__(self, name, number(f"Reference.{name}", getattr(self, name), **bound))
 
     @property
     def packed(self) -> np.ndarray:
         """The vector read by ``reference_kernel``."""
-        return np.array(
-            [*self.initial, *self.terminal, self.lambda_c, self.zeta_c, self.t0, self.roll_rate], dtype=np.float64
-        )
+        wd = damped_frequency(self.lambda_c, self.zeta_c)
+        c = self.lambda_c / wd
+        values = [*self.initial, *self.terminal, self.lambda_c, self.zeta_c, self.t0, self.roll_rate, wd, c, c * c]
+        return np.array(values, dtype=np.float64)
 
     def __call__(self, t) -> np.ndarray:
         """(value, first, second derivative) at t: shape (3, 3), or (len(t), 3, 3) for an array of times."""
@@ -139,11 +145,6 @@ class Reference:
             reference_kernel(packed, ti, out[i])
         out = out.reshape(times.size, 3, 3)
         return out[0] if np.ndim(t) == 0 else out
-
-
-def command_filter(initial, terminal, lambda_c: float, zeta_c: float = ZETA_C, t0: float = 0.0) -> Reference:
-    """Three Eq. (40) filters started at rest."""
-    return Reference(initial, terminal, lambda_c, zeta_c, t0)
 
 
 def roll_rate_profile(p_star: float, t, rate: float = ROLL_RATE, p0: float = 0.0, t0: float = 0.0):

@@ -9,15 +9,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from inversion_gym.agents import IncrementalExpert, InversionExpert
+from inversion_gym.agents.bc import ExpertAnchor, behaviour_clone, collect_expert_data
+from inversion_gym.agents.expert import make_expert
+from inversion_gym.agents.io import CLIError, algo_of, load_agent, parse_kv
+from inversion_gym.agents.residual import ALGOS, ActorWarmup, actor_modules, zero_init_actor
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecMonitor
 
 import inversion_gym  # noqa: F401
-from agents import IncrementalExpert, InversionExpert
-from agents.bc import ExpertAnchor, behaviour_clone, collect_expert_data
-from agents.expert import make_expert
-from agents.io import CLIError, algo_of, load_agent, parse_kv
-from agents.residual import ALGOS, ActorWarmup, actor_modules, zero_init_actor
 from inversion_gym.envs.sb3 import make_sb3_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -115,7 +115,8 @@ def test_behaviour_cloning_learns_the_direct_expert():
 def test_incremental_expert_cancels_the_model_mismatch():
     """The correction is -B_d^-1 (mismatch) with B_d from ``dynamics.B`` of the design model; zero on the
     nominal aircraft; on the paper's off-nominal case it cuts the tracking error of the inversion law."""
-    from agents.suite import Method, baseline_method, run_method, summarise
+    from inversion_gym.agents.suite import Method, baseline_method, run_method, summarise
+
     from inversion_gym.dynamics import B
     from inversion_gym.envs import ManeuverEnv
     from inversion_gym.envs.config import EnvConfig

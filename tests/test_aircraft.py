@@ -75,7 +75,6 @@ def test_design_model_drops_small_control_forces(cond_I):
     d = cond_I.design_model()
     assert (d.y_da, d.y_dr, d.z_de) == (0.0, 0.0, 0.0)
     assert cond_I.z_de != 0 and cond_I.y_da != 0
-    assert aircraft.design_model(cond_I) == d
     assert d.replace(y_da=cond_I.y_da, z_de=cond_I.z_de) == cond_I
 
 

@@ -10,13 +10,12 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import inversion_gym
 from inversion_gym import ENV_IDS, load_condition
-from inversion_gym.envs import ManeuverEnv, ManeuverVectorEnv
-from inversion_gym.envs import kernel as K
-from inversion_gym.envs.config import TERMINATION_REASONS
+from inversion_gym.envs import TERMINATION_REASONS, ManeuverEnv, ManeuverVectorEnv
+from inversion_gym.envs.layout import OBS, OBS_DIM, OBS_SCALE, S
 from inversion_gym.envs.sb3 import SB3VecEnv, make_sb3_vec_env
 from inversion_gym.inversion import InversionController
 from inversion_gym.reference import Reference
-from inversion_gym.simulation import paper_reference
+from inversion_gym.scenarios import paper_reference
 
 D = math.pi / 180
 
@@ -298,12 +297,12 @@ def test_observation_holds_what_the_expert_needs():
     for task, tid in (("phi_alpha_beta", 0), ("p_alpha_beta", 2)):
         env = ManeuverEnv(task=task, uncertainty="paper")
         obs, rew, infos = rollout(env, options={"scenario": "nominal"}, n=300)
-        o = obs[-2].astype(np.float64) * K.OBS_SCALE[tid, :K.OBS_DIM]
-        x, xi = o[10:17], o[3:7]
-        ref = np.stack([o[17:20], o[20:23], o[23:26]])
+        o = obs[-2].astype(np.float64) * OBS_SCALE[tid, :OBS_DIM]
+        x, xi = o[OBS["state"]], o[OBS["integrators"]]
+        ref = np.stack([o[OBS["reference"]], o[OBS["reference_rate"]], o[OBS["reference_accel"]]])
         ctrl = InversionController(env.episode.design, task)
         u = ctrl.command_with_reference(x, ref, xi=xi).u
-        u_obs = o[26:29] * np.radians([21.5, 30.0, 25.0])
+        u_obs = o[OBS["u_inv"]] * np.radians([21.5, 30.0, 25.0])
         np.testing.assert_allclose(u, u_obs, rtol=1e-3, atol=2e-5)  # float32 observation
         # ... and it is the command the next step flies
         np.testing.assert_allclose(u_obs, infos[-1]["u_inv"], rtol=1e-6, atol=1e-9)
@@ -416,14 +415,14 @@ def test_sb3_adapter():
     env = make_sb3_vec_env("InversionGym/PAlphaBeta-v0", n_envs=3, seed=0, duration=0.05)
     assert isinstance(env, SB3VecEnv) and env.num_envs == 3
     obs = env.reset()
-    assert obs.shape == (3, K.OBS_DIM)
+    assert obs.shape == (3, OBS_DIM)
     dones_seen = False
     for _ in range(12):
         obs, rew, dones, infos = env.step(np.zeros((3, 3), np.float32))
         if dones.any():
             dones_seen = True
             i = int(np.flatnonzero(dones)[0])
-            assert infos[i]["terminal_observation"].shape == (K.OBS_DIM,)
+            assert infos[i]["terminal_observation"].shape == (OBS_DIM,)
             assert infos[i]["TimeLimit.truncated"] is True
     assert dones_seen
     assert env.get_attr("num_envs") == [3, 3, 3]
@@ -535,7 +534,7 @@ def test_residual_gate_follows_the_model_mismatch():
         np.testing.assert_allclose(info["u_applied"] - info["u_inv"], gate * np.radians(scale) * a, rtol=1e-12, atol=1e-15)
         e = np.abs(info["tracking_error_deg"])
         assert r == pytest.approx(1 - np.mean(np.minimum(e, 1)) - 0.1 * gate**2 * np.mean(a**2), rel=1e-12)
-        x, u = env._s[K.S_X:K.S_X + 7], info["u_applied"]
+        x, u = env._s[S['x']], info["u_applied"]
         m = np.abs(state_derivative(x, u, plant)[:3] - state_derivative(x, u, design)[:3]).max() / D
         gate = max(gate, min(max((m - low) / (high - low), 0.0), 1.0))
         assert info["residual_gate"] == pytest.approx(gate, rel=1e-9, abs=1e-12)
@@ -583,10 +582,10 @@ def test_clip_inversion_keeps_the_residual_authority_in_saturation():
     for clip_inversion in (True, False):
         env = ManeuverEnv(clip_inversion=clip_inversion, residual_scale_deg=10.0, duration=0.5)
         env.reset(seed=0)
-        env._s[K.S_X + 5] -= 60 * D  # a large roll error: the law asks for far more aileron than there is
-        env._s[K.S_X + 0] -= 2.0
+        env._s[S.x + 5] -= 60 * D  # a large roll error: the law asks for far more aileron than there is
+        env._s[S.x + 0] -= 2.0
         _, _, _, _, info = env.step(np.zeros(3))
-        u_inv = env._s[K.S_UINV:K.S_UINV + 3].copy()
+        u_inv = env._s[S['u_inv']].copy()
         assert abs(u_inv[0]) > 2 * lim[0]
         _, _, _, _, info = env.step(a)
         base = np.clip(u_inv, -lim, lim) if clip_inversion else u_inv
@@ -600,7 +599,7 @@ def test_clip_inversion_keeps_the_residual_authority_in_saturation():
 def test_envelope_limits_end_the_episode_with_or_without_the_gate(gate, index, limit_deg, reason):
     env = ManeuverEnv(uncertainty="paper", residual_gate_deg_s2=gate)
     env.reset(seed=0)
-    env._s[K.S_X + index] = (limit_deg + 1.0) * D
+    env._s[S.x + index] = (limit_deg + 1.0) * D
     _, _, term, _, info = env.step(np.zeros(3))
     assert term and info["termination"] == reason
 
@@ -624,7 +623,7 @@ def test_observe_mismatch_appends_the_model_mismatch():
         obs, _, _, _, info = env.step(a)
         obs0, _, _, _, _ = plain.step(a)
         np.testing.assert_array_equal(obs[:36], obs0)
-        x, u = env._s[K.S_X:K.S_X + 7], info["u_applied"]
+        x, u = env._s[S['x']], info["u_applied"]
         m = state_derivative(x, u, plant)[:3] - state_derivative(x, u, design)[:3]
         np.testing.assert_allclose(obs[36:], np.clip(m, -10, 10), rtol=1e-5, atol=1e-6)
         big = max(big, np.abs(m).max())

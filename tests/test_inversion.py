@@ -8,7 +8,8 @@ import pytest
 from inversion_gym.aircraft import load_condition
 from inversion_gym.dynamics import f
 from inversion_gym.inversion import TASKS, Gains, InversionController, SingularSetError
-from inversion_gym.simulation import paper_reference, scenario, simulate, simulate_scenario
+from inversion_gym.scenarios import paper_reference, scenario
+from inversion_gym.simulation import simulate, simulate_scenario
 
 DEG = math.pi / 180
 

@@ -14,8 +14,7 @@ from hypothesis import strategies as st
 
 from inversion_gym import load_condition
 from inversion_gym.aircraft import AircraftParams
-from inversion_gym.envs import Fault, ManeuverEnv, ManeuverVectorEnv
-from inversion_gym.envs.config import TERMINATION_REASONS
+from inversion_gym.envs import TERMINATION_REASONS, Fault, ManeuverEnv, ManeuverVectorEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 D = math.pi / 180
@@ -193,7 +192,7 @@ def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted at" in out
     final = run / "InversionGym-PhiAlphaBeta-v0.zip"
-    from agents.io import load_agent
+    from inversion_gym.agents.io import load_agent
 
     stopped_at = load_agent(final)[0].num_timesteps
     ckpts = sorted(run.glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[2]))

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from inversion_gym.simulation import PAPER_REPORTED, paper_scenarios, scenario, simulate_scenario
+from inversion_gym.scenarios import PAPER_REPORTED, paper_scenarios, scenario
+from inversion_gym.simulation import simulate_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

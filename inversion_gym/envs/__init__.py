@@ -1,6 +1,7 @@
 """Gymnasium environments: ``ManeuverEnv`` (single) and ``ManeuverVectorEnv`` (native batched)."""
 
-from .config import DEFAULT_ENVELOPES, TERMINATION_REASONS, EnvConfig, Fault
+from .config import DEFAULT_ENVELOPES, EnvConfig, Fault
+from .layout import TERMINATION_REASONS
 from .maneuver import ManeuverEnv
 from .vector import ManeuverVectorEnv
 

@@ -1,4 +1,4 @@
-"""Array state of N maneuver envs: writes an episode's constants into the kernel's rows."""
+"""Array state of N maneuver envs: writes an episode's constants into the kernel's rows, reads the info."""
 
 from __future__ import annotations
 
@@ -6,45 +6,52 @@ import math
 
 import numpy as np
 
-from ..aircraft import PARAM_SIZE
 from ..inversion import Gains, task_index
 from ..reference import reference_phase
-from ..simulation import initial_state
+from ..scenarios import initial_state
 from . import kernel as K
-from .config import FAULT_TYPES, SURFACES, TERMINATION_REASONS, EnvConfig, Episode
+from .config import FAULT_TYPES, SURFACES, EnvConfig, Episode
+from .layout import OBS_SCALE, OUT, TERMINATION_REASONS, C, G, S
 
-__all__ = ["EpisodeBatch", "info_from_out"]
+__all__ = ["EpisodeBatch", "info_from_out", "INFO_ARRAYS"]
+
+#: info entries that are slices of an OUT row (name, OUT field).
+INFO_ARRAYS = (("u_inv", "u_inv"), ("u_applied", "u_applied"), ("tracking_error_deg", "error"))
+#: ... and those of the episode's last step only.
+INFO_FINAL_ARRAYS = (("rms_error_deg_per_output", "rms_per_output"), ("max_abs_u_deg", "max_abs_u"),
+                     ("rms_u_deg", "rms_u"))  # fmt: skip
 
 
-def _common_constants(cfg: EnvConfig) -> np.ndarray:
+def shared_constants(cfg: EnvConfig) -> np.ndarray:
+    """The G row of a config (see layout.G)."""
     d = math.radians
-    c = np.zeros(K.NG)
-    c[K.G_GAINS:K.G_GAINS + 6] = Gains.paper(cfg.task).array
-    c[K.G_GAINS + 6] = cfg.singular_tol
-    c[K.G_TASK] = task_index(cfg.task)
-    c[K.G_DT] = cfg.control_dt
-    c[K.G_NSUB] = cfg.substeps
-    c[K.G_REPEAT] = cfg.action_repeat
-    c[K.G_DUR] = cfg.duration
-    c[K.G_MODE] = 0.0 if cfg.action_mode == "residual" else 1.0
-    c[K.G_RSCALE:K.G_RSCALE + 3] = np.radians(cfg.residual_scale_deg)
-    c[K.G_GATE:K.G_GATE + 2] = cfg.residual_gate_deg_s2 or (0.0, 0.0)
-    c[K.G_LIM:K.G_LIM + 3] = np.radians(cfg.position_limits_deg)
-    c[K.G_RATE:K.G_RATE + 3] = np.radians(cfg.rate_limits_deg_s)
-    c[K.G_TAU] = cfg.actuator_tau
-    c[K.G_ACT] = 1.0 if cfg.actuators == "realistic" else 0.0
-    c[K.G_DELAY] = cfg.delay_steps
+    g = np.zeros(G.size)
+    g[G["gains"]] = (*Gains.paper(cfg.task).array, cfg.singular_tol)
+    g[G.task] = task_index(cfg.task)
+    g[G.dt] = cfg.control_dt
+    g[G.substeps] = cfg.substeps
+    g[G.repeat] = cfg.action_repeat
+    g[G.duration] = cfg.duration
+    g[G.mode] = 0.0 if cfg.action_mode == "residual" else 1.0
+    g[G["residual_scale"]] = np.radians(cfg.residual_scale_deg)
+    g[G["gate"]] = cfg.residual_gate_deg_s2 or (0.0, 0.0)
+    g[G["limits"]] = np.radians(cfg.position_limits_deg)
+    g[G["rate_limits"]] = np.radians(cfg.rate_limits_deg_s)
+    g[G.lag] = 1.0 - math.exp(-cfg.control_dt / cfg.actuator_tau)
+    g[G.actuator_model] = 1.0 if cfg.actuators == "realistic" else 0.0
+    g[G.delay] = cfg.delay_steps
     err = [d(v) for v in cfg.reward_error_scale_deg]
-    c[K.G_ESCALE:K.G_ESCALE + 3] = (d(cfg.reward_rate_scale_deg_s) if cfg.task == "p_alpha_beta" else err[0], err[1], err[2])
-    c[K.G_RPEN] = cfg.residual_penalty
-    c[K.G_DPEN] = cfg.departure_penalty
-    c[K.G_AMAX] = d(cfg.alpha_limit_deg)
-    c[K.G_BMAX] = d(cfg.beta_limit_deg)
-    c[K.G_THMAX] = d(cfg.theta_limit_deg)
-    c[K.G_CLIP] = 1.0 if cfg.clip_command else 0.0
-    c[K.G_CLIPINV] = 1.0 if cfg.clip_inversion else 0.0
-    c[K.G_OSCALE:K.G_OSCALE + K.OBS_DIM_MISMATCH] = 1.0 / K.OBS_SCALE[task_index(cfg.task)]
-    return c
+    rate = d(cfg.reward_rate_scale_deg_s)
+    g[G["reward_scale"]] = (rate if cfg.task == "p_alpha_beta" else err[0], err[1], err[2])
+    g[G.residual_penalty] = cfg.residual_penalty
+    g[G.departure_penalty] = cfg.departure_penalty
+    g[G.alpha_max] = d(cfg.alpha_limit_deg)
+    g[G.beta_max] = d(cfg.beta_limit_deg)
+    g[G.theta_max] = d(cfg.theta_limit_deg)
+    g[G.clip_command] = 1.0 if cfg.clip_command else 0.0
+    g[G.clip_inversion] = 1.0 if cfg.clip_inversion else 0.0
+    g[G["obs_inverse_scale"]] = 1.0 / OBS_SCALE[task_index(cfg.task)]
+    return g
 
 
 class EpisodeBatch:
@@ -54,28 +61,29 @@ class EpisodeBatch:
         self.cfg = cfg
         self.n = n
         self.S = np.zeros((n, K.state_size(cfg.delay_steps)))
-        self.G = _common_constants(cfg)
-        self.C = np.zeros((n, K.NC))
+        self.G = shared_constants(cfg)
+        self.C = np.zeros((n, C.size))
         self.episodes: list[Episode | None] = [None] * n
 
     def load(self, i: int, ep: Episode) -> None:
-        c = self.C[i]
-        c[K.C_PP:K.C_PP + PARAM_SIZE] = ep.plant.array
-        c[K.C_PD:K.C_PD + PARAM_SIZE] = ep.design.array
-        c[K.C_REF:K.C_REF + 10] = ep.reference.packed
         if ep.reference.t0 != 0.0:
             raise ValueError(f"reset option reference must start at t0 = 0 (episodes start at t = 0), got {ep.reference.t0}")
-        reference_phase(c[K.C_REF:K.C_REF + 10], 0.5 * self.cfg.control_dt / self.cfg.substeps, c[K.C_HALF:K.C_HALF + 4])
+        c = self.C[i]
+        c[C["plant"]] = ep.plant.array
+        c[C["design"]] = ep.design.array
+        c[C["reference"]] = ep.reference.packed
+        half = 0.5 * self.cfg.control_dt / self.cfg.substeps
+        reference_phase(c[C["reference"]], half, c[C["half_step"]])
         f = ep.fault
-        c[K.C_FTYPE:K.C_FHASVAL + 1] = 0.0
+        c[C.fault_type : C.size] = 0.0
         if f is not None:
-            c[K.C_FTYPE] = FAULT_TYPES.index(f.type) + 1
-            c[K.C_FSURF] = SURFACES.index(f.surface)
-            c[K.C_FTIME] = f.time
+            c[C.fault_type] = FAULT_TYPES.index(f.type) + 1
+            c[C.fault_surface] = SURFACES.index(f.surface)
+            c[C.fault_time] = f.time
             value = -1.0 if (f.value is None and f.type == "floating") else f.value
-            c[K.C_FVAL] = 0.0 if value is None else value
-            c[K.C_FHASVAL] = 0.0 if value is None else 1.0
-        self.S[i, K.S_X:K.S_X + 7] = initial_state(ep.plant.alpha0)
+            c[C.fault_value] = 0.0 if value is None else value
+            c[C.fault_has_value] = 0.0 if value is None else 1.0
+        self.S[i, S["x"]] = initial_state(ep.plant.alpha0)
         self.episodes[i] = ep
 
     def reset_rows(self, rows: np.ndarray, obs: np.ndarray, out: np.ndarray) -> None:
@@ -84,10 +92,23 @@ class EpisodeBatch:
         bad = np.flatnonzero(status)
         if bad.size:
             i = int(rows[bad[0]])
-            raise ValueError(
-                f"reset: env {i}'s law is singular at the initial state "
-                f"({TERMINATION_REASONS[K.R_SING + status[bad[0]] - 1]}); check design_params"
-            )
+            reason = TERMINATION_REASONS[K.R_OF_STATUS[status[bad[0]]]]
+            raise ValueError(f"reset: env {i}'s law is singular at the initial state ({reason}); check design_params")
+
+    # public views of the rows ---------------------------------------------------------------------------
+    def states(self) -> np.ndarray:
+        """A copy of the aircraft states x (N, 7)."""
+        return self.S[:, S["x"]].copy()
+
+    def rate_commands(self) -> np.ndarray:
+        """A copy of the rate commands y_c = (p_c, q_c, r_c) at the present samples (N, 3)."""
+        return self.S[:, S["yc"]].copy()
+
+
+_T, _REASON, _RMS, _NMAE, _GATE, _TERM, _TRUNC, _N = OUT.t, OUT.reason, OUT.rms, OUT.nmae, OUT.gate, \
+    OUT.terminated, OUT.truncated, OUT.samples  # fmt: skip
+_ARRAYS = tuple((key, OUT[field]) for key, field in INFO_ARRAYS)
+_FINAL = tuple((key, OUT[field]) for key, field in INFO_FINAL_ARRAYS)
 
 
 def info_from_out(out: np.ndarray, ep: Episode) -> dict:
@@ -95,21 +116,19 @@ def info_from_out(out: np.ndarray, ep: Episode) -> dict:
     episode summaries (per-output RMS, max |u|, RMS u) are added on the episode's last step."""
     v = out.tolist()
     info = {
-        "t": v[K.O_T],
-        "termination": TERMINATION_REASONS[int(v[K.O_REASON])],
-        "u_inv": out[K.O_UINV:K.O_UINV + 3],
-        "u_applied": out[K.O_UAPP:K.O_UAPP + 3],
-        "tracking_error_deg": out[K.O_ERR:K.O_ERR + 3],
-        "rms_error_deg": v[K.O_RMS],
-        "nmae": v[K.O_NMAE],
-        "residual_gate": v[K.O_GATE],
+        "t": v[_T],
+        "termination": TERMINATION_REASONS[int(v[_REASON])],
+        "rms_error_deg": v[_RMS],
+        "nmae": v[_NMAE],
+        "residual_gate": v[_GATE],
         "plant_params": ep.plant,
         "design_params": ep.design,
         "scenario": ep.scenario,
     }
-    if v[K.O_TERM] or v[K.O_TRUNC]:
-        info["rms_error_deg_per_output"] = out[K.O_RMSO:K.O_RMSO + 3]
-        info["max_abs_u_deg"] = out[K.O_UMAX:K.O_UMAX + 3]
-        info["rms_u_deg"] = out[K.O_URMS:K.O_URMS + 3]
-        info["samples"] = int(v[K.O_N])
+    for key, sl in _ARRAYS:
+        info[key] = out[sl]
+    if v[_TERM] or v[_TRUNC]:
+        for key, sl in _FINAL:
+            info[key] = out[sl]
+        info["samples"] = int(v[_N])
     return info

@@ -16,15 +16,15 @@ import numpy as np
 from ..aircraft import CONDITIONS, UNCERTAIN_DERIVATIVES, AircraftParams, load_condition
 from ..inversion import TASKS
 from ..reference import ROLL_RATE, Reference
-from ..simulation import CASE_CONDITIONS, CASES, paper_reference
-from .kernel import OBS_DIM, OBS_DIM_MISMATCH
+from ..scenarios import CASE_CONDITIONS, CASES, paper_reference
+from ..validation import choice, flag, integer, number, numbers
+from .layout import OBS_DIM, OBS_DIM_MISMATCH
 
 __all__ = [
     "ACTION_MODES",
     "ACTUATORS",
     "FAULT_TYPES",
     "RESET_OPTIONS",
-    "TERMINATION_REASONS",
     "UNCERTAINTIES",
     "DEFAULT_ENVELOPES",
     "EnvConfig",
@@ -39,11 +39,6 @@ ACTUATORS = ("ideal", "realistic")
 FAULT_TYPES = ("stuck", "loss_of_effectiveness", "floating")
 SURFACES = ("aileron", "rudder", "elevator")
 RESET_OPTIONS = ("scenario", "plant_params", "design_params", "reference", "fault")
-#: info["termination"] values; index = the kernel's reason code.
-TERMINATION_REASONS = (
-    "", "time_limit", "alpha_limit", "beta_limit", "theta_limit",
-    "singular_M", "singular_M1", "singular_M2", "non_finite",
-)  # fmt: skip
 
 #: Random-maneuver envelope per task: terminal values (deg, or deg/s for p*) and lambda_c (1/s) ranges.
 DEFAULT_ENVELOPES: dict[str, dict[str, tuple[float, float]]] = {
@@ -54,28 +49,21 @@ DEFAULT_ENVELOPES: dict[str, dict[str, tuple[float, float]]] = {
 
 
 def _choice(name: str, value, valid) -> None:
-    if value not in valid:
-        raise ValueError(f"unknown {name} {value!r}; valid choices are {list(valid)}")
+    choice(name, value, valid)
 
 
 def _positive(name: str, value, allow_zero: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if not ok or not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
-    return float(value)
+    return number(name, value, low=0.0, low_open=not allow_zero)
 
 
-def _triplet(name: str, value, allow_zero: bool = False, what: str = "aileron, rudder, elevator") -> tuple[float, float, float]:
-    if isinstance(value, (int, float, np.integer, np.floating)):
-        value = (value, value, value)
-    try:
-        arr = tuple(value)
-    except TypeError:
-        arr = ()
-    if len(arr) != 3:
-        raise ValueError(f"{name} must be a number or 3 numbers ({what}), got {value!r}")
-    return tuple(_positive(f"{name}[{i}]", v, allow_zero) for i, v in enumerate(arr))
+def _triplet(name: str, value, allow_zero: bool = False, what: str = "aileron, rudder, elevator"):
+    return numbers(name, value, 3, what, low=0.0, low_open=not allow_zero)
+
+
+def _agent(default):
+    """A field that is part of the agent's interface (what its policy sees and commands): an agent's
+    zip carries it, and the suite flies an agent with its own."""
+    return dataclasses.field(default=default, metadata={"agent": True})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,8 +89,7 @@ class Fault:
         _choice("fault surface", self.surface, SURFACES)
         _positive("fault time", self.time, allow_zero=True)
         if self.value is not None:
-            if not isinstance(self.value, (int, float, np.floating)) or not math.isfinite(self.value):
-                raise ValueError(f"fault value must be a finite number, got {self.value!r}")
+            number("fault value", self.value)
         if self.type == "loss_of_effectiveness" and (self.value is None or not 0.0 <= self.value <= 1.0):
             raise ValueError(f"loss_of_effectiveness needs a value in [0, 1], got {self.value!r}")
 
@@ -138,20 +125,20 @@ class EnvConfig:
     nominal_fraction: float = 0.0
     uncertain_derivatives: tuple[str, ...] = UNCERTAIN_DERIVATIVES
     design_condition: str = "I"
-    action_mode: str = "residual"
-    residual_scale_deg: tuple[float, float, float] = (4.0, 4.0, 4.0)
-    residual_gate_deg_s2: tuple[float, float] | None = None
+    action_mode: str = _agent("residual")
+    residual_scale_deg: tuple[float, float, float] = _agent((4.0, 4.0, 4.0))
+    residual_gate_deg_s2: tuple[float, float] | None = _agent(None)
     actuators: str = "ideal"
-    clip_command: bool = False
-    clip_inversion: bool = False
-    observe_mismatch: bool = False
-    position_limits_deg: tuple[float, float, float] = (21.5, 30.0, 25.0)
-    rate_limits_deg_s: tuple[float, float, float] = (80.0, 120.0, 60.0)
-    actuator_tau: float = 1.0 / 20.2
-    delay_steps: int = 0
-    control_dt: float = 0.005
-    substeps: int = 1
-    action_repeat: int = 1
+    clip_command: bool = _agent(False)
+    clip_inversion: bool = _agent(False)
+    observe_mismatch: bool = _agent(False)
+    position_limits_deg: tuple[float, float, float] = _agent((21.5, 30.0, 25.0))
+    rate_limits_deg_s: tuple[float, float, float] = _agent((80.0, 120.0, 60.0))
+    actuator_tau: float = _agent(1.0 / 20.2)
+    delay_steps: int = _agent(0)
+    control_dt: float = _agent(0.005)
+    substeps: int = _agent(1)
+    action_repeat: int = _agent(1)
     duration: float = 8.0
     reward_error_scale_deg: float | tuple[float, float, float] = 1.0
     reward_rate_scale_deg_s: float = 5.0
@@ -170,13 +157,8 @@ class EnvConfig:
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("actuators", self.actuators, ACTUATORS)
         _choice("design_condition", self.design_condition, CONDITIONS)
-        spread = _positive("spread", self.spread, allow_zero=True)
-        if spread >= 1.0:
-            raise ValueError(f"spread must lie in [0, 1), got {self.spread!r}")
-        frac = _positive("nominal_fraction", self.nominal_fraction, allow_zero=True)
-        if frac > 1.0:
-            raise ValueError(f"nominal_fraction must lie in [0, 1], got {self.nominal_fraction!r}")
-        object.__setattr__(self, "nominal_fraction", frac)
+        object.__setattr__(self, "spread", number("spread", self.spread, low=0.0, high=1.0, high_open=True))
+        object.__setattr__(self, "nominal_fraction", number("nominal_fraction", self.nominal_fraction, low=0.0, high=1.0))
         names = tuple(self.uncertain_derivatives)
         unknown = sorted(set(names) - set(UNCERTAIN_DERIVATIVES))
         if unknown:
@@ -187,25 +169,21 @@ class EnvConfig:
         object.__setattr__(self, "residual_gate_deg_s2", self._checked_gate(self.residual_gate_deg_s2))
         object.__setattr__(self, "reward_error_scale_deg",
                            _triplet("reward_error_scale_deg", self.reward_error_scale_deg, what="one per tracked output"))
-        for name in ("actuator_tau", "control_dt", "duration", "reward_rate_scale_deg_s",
-                     "alpha_limit_deg", "beta_limit_deg", "theta_limit_deg", "singular_tol"):  # fmt: skip
+        for name in ("actuator_tau", "control_dt", "duration", "reward_rate_scale_deg_s", "alpha_limit_deg",
+                     "beta_limit_deg"):  # fmt: skip
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
+        open_unit = {"low": 0.0, "low_open": True, "high_open": True}
+        object.__setattr__(self, "theta_limit_deg", number("theta_limit_deg (Euler kinematics are singular at 90)",
+                                                           self.theta_limit_deg, high=90.0, **open_unit))
+        object.__setattr__(self, "singular_tol", number("singular_tol", self.singular_tol, high=1.0, **open_unit))
         for name in ("residual_penalty", "departure_penalty"):
             object.__setattr__(self, name, _positive(name, getattr(self, name), allow_zero=True))
         for name, low in (("delay_steps", 0), ("substeps", 1), ("action_repeat", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-                raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-            object.__setattr__(self, name, int(value))
+            object.__setattr__(self, name, integer(name, getattr(self, name), low=low))
         if self.delay_steps > 100:
             raise ValueError(f"delay_steps must be <= 100, got {self.delay_steps}")
-        if self.theta_limit_deg >= 90:
-            raise ValueError(f"theta_limit_deg must be < 90 (Euler kinematics are singular there), got {self.theta_limit_deg}")
-        if self.singular_tol >= 1:
-            raise ValueError(f"singular_tol must lie in (0, 1), got {self.singular_tol}")
         for name in ("clip_command", "clip_inversion", "observe_mismatch"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, flag(name, getattr(self, name)))
         object.__setattr__(self, "envelope", self._checked_envelope(self.envelope))
         if self.fault is not None:
             object.__setattr__(self, "fault", Fault.parse(self.fault))
@@ -238,6 +216,11 @@ class EnvConfig:
         if base["lambda_c"][0] <= 0:
             raise ValueError("envelope['lambda_c'] must be > 0")
         return base
+
+    @classmethod
+    def agent_fields(cls) -> tuple[str, ...]:
+        """The fields of the agent's interface (see ``_agent``)."""
+        return tuple(f.name for f in dataclasses.fields(cls) if f.metadata.get("agent"))
 
     @property
     def obs_dim(self) -> int:

@@ -1,12 +1,21 @@
-"""Sampled-data closed loop of the environments, compiled with numba (one code path for 1 or N envs).
+"""The sampled-data closed loop of the environments, compiled with numba (one code path for 1 or N envs).
 
-Per control step of ``dt``: the inversion command computed at the sample (Eqs. 6-39, design model) plus
-the agent's residual (or the agent's direct command) passes through an optional transport delay and the
-actuator model, is held, and the plant of Eq. (1) with the controller's integrators is advanced by RK4
-substeps. The law is then evaluated at the new sample for the next step and the observation.
+One agent step is ``action_repeat`` control steps of ``dt``; each control step runs these stages, in order:
 
-Each env is a row of three arrays: ``S`` (dynamic state), ``C`` (constants of the episode) and the
-outputs ``OBS`` (float32 observation) and ``OUT`` (reward, flags, info values). The layouts are below.
+1. ``surface_command``: the inversion command computed at the sample (Eqs. 6-39, design model) plus the
+   agent's residual times the gate, or the agent's direct command; optionally clipped;
+2. ``transport_delay``: a FIFO of ``delay_steps`` control steps;
+3. ``actuate``: ideal, or position limit, first-order lag and rate limit;
+4. ``apply_fault``: a stuck, weakened or floating surface;
+5. ``integrate``: the plant of Eq. (1) (``dynamics.rk4_kernel``) with the controller's integrators
+   (``inversion.integrate_over_rk4_step``) over ``substeps`` RK4 substeps, the surfaces held;
+6. ``check_state``: a non-finite state is restored and ends the episode; so do the envelope limits;
+7. the residual gate (with ``residual_gate_deg_s2``), on the model mismatch at the new sample;
+8. ``evaluate_law``: the law at the new sample, for the next control step and the observation;
+9. ``score_sample``: output errors, the reward's tracking term and the episode statistics.
+
+``finish_step`` then writes the reward, flags, info values and observation. The packed rows are laid out
+in ``layout``; every offset below is a field of it.
 """
 
 from __future__ import annotations
@@ -16,91 +25,159 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..aircraft import PARAM_SIZE
-from ..dynamics import ALPHA0, xdot_kernel
-from ..inversion import control_given_ref
+from ..dynamics import ALPHA0, RK4_ROWS, RK4_STAGES, X_ALPHA, X_BETA, X_THETA, rk4_kernel, xdot_kernel
+from ..inversion import FIRST_TRACKED, control_given_ref, integrate_over_rk4_step, z_tilde
+from ..jit import kernel
 from ..reference import reference_from_phase, reference_phase
+from .layout import NU, NX, NXI, OBS, OBS_CLIP, OBS_DIM, OUT, TERMINATION_REASONS, C, G, S, W
 
+# ---- offsets (see layout) ---------------------------------------------------------------------------
+S_X, S_XI, S_T, S_ACT, S_APPLIED, S_UINV, S_YC, S_REF, S_PHASE = S.x, S.xi, S.t, S.actuators, S.applied, \
+    S.u_inv, S.yc, S.ref, S.phase  # fmt: skip
+S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX = S.sum_sq_u, S.max_abs_u, S.sum_sq_err, S.sum_abs_err, S.n, \
+    S.ref_min, S.ref_max  # fmt: skip
+S_HEAD, S_STUCK, S_LATCHED, S_GATE, S_FIFO = S.fifo_head, S.stuck_position, S.fault_latched, S.gate, S.fifo
+C_PLANT, C_DESIGN, C_REF, C_HALF = C.plant, C.design, C.reference, C.half_step
+C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC = C.fault_type, C.fault_surface, C.fault_time, C.fault_value, \
+    C.fault_has_value, C.size  # fmt: skip
+P_SIZE, R_SIZE = C.design - C.plant, C.half_step - C.reference
+G_GAINS, G_TASK, G_DT, G_NSUB, G_REPEAT, G_DUR, G_MODE = G.gains, G.task, G.dt, G.substeps, G.repeat, G.duration, \
+    G.mode  # fmt: skip
+G_RSCALE, G_GATE, G_LIM, G_RATE, G_LAG, G_ACT, G_DELAY = G.residual_scale, G.gate, G.limits, G.rate_limits, G.lag, \
+    G.actuator_model, G.delay  # fmt: skip
+G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX = G.reward_scale, G.residual_penalty, G.departure_penalty, \
+    G.alpha_max, G.beta_max, G.theta_max  # fmt: skip
+G_CLIP, G_CLIPINV, G_OSCALE, NG = G.clip_command, G.clip_inversion, G.obs_inverse_scale, G.size
+O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP = OUT.reward, OUT.terminated, OUT.truncated, OUT.reason, \
+    OUT.error, OUT.u_inv, OUT.u_applied  # fmt: skip
+O_RMS, O_NMAE, O_T, O_RMSO, O_UMAX, O_URMS, O_N, O_GATE, NOUT = OUT.rms, OUT.nmae, OUT.t, OUT.rms_per_output, \
+    OUT.max_abs_u, OUT.rms_u, OUT.samples, OUT.gate, OUT.size  # fmt: skip
+W_RK4, W_REF_MID, W_REF_END, W_U, W_YC, W_YCD, W_XID, W_FD = W.rk4, W.ref_mid, W.ref_end, W.u, W.yc, W.ycd, \
+    W.xid, W.fd  # fmt: skip
+W_ERR, W_ACTION, W_CMD, W_APPLIED, W_EFFECTIVE, W_XOLD, W_XIOLD = W.error, W.action, W.command, W.applied, \
+    W.effective, W.x_before, W.xi_before  # fmt: skip
+W_MEASURED, W_PREDICTED, W_MISMATCH, WORK = W.measured, W.predicted, W.mismatch, W.size
+OB_ERR, OB_XI, OB_RATE_ERR, OB_X, OB_REF = OBS.tracking_error, OBS.integrators, OBS.rate_error, OBS.state, \
+    OBS.reference  # fmt: skip
+OB_REFD, OB_REFDD, OB_UINV, OB_UPREV, OB_YC, OB_TIME, OB_MISMATCH = OBS.reference_rate, OBS.reference_accel, \
+    OBS.u_inv, OBS.u_prev, OBS.rate_command, OBS.time, OBS.mismatch  # fmt: skip
 
-def _layout(*fields):
-    """Consecutive offsets for (name, size) fields, and the total size."""
-    offsets, at = [], 0
-    for _, size in fields:
-        offsets.append(at)
-        at += size
-    return (*offsets, at)
-
-
-# ---- S: dynamic state (the delay FIFO, 3 x delay_steps, comes last) ---------------------------------
-(S_X, S_XI, S_T, S_ACT, S_PREV, S_UINV, S_YC, S_REF, S_PHASE, S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX,
- S_HEAD, S_FPOS, S_FLAT, S_GATE, S_DELAY) = _layout(
-    ("x", 7), ("xi", 4), ("t", 1), ("actuators", 3), ("applied", 3), ("u_inv", 3), ("yc", 3),
-    ("ref at t", 9), ("ref phase at t", 4), ("sum sq surfaces", 3), ("max abs surfaces", 3), ("sum sq err", 3),
-    ("sum abs err", 3), ("n", 1), ("ref min", 3), ("ref max", 3), ("fifo head", 1), ("stuck position", 3),
-    ("fault latched", 1), ("residual gate", 1))  # fmt: skip
-# ---- C: constants of one env's episode -------------------------------------------------------------
-(C_PP, C_PD, C_REF, C_HALF, C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC) = _layout(
-    ("plant", PARAM_SIZE), ("design", PARAM_SIZE), ("reference", 10), ("phase half-step", 4),
-    ("fault type", 1), ("fault surface", 1), ("fault time", 1), ("fault value", 1), ("fault has value", 1))
-# ---- G: constants shared by all envs (the config) ---------------------------------------------------
-(G_GAINS, G_TASK, G_DT, G_NSUB, G_REPEAT, G_DUR, G_MODE, G_RSCALE, G_GATE, G_LIM, G_RATE, G_TAU, G_ACT,
- G_DELAY, G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX, G_CLIP, G_CLIPINV, G_OSCALE, NG) = _layout(
-    ("gains", 7), ("task", 1), ("dt", 1), ("substeps", 1), ("repeat", 1), ("duration", 1), ("mode", 1),
-    ("residual scale", 3), ("residual gate (low, high) deg/s^2; high 0 = off", 2), ("limits", 3), ("rate limits", 3), ("tau", 1), ("actuator model", 1), ("delay", 1),
-    ("reward scales", 3), ("residual penalty", 1), ("departure penalty", 1), ("alpha max", 1), ("beta max", 1),
-    ("theta max", 1), ("clip command", 1), ("clip inversion", 1), ("observation inverse scales", 39))  # fmt: skip
-# ---- OUT --------------------------------------------------------------------------------------------
-(O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP, O_RMS, O_NMAE, O_T, O_RMSO, O_UMAX, O_URMS, O_N,
- O_GATE, NOUT) = _layout(("reward", 1), ("terminated", 1), ("truncated", 1), ("reason", 1), ("errors", 3),
-                         ("u_inv", 3), ("u_applied", 3), ("rms", 1), ("nmae", 1), ("t", 1), ("rms per output", 3),
-                         ("max abs u", 3), ("rms u", 3), ("samples", 1), ("residual gate", 1))  # fmt: skip
-OBS_DIM = 36
-OBS_DIM_MISMATCH = 39  # with observe_mismatch: + the model mismatch in (p, q, r) accelerations
-# reason codes (TERMINATION_REASONS in config.py)
-R_NONE, R_TIME, R_ALPHA, R_BETA, R_THETA, R_SING, R_NONFINITE = 0, 1, 2, 3, 4, 5, 8
+# ---- reason codes: indices into TERMINATION_REASONS ---------------------------------------------------
+R_NONE, R_TIME, R_ALPHA, R_BETA, R_THETA, R_NONFINITE = (
+    TERMINATION_REASONS.index(n) for n in ("", "time_limit", "alpha_limit", "beta_limit", "theta_limit", "non_finite")
+)
+#: Reason code of each law status (inversion.SINGULAR_SETS order: regular, M, M1, M2).
+R_OF_STATUS = (R_NONE, *(TERMINATION_REASONS.index(f"singular_{n}") for n in ("M", "M1", "M2")))
+#: Codes of the fault types (1 + config.FAULT_TYPES index; 0 is no fault).
+F_NONE, F_STUCK, F_LOSS, F_FLOATING = 0, 1, 2, 3
+#: Surface indices.
+DA, DR, DE = 0, 1, 2
 
 _D = math.pi / 180.0
-# Observation scales per task (rows follow TASKS; copied into C); see ManeuverEnv's card.
-OBS_SCALE = np.ones((3, OBS_DIM_MISMATCH))  # entries 36-38 (mismatch): 1 rad/s^2
-for _k in range(3):
-    _s = OBS_SCALE[_k]
-    _s[0:3] = 2 * _D
-    _s[3:7] = 1 * _D
-    _s[7:10] = 10 * _D
-    _s[10:17] = (3.0, 1.0, 1.0, 0.5, 0.25, math.pi, 1.0)
-    _s[17:20] = (math.pi, 0.5, 0.25)
-    _s[20:23] = 1.0
-    _s[23:26] = 5.0
-    _s[32:35] = (3.0, 1.0, 1.0)
-OBS_SCALE[1, 18] = 1.0  # theta reference
-OBS_SCALE[2, 0] = 10 * _D  # p - p_c
-OBS_SCALE[2, 17] = 3.0  # p_c
-OBS_CLIP = 10.0
-# Workspace layout: [0:16] law (drift, reference), [16:76] RK4 stages, [76:89] law outputs, [89:92] errors,
-# [92:128] observation values, [128:151] step temporaries, [151:165] model mismatch (measured and design-model
-# x'), [165:168] mismatch observation values.
-WORK = 168
 
 
 def state_size(delay_steps: int) -> int:
-    return S_DELAY + 3 * max(delay_steps, 1)
+    return S_FIFO + NU * max(delay_steps, 1)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _xi_rate(task, x, ref, out):
-    if task == 2:
-        out[0] = x[3] - ref[1]
-        out[1] = x[4] - ref[2]
-        out[2] = 0.0
-        out[3] = x[0] - ref[0]
+# ---- stage 1-4: from the action to the surfaces in effect --------------------------------------------
+@kernel
+def clip_action(a_in, a):
+    """The action clipped to [-1, 1] into ``a``; returns its squared norm."""
+    asq = 0.0
+    for i in range(NU):
+        ai = min(max(a_in[i], -1.0), 1.0)
+        a[i] = ai
+        asq += ai * ai
+    return asq
+
+
+@kernel
+def surface_command(s, g, a, gate, out, ucmd):
+    """Residual mode: the inversion command (clipped to the limits with ``clip_inversion``) plus gate x
+    residual scale x action; direct mode: limits x action. Clipped to the limits with ``clip_command``."""
+    for i in range(NU):
+        out[O_UINV + i] = s[S_UINV + i]
+        lim = g[G_LIM + i]
+        if g[G_MODE] == 0.0:
+            base = s[S_UINV + i]
+            if g[G_CLIPINV] > 0.0:
+                base = min(max(base, -lim), lim)
+            ucmd[i] = base + gate * g[G_RSCALE + i] * a[i]
+        else:
+            ucmd[i] = lim * a[i]
+        if g[G_CLIP] > 0.0:
+            ucmd[i] = min(max(ucmd[i], -lim), lim)
+
+
+@kernel
+def transport_delay(s, g, ucmd):
+    """Swap the command with the one ``delay`` control steps old (a FIFO in s)."""
+    delay = int(g[G_DELAY])
+    if delay == 0:
+        return
+    head = int(s[S_HEAD])
+    for i in range(NU):
+        slot = S_FIFO + NU * head + i
+        old = s[slot]
+        s[slot] = ucmd[i]
+        ucmd[i] = old
+    s[S_HEAD] = (head + 1) % delay
+
+
+@kernel
+def actuate(s, g, ucmd, applied):
+    """Ideal actuators follow the command; realistic ones clip it to the position limit, follow it through a
+    first-order lag and move no faster than the rate limit."""
+    if g[G_ACT] == 1.0:
+        for i in range(NU):
+            lim = g[G_LIM + i]
+            target = min(max(ucmd[i], -lim), lim)
+            move = (target - s[S_ACT + i]) * g[G_LAG]
+            rmax = g[G_RATE + i] * g[G_DT]
+            move = min(max(move, -rmax), rmax)
+            s[S_ACT + i] += move
+            applied[i] = s[S_ACT + i]
     else:
-        out[0] = x[5] - ref[0]
-        out[1] = (x[3] if task == 0 else x[6]) - ref[1]
-        out[2] = x[4] - ref[2]
-        out[3] = 0.0
+        for i in range(NU):
+            s[S_ACT + i] = ucmd[i]
+            applied[i] = ucmd[i]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
+def apply_fault(s, c, g, applied, effective):
+    """The surfaces in effect (``effective``: what B multiplies) and, for stuck or floating surfaces, the
+    positions applied, from the fault of the episode once it has struck."""
+    ftype = int(c[C_FTYPE])
+    for i in range(NU):
+        effective[i] = applied[i]
+    if ftype == F_NONE or s[S_T] < c[C_FTIME] - 1e-12:
+        return
+    j = int(c[C_FSURF])
+    if ftype == F_STUCK:  # where the surface was when the fault struck (or at the given deflection)
+        if s[S_LATCHED] == 0.0:
+            s[S_LATCHED] = 1.0
+            s[S_STUCK + j] = c[C_FVAL] if c[C_FHASVAL] > 0 else s[S_APPLIED + j]
+        applied[j] = s[S_STUCK + j]
+        s[S_ACT + j] = applied[j]
+        effective[j] = applied[j]
+    elif ftype == F_LOSS:  # column j of B scaled
+        effective[j] = applied[j] * c[C_FVAL]
+    else:  # floating: ignores its command and trails the local flow through the actuator lag
+        x = s[S_X : S_X + NX]
+        flow = 0.0
+        if j == DE:
+            flow = x[X_ALPHA] - c[C_PLANT + ALPHA0]
+        elif j == DR:
+            flow = x[X_BETA]
+        prev = s[S_APPLIED + j]
+        s[S_ACT + j] = prev + (c[C_FVAL] * flow - prev) * g[G_LAG]
+        applied[j] = s[S_ACT + j]
+        effective[j] = applied[j]
+
+
+# ---- stage 5: plant and integrators ------------------------------------------------------------------
+@kernel
 def _advance_phase(ph, half):
     """Advance the reference phase (exp, cos, sin, exp) by half a substep, by angle addition."""
     ex, cs, sn, er = ph[0], ph[1], ph[2], ph[3]
@@ -110,128 +187,133 @@ def _advance_phase(ph, half):
     ph[3] = er * half[3]
 
 
-@njit(cache=True, error_model="numpy")
-def _rk4_with_integrators(task, x, xi, u, h, refp, half, P, ref_t, phase, W):
-    """One RK4 step of Eq. (1) (u held) with the integrators xi' = z - z_c(t), in place.
-
-    ``ref_t`` and ``phase`` hold the reference and its phase at t on entry and at t + h on return.
-    """
-    k1, k2, k3, k4 = W[16:23], W[23:30], W[30:37], W[37:44]
-    j1, j2, j3, j4 = W[44:48], W[48:52], W[52:56], W[56:60]
-    xs, ref = W[60:67], W[67:76]
-    xdot_kernel(x, u, P, k1)
-    _xi_rate(task, x, ref_t, j1)
-    for i in range(7):
-        xs[i] = x[i] + 0.5 * h * k1[i]
-    _advance_phase(phase, half)
-    reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], ref)
-    xdot_kernel(xs, u, P, k2)
-    _xi_rate(task, xs, ref, j2)
-    for i in range(7):
-        xs[i] = x[i] + 0.5 * h * k2[i]
-    xdot_kernel(xs, u, P, k3)
-    _xi_rate(task, xs, ref, j3)
-    for i in range(7):
-        xs[i] = x[i] + h * k3[i]
-    _advance_phase(phase, half)
-    reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], ref_t)
-    xdot_kernel(xs, u, P, k4)
-    _xi_rate(task, xs, ref_t, j4)
-    for i in range(7):
-        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    for i in range(4):
-        xi[i] += h / 6.0 * (j1[i] + 2.0 * j2[i] + 2.0 * j3[i] + j4[i])
-
-
-@njit(cache=True, error_model="numpy")
-def _evaluate_law(s, c, g, W):
-    """The law at the present sample (reference at t in s[S_REF]): writes u_inv, y_c into s; returns
-    the kernel status."""
+@kernel
+def integrate(s, c, g, effective, w):
+    """Advance the plant (Eq. 1, the surfaces ``effective`` held) and the integrators xi' = z - z_c(t) over
+    one control step by RK4 substeps; the reference and its phase in s follow to the new time."""
     task = int(g[G_TASK])
-    u, yc, ycd, xid = W[76:79], W[79:82], W[82:85], W[85:89]
-    status, nd, ng = control_given_ref(task, s[S_X:S_X + 7], s[S_XI:S_XI + 4], s[S_REF:S_REF + 9],
-                                       c[C_PD:C_PD + PARAM_SIZE], g[G_GAINS:G_GAINS + 7], u, yc, ycd, xid, W[0:7])
-    for i in range(3):
-        s[S_UINV + i] = u[i]
-        s[S_YC + i] = yc[i]
-    return status
+    nsub = int(g[G_NSUB])
+    h = g[G_DT] / nsub
+    x, xi = s[S_X : S_X + NX], s[S_XI : S_XI + NXI]
+    ref, phase = s[S_REF : S_REF + 9], s[S_PHASE : S_PHASE + 4]
+    refp, half, plant = c[C_REF : C_REF + R_SIZE], c[C_HALF : C_HALF + 4], c[C_PLANT : C_PLANT + P_SIZE]
+    ref_mid, ref_end = w[W_REF_MID : W_REF_MID + 9], w[W_REF_END : W_REF_END + 9]
+    rk4 = w[W_RK4 : W_RK4 + RK4_ROWS * NX].reshape((RK4_ROWS, NX))
+    t0 = s[S_T]
+    for _ in range(nsub):
+        _advance_phase(phase, half)
+        reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], ref_mid)
+        _advance_phase(phase, half)
+        reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], ref_end)
+        rk4_kernel(x, effective, h, plant, rk4)
+        integrate_over_rk4_step(task, rk4[RK4_STAGES:], ref, ref_mid, ref_end, h, xi)
+        for i in range(9):
+            ref[i] = ref_end[i]
+    s[S_T] = t0 + g[G_DT]
 
 
-@njit(cache=True, error_model="numpy")
-def _output_errors(task, s, ref, err):
-    """z - z_c at the present sample (slot 0 of the p task: p - p_c)."""
-    x = s[S_X:S_X + 7]
-    if task == 2:
-        err[0] = x[0] - ref[0]
-    else:
-        err[0] = x[5] - ref[0]
-    err[1] = (x[6] if task == 1 else x[3]) - ref[1]
-    err[2] = x[4] - ref[2]
+# ---- stage 6-9: the new sample -----------------------------------------------------------------------
+@kernel
+def _finite(a, n):
+    for i in range(n):
+        if not math.isfinite(a[i]):
+            return False
+    return True
 
 
-@njit(cache=True, error_model="numpy")
-def model_mismatch(c, x, applied, effective, W):
-    """Measured angular acceleration - the design model's, (p, q, r) into W[165:168] (rad/s^2): the
+@kernel
+def check_state(s, g, w):
+    """A reason code: non-finite state (the state before the step is restored), or an envelope limit."""
+    x, xi = s[S_X : S_X + NX], s[S_XI : S_XI + NXI]
+    if not (_finite(x, NX) and _finite(xi, NXI)):
+        for i in range(NX):
+            x[i] = w[W_XOLD + i]
+        for i in range(NXI):
+            xi[i] = w[W_XIOLD + i]
+        return R_NONFINITE
+    if abs(x[X_ALPHA]) > g[G_AMAX]:
+        return R_ALPHA
+    if abs(x[X_BETA]) > g[G_BMAX]:
+        return R_BETA
+    if abs(x[X_THETA]) > g[G_THMAX]:
+        return R_THETA
+    return R_NONE
+
+
+@kernel
+def model_mismatch(s, c, applied, effective, w):
+    """Measured angular acceleration - the design model's, (p, q, r) into w's mismatch (rad/s^2): the
     plant's f + B u with the surfaces in effect against the design model's with the measured surface
-    positions, both at the present state x."""
-    measured, predicted = W[151:158], W[158:165]
-    xdot_kernel(x, effective, c[C_PP:C_PP + PARAM_SIZE], measured)
-    xdot_kernel(x, applied, c[C_PD:C_PD + PARAM_SIZE], predicted)
+    positions, both at the present state."""
+    x = s[S_X : S_X + NX]
+    measured, predicted = w[W_MEASURED : W_MEASURED + NX], w[W_PREDICTED : W_PREDICTED + NX]
+    xdot_kernel(x, effective, c[C_PLANT : C_PLANT + P_SIZE], measured)
+    xdot_kernel(x, applied, c[C_DESIGN : C_DESIGN + P_SIZE], predicted)
     for i in range(3):
-        W[165 + i] = measured[i] - predicted[i]
+        w[W_MISMATCH + i] = measured[i] - predicted[i]
 
 
-@njit(cache=True, error_model="numpy")
-def update_residual_gate(s, g, W):
-    """Raise the residual gate s[S_GATE] on the model mismatch W[165:168] (``model_mismatch``) at the end
-    of a control step: the running maximum over the episode of clip((m - low) / (high - low), 0, 1), m the
-    max over (p, q, r) of |mismatch| in deg/s^2, (low, high) = g[G_GATE:G_GATE + 2].
-    """
-    m = max(abs(W[165]), abs(W[166]), abs(W[167])) / _D
+@kernel
+def update_residual_gate(s, g, w):
+    """Raise the residual gate on the model mismatch (``model_mismatch``) at the end of a control step: the
+    running maximum over the episode of clip((m - low) / (high - low), 0, 1), m the max over (p, q, r) of
+    |mismatch| in deg/s^2."""
+    m = max(abs(w[W_MISMATCH]), abs(w[W_MISMATCH + 1]), abs(w[W_MISMATCH + 2])) / _D
     low, high = g[G_GATE], g[G_GATE + 1]
     s[S_GATE] = max(s[S_GATE], min(max((m - low) / (high - low), 0.0), 1.0))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _clipped(o):
-    """o clipped to [-OBS_CLIP, OBS_CLIP]; NaN -> 0."""
-    if not (o <= OBS_CLIP):  # also NaN
-        return OBS_CLIP if o > 0 else (-OBS_CLIP if o < 0 else 0.0)
-    return -OBS_CLIP if o < -OBS_CLIP else o
-
-
-@njit(cache=True, error_model="numpy")
-def _write_obs(s, c, g, obs, W):
-    task = int(g[G_TASK])
-    ref = s[S_REF:S_REF + 9]
-    err = W[89:92]
-    _output_errors(task, s, ref, err)
-    v = W[92:92 + OBS_DIM]
+@kernel
+def evaluate_law(s, c, g, w):
+    """The law at the present sample (reference at t in s): u_inv and y_c into s; returns the law's
+    status. A non-finite command is zeroed (status -1)."""
+    u, yc = w[W_U : W_U + NU], w[W_YC : W_YC + 3]
+    status, _, _ = control_given_ref(
+        int(g[G_TASK]), s[S_X : S_X + NX], s[S_XI : S_XI + NXI], s[S_REF : S_REF + 9],
+        c[C_DESIGN : C_DESIGN + P_SIZE], g[G_GAINS : G_GAINS + 7], u, yc, w[W_YCD : W_YCD + 3],
+        w[W_XID : W_XID + NXI], w[W_FD : W_FD + NX],
+    )  # fmt: skip
     for i in range(3):
-        v[i] = err[i]
-        v[7 + i] = s[S_X + i] - s[S_YC + i]
-        v[17 + i] = ref[i]
-        v[20 + i] = ref[3 + i]
-        v[23 + i] = ref[6 + i]
-        v[26 + i] = s[S_UINV + i] / g[G_LIM + i]
-        v[29 + i] = s[S_PREV + i] / g[G_LIM + i]
-        v[32 + i] = s[S_YC + i]
-    for i in range(4):
-        v[3 + i] = s[S_XI + i]
-    for i in range(7):
-        v[10 + i] = s[S_X + i]
-    v[35] = s[S_T] / g[G_DUR]
-    for i in range(OBS_DIM):
-        obs[i] = _clipped(v[i] * g[G_OSCALE + i])
-    for i in range(OBS_DIM, obs.shape[0]):  # with observe_mismatch: the mismatch of W[165:168]
-        obs[i] = _clipped(W[165 + i - OBS_DIM] * g[G_OSCALE + i])
+        s[S_UINV + i] = u[i]
+        s[S_YC + i] = yc[i]
+    if status == 0 and not _finite(u, NU):
+        for i in range(NU):
+            s[S_UINV + i] = 0.0
+        return -1
+    return status
 
 
-@njit(cache=True, error_model="numpy")
-def _stats(task, s, err, out, final):
-    """Running RMS error (deg) over the tracked angles and nMAE; errors (deg or deg/s) into out; and,
-    on the episode's last step (``final``), the per-output RMS, max |u| and RMS u (else zeros)."""
-    first = 1 if task == 2 else 0
+@kernel
+def output_errors(s, g, err):
+    """z - z_c at the present sample into ``err`` (rad; rad/s for p - p_c)."""
+    e0, e1, e2 = z_tilde(int(g[G_TASK]), s[S_X : S_X + NX], s[S_REF : S_REF + 9])
+    err[0], err[1], err[2] = e0, e1, e2
+
+
+@kernel
+def score_sample(s, g, err):
+    """The reward's tracking term of the present sample, 1 - mean_i min(|e_i| / scale_i, 1), and the
+    episode statistics (errors and reference ranges in deg)."""
+    output_errors(s, g, err)
+    e = 0.0
+    for i in range(3):
+        e += min(abs(err[i]) / g[G_ESCALE + i], 1.0)
+        ed = err[i] / _D
+        s[S_SSE + i] += ed * ed
+        s[S_SAE + i] += abs(ed)
+        rd = s[S_REF + i] / _D
+        s[S_RMIN + i] = min(s[S_RMIN + i], rd)
+        s[S_RMAX + i] = max(s[S_RMAX + i], rd)
+    s[S_N] += 1.0
+    return 1.0 - e / 3.0
+
+
+# ---- outputs -----------------------------------------------------------------------------------------
+@kernel
+def write_stats(s, g, err, out, final):
+    """Errors (deg or deg/s), running RMS error (deg) over the tracked angles and nMAE into out; and, on the
+    episode's last step (``final``), the per-output RMS, max |u| and RMS u (else zeros)."""
+    first = FIRST_TRACKED[int(g[G_TASK])]
     sse = 0.0
     nmae = 0.0
     n = s[S_N]
@@ -255,161 +337,45 @@ def _stats(task, s, err, out, final):
             out[O_URMS + i] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def _apply_faults(s, c, g, applied, effective, x):
-    ftype = int(c[C_FTYPE])
+@kernel
+def _clipped(o):
+    """o clipped to [-OBS_CLIP, OBS_CLIP]; NaN -> 0."""
+    if not (o <= OBS_CLIP):  # also NaN
+        return OBS_CLIP if o > 0 else (-OBS_CLIP if o < 0 else 0.0)
+    return -OBS_CLIP if o < -OBS_CLIP else o
+
+
+@kernel
+def _put(obs, g, i, value):
+    obs[i] = _clipped(value * g[G_OSCALE + i])
+
+
+@kernel
+def write_observation(s, g, err, obs, w):
+    """The observation (see OBS): each entry times its inverse scale, clipped; the mismatch entries (with
+    ``observe_mismatch``) from w's mismatch."""
     for i in range(3):
-        effective[i] = applied[i]
-    if ftype == 0 or s[S_T] < c[C_FTIME] - 1e-12:
-        return
-    j = int(c[C_FSURF])
-    if ftype == 1:  # stuck: where the surface was when the fault struck (or at the given deflection)
-        if s[S_FLAT] == 0.0:
-            s[S_FLAT] = 1.0
-            s[S_FPOS + j] = c[C_FVAL] if c[C_FHASVAL] > 0 else s[S_PREV + j]
-        applied[j] = s[S_FPOS + j]
-        s[S_ACT + j] = applied[j]
-        effective[j] = applied[j]
-    elif ftype == 2:  # loss of effectiveness: column j of B scaled
-        effective[j] = applied[j] * c[C_FVAL]
-    else:  # floating: ignores its command and trails the local flow through the actuator lag
-        flow = 0.0
-        if j == 2:
-            flow = x[3] - c[C_PP + ALPHA0]
-        elif j == 1:
-            flow = x[4]
-        prev = s[S_PREV + j]
-        s[S_ACT + j] = prev + (c[C_FVAL] * flow - prev) * (1.0 - math.exp(-g[G_DT] / g[G_TAU]))
-        applied[j] = s[S_ACT + j]
-        effective[j] = applied[j]
+        _put(obs, g, OB_ERR + i, err[i])
+        _put(obs, g, OB_RATE_ERR + i, s[S_X + i] - s[S_YC + i])
+        _put(obs, g, OB_REF + i, s[S_REF + i])
+        _put(obs, g, OB_REFD + i, s[S_REF + 3 + i])
+        _put(obs, g, OB_REFDD + i, s[S_REF + 6 + i])
+        _put(obs, g, OB_UINV + i, s[S_UINV + i] / g[G_LIM + i])
+        _put(obs, g, OB_UPREV + i, s[S_APPLIED + i] / g[G_LIM + i])
+        _put(obs, g, OB_YC + i, s[S_YC + i])
+    for i in range(NXI):
+        _put(obs, g, OB_XI + i, s[S_XI + i])
+    for i in range(NX):
+        _put(obs, g, OB_X + i, s[S_X + i])
+    _put(obs, g, OB_TIME, s[S_T] / g[G_DUR])
+    for i in range(OBS_DIM, obs.shape[0]):
+        _put(obs, g, i, w[W_MISMATCH + i - OB_MISMATCH])
 
 
-@njit(cache=True, error_model="numpy")
-def _finite(a, n):
-    for i in range(n):
-        if not math.isfinite(a[i]):
-            return False
-    return True
-
-
-@njit(cache=True, error_model="numpy")
-def step_one(s, c, g, a_in, obs, out, W):
-    """One agent step of one env (``action_repeat`` control steps)."""
-    task = int(g[G_TASK])
-    dt = g[G_DT]
-    nsub = int(g[G_NSUB])
-    a = W[128:131]
-    asq = 0.0
-    for i in range(3):
-        ai = min(max(a_in[i], -1.0), 1.0)
-        a[i] = ai
-        asq += ai * ai
-    pen = 0.0
-    ucmd, applied, effective = W[131:134], W[134:137], W[137:140]
-    err = W[89:92]
-    x = s[S_X:S_X + 7]
-    xi = s[S_XI:S_XI + 4]
-    xold = W[140:147]
-    xiold = W[147:151]
-    reason = R_NONE
-    track = 0.0
-    nrep = int(g[G_REPEAT])
-    done_reps = 0
-    delay = int(g[G_DELAY])
-    for _rep in range(nrep):
-        gate = s[S_GATE]
-        pen += gate * gate * asq
-        for i in range(3):
-            out[O_UINV + i] = s[S_UINV + i]
-            if g[G_MODE] == 0.0:
-                base = s[S_UINV + i]
-                if g[G_CLIPINV] > 0.0:
-                    base = min(max(base, -g[G_LIM + i]), g[G_LIM + i])
-                ucmd[i] = base + gate * g[G_RSCALE + i] * a[i]
-            else:
-                ucmd[i] = g[G_LIM + i] * a[i]
-            if g[G_CLIP] > 0.0:
-                ucmd[i] = min(max(ucmd[i], -g[G_LIM + i]), g[G_LIM + i])
-        if delay > 0:  # FIFO of `delay` control steps
-            head = int(s[S_HEAD])
-            for i in range(3):
-                old = s[S_DELAY + 3 * head + i]
-                s[S_DELAY + 3 * head + i] = ucmd[i]
-                ucmd[i] = old
-            s[S_HEAD] = (head + 1) % delay
-        if g[G_ACT] == 1.0:  # position limit, first-order lag, rate limit
-            lag = 1.0 - math.exp(-dt / g[G_TAU])
-            for i in range(3):
-                lim = g[G_LIM + i]
-                target = min(max(ucmd[i], -lim), lim)
-                move = (target - s[S_ACT + i]) * lag
-                rmax = g[G_RATE + i] * dt
-                move = min(max(move, -rmax), rmax)
-                s[S_ACT + i] += move
-                applied[i] = s[S_ACT + i]
-        else:
-            for i in range(3):
-                s[S_ACT + i] = ucmd[i]
-                applied[i] = ucmd[i]
-        _apply_faults(s, c, g, applied, effective, x)
-        for i in range(7):
-            xold[i] = x[i]
-        for i in range(4):
-            xiold[i] = xi[i]
-        h = dt / nsub
-        t0 = s[S_T]
-        ref_t, phase = s[S_REF:S_REF + 9], s[S_PHASE:S_PHASE + 4]
-        for _k in range(nsub):
-            _rk4_with_integrators(task, x, xi, effective, h, c[C_REF:C_REF + 10], c[C_HALF:C_HALF + 4],
-                                  c[C_PP:C_PP + PARAM_SIZE], ref_t, phase, W)
-        s[S_T] = t0 + dt
-        for i in range(3):
-            s[S_PREV + i] = applied[i]
-            out[O_UAPP + i] = applied[i]
-            s[S_USQ + i] += applied[i] * applied[i]
-            s[S_UMAX + i] = max(s[S_UMAX + i], abs(applied[i]))
-        if not (_finite(x, 7) and _finite(xi, 4)):
-            for i in range(7):
-                x[i] = xold[i]
-            for i in range(4):
-                xi[i] = xiold[i]
-            reason = R_NONFINITE
-        elif abs(x[3]) > g[G_AMAX]:
-            reason = R_ALPHA
-        elif abs(x[4]) > g[G_BMAX]:
-            reason = R_BETA
-        elif abs(x[6]) > g[G_THMAX]:
-            reason = R_THETA
-        if g[G_GATE + 1] > 0.0:  # x is finite here (restored if need be)
-            model_mismatch(c, x, applied, effective, W)
-            if reason != R_NONFINITE:
-                update_residual_gate(s, g, W)
-        status = _evaluate_law(s, c, g, W)
-        if status != 0 and reason == R_NONE:
-            reason = R_SING + status - 1
-        if not _finite(s[S_UINV:S_UINV + 3], 3):
-            for i in range(3):
-                s[S_UINV + i] = 0.0
-            if reason == R_NONE:
-                reason = R_NONFINITE
-        ref = s[S_REF:S_REF + 9]
-        _output_errors(task, s, ref, err)
-        e = 0.0
-        for i in range(3):
-            scale = g[G_ESCALE + i]
-            e += min(abs(err[i]) / scale, 1.0)
-            ed = err[i] / _D
-            s[S_SSE + i] += ed * ed
-            s[S_SAE + i] += abs(ed)
-            rd = ref[i] / _D
-            s[S_RMIN + i] = min(s[S_RMIN + i], rd)
-            s[S_RMAX + i] = max(s[S_RMAX + i], rd)
-        s[S_N] += 1.0
-        track += 1.0 - e / 3.0
-        done_reps += 1
-        if reason != R_NONE:
-            break
-    reward = (track - pen * g[G_RPEN] / 3.0) / done_reps
+@kernel
+def finish_step(s, c, g, obs, out, w, track, pen, reps, reason):
+    """Reward, flags, info values and observation of an agent step of ``reps`` control steps."""
+    reward = (track - pen * g[G_RPEN] / 3.0) / reps
     truncated = reason == R_NONE and s[S_T] >= g[G_DUR] - 1e-9
     if reason != R_NONE:
         reward -= g[G_DPEN]
@@ -420,92 +386,134 @@ def step_one(s, c, g, a_in, obs, out, W):
     out[O_T] = s[S_T]
     out[O_GATE] = s[S_GATE]
     if obs.shape[0] > OBS_DIM and not g[G_GATE + 1] > 0.0:  # the gate has it from the last control step
-        model_mismatch(c, x, applied, effective, W)
-    _stats(task, s, err, out, reason != R_NONE or truncated)
-    _write_obs(s, c, g, obs, W)
+        model_mismatch(s, c, w[W_APPLIED : W_APPLIED + NU], w[W_EFFECTIVE : W_EFFECTIVE + NU], w)
+    err = w[W_ERR : W_ERR + 3]
+    write_stats(s, g, err, out, reason != R_NONE or truncated)
+    write_observation(s, g, err, obs, w)
 
 
-@njit(cache=True, error_model="numpy")
-def reset_one(s, c, g, obs, out, W):
+# ---- the step ----------------------------------------------------------------------------------------
+@kernel
+def step_one(s, c, g, a_in, obs, out, w):
+    """One agent step of one env: ``action_repeat`` control steps (stages 1-9 above), then the outputs."""
+    a, ucmd = w[W_ACTION : W_ACTION + NU], w[W_CMD : W_CMD + NU]
+    applied, effective = w[W_APPLIED : W_APPLIED + NU], w[W_EFFECTIVE : W_EFFECTIVE + NU]
+    asq = clip_action(a_in, a)
+    gated = g[G_GATE + 1] > 0.0
+    pen, track, reps, reason = 0.0, 0.0, 0, R_NONE
+    for _rep in range(int(g[G_REPEAT])):
+        gate = s[S_GATE]
+        pen += gate * gate * asq
+        surface_command(s, g, a, gate, out, ucmd)
+        transport_delay(s, g, ucmd)
+        actuate(s, g, ucmd, applied)
+        apply_fault(s, c, g, applied, effective)
+        for i in range(NX):
+            w[W_XOLD + i] = s[S_X + i]
+        for i in range(NXI):
+            w[W_XIOLD + i] = s[S_XI + i]
+        integrate(s, c, g, effective, w)
+        for i in range(NU):
+            s[S_APPLIED + i] = applied[i]
+            out[O_UAPP + i] = applied[i]
+            s[S_USQ + i] += applied[i] * applied[i]
+            s[S_UMAX + i] = max(s[S_UMAX + i], abs(applied[i]))
+        reason = check_state(s, g, w)
+        if gated:  # the state is finite here (restored if need be)
+            model_mismatch(s, c, applied, effective, w)
+            if reason != R_NONFINITE:
+                update_residual_gate(s, g, w)
+        status = evaluate_law(s, c, g, w)
+        if reason == R_NONE:
+            reason = R_NONFINITE if status < 0 else R_OF_STATUS[status]
+        track += score_sample(s, g, w[W_ERR : W_ERR + 3])
+        reps += 1
+        if reason != R_NONE:
+            break
+    finish_step(s, c, g, obs, out, w, track, pen, reps, reason)
+
+
+@kernel
+def reset_one(s, c, g, obs, out, w):
     """Start an episode from the state already written in s (x0): zero everything else, evaluate the
     law at t = 0 and write the observation. Returns the law's status."""
     for i in range(S_XI, s.shape[0]):
         s[i] = 0.0
-    phase = s[S_PHASE:S_PHASE + 4]
-    reference_phase(c[C_REF:C_REF + 10], 0.0, phase)
-    reference_from_phase(c[C_REF:C_REF + 10], phase[0], phase[1], phase[2], phase[3], s[S_REF:S_REF + 9])
-    status = _evaluate_law(s, c, g, W)
-    task = int(g[G_TASK])
-    ref = s[S_REF:S_REF + 9]
+    refp = c[C_REF : C_REF + R_SIZE]
+    phase = s[S_PHASE : S_PHASE + 4]
+    reference_phase(refp, 0.0, phase)
+    reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], s[S_REF : S_REF + 9])
+    status = evaluate_law(s, c, g, w)
     for i in range(3):
-        s[S_RMIN + i] = ref[i] / _D
-        s[S_RMAX + i] = ref[i] / _D
+        s[S_RMIN + i] = s[S_REF + i] / _D
+        s[S_RMAX + i] = s[S_REF + i] / _D
+    for i in range(NOUT):
         out[i] = 0.0
-    err = W[89:92]
-    _output_errors(task, s, ref, err)
-    out[O_REASON] = 0.0
-    for i in range(3):
+    for i in range(NU):
         out[O_UINV + i] = s[S_UINV + i]
-        out[O_UAPP + i] = 0.0
-    out[O_T] = 0.0
     s[S_GATE] = 0.0 if g[G_GATE + 1] > 0.0 else 1.0
     out[O_GATE] = s[S_GATE]
-    if obs.shape[0] > OBS_DIM:  # at rest in trim: the surfaces (s[S_PREV], zeroed above) are zero
-        model_mismatch(c, s[S_X:S_X + 7], s[S_PREV:S_PREV + 3], s[S_PREV:S_PREV + 3], W)
-    _stats(task, s, err, out, False)
-    _write_obs(s, c, g, obs, W)
-    return status
+    if obs.shape[0] > OBS_DIM:  # at rest in trim: the surfaces (s's applied, zeroed above) are zero
+        zero = s[S_APPLIED : S_APPLIED + NU]
+        model_mismatch(s, c, zero, zero, w)
+    err = w[W_ERR : W_ERR + 3]
+    output_errors(s, g, err)
+    write_stats(s, g, err, out, False)
+    write_observation(s, g, err, obs, w)
+    return max(status, 0)
 
 
-@njit(cache=True, error_model="numpy")
-def _check_actions(A):
+# ---- entry points ------------------------------------------------------------------------------------
+@kernel
+def _first_non_finite(A):
     for n in range(A.shape[0]):
-        for i in range(3):
+        for i in range(NU):
             if not math.isfinite(A[n, i]):
                 return n
     return -1
 
 
-@njit(cache=True, error_model="numpy")
-def step_single(s, c, g, a, obs, out):
+@kernel
+def step_single(s, c, g, a, obs, out, w):
     """One env's step from 1-D rows; returns False (nothing done) if the action is not finite."""
-    for i in range(3):
+    for i in range(NU):
         if not math.isfinite(a[i]):
             return False
-    step_one(s, c, g, a, obs, out, np.empty(WORK))
+    step_one(s, c, g, a, obs, out, w)
     return True
 
 
 @njit(cache=True, error_model="numpy")
 def step_serial(S, C, g, A, OBS, OUT):
-    bad = _check_actions(A)
+    """Every env's step, one after the other; returns the first env with a non-finite action (nothing done),
+    else -1."""
+    bad = _first_non_finite(A)
     if bad >= 0:
         return bad
-    W = np.empty(WORK)
+    w = np.empty(WORK)
     for n in range(S.shape[0]):
-        step_one(S[n], C[n], g, A[n], OBS[n], OUT[n], W)
+        step_one(S[n], C[n], g, A[n], OBS[n], OUT[n], w)
     return -1
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def step_parallel(S, C, g, A, OBS, OUT, nchunk):
     """``step_serial`` over ``nchunk`` chunks of envs run in parallel threads."""
-    bad = _check_actions(A)
+    bad = _first_non_finite(A)
     if bad >= 0:
         return bad
     N = S.shape[0]
     nchunk = min(N, nchunk)
     for ch in prange(nchunk):
-        W = np.empty(WORK)
+        w = np.empty(WORK)
         for n in range(ch * N // nchunk, (ch + 1) * N // nchunk):
-            step_one(S[n], C[n], g, A[n], OBS[n], OUT[n], W)
+            step_one(S[n], C[n], g, A[n], OBS[n], OUT[n], w)
     return -1
 
 
 @njit(cache=True, error_model="numpy")
 def reset_rows(S, C, g, OBS, OUT, rows, status):
-    W = np.empty(WORK)
+    w = np.empty(WORK)
     for k in range(rows.shape[0]):
         n = rows[k]
-        status[k] = reset_one(S[n], C[n], g, OBS[n], OUT[n], W)
-
+        status[k] = reset_one(S[n], C[n], g, OBS[n], OUT[n], w)

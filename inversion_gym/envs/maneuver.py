@@ -6,9 +6,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import kernel as K
+from ..inversion import tracked_slots
 from .batch import EpisodeBatch, info_from_out
 from .config import EnvConfig, draw_episode
+from .kernel import NOUT, O_REW, O_TERM, O_TRUNC, WORK, step_single
+from .layout import OBS, OBS_CLIP, OBS_SCALE_TEXT, OUT
 
 __all__ = ["ManeuverEnv", "check_action"]
 
@@ -72,20 +74,7 @@ class ManeuverEnv(gym.Env):
     ``Box(-10, 10, (36,), float32)`` (``(39,)`` with ``observe_mismatch=True``), each entry divided by a
     fixed scale and clipped to [-10, 10]:
 
-    | index | entry | scale |
-    |---|---|---|
-    | 0-2 | tracking error z - z_c of the task's outputs (p task: p - p_c, alpha~, beta~) | 2 deg (p - p_c: 10 deg/s) |
-    | 3-6 | controller integrators xi (w1, w2, w3, 0), p task (w_alpha, w_beta, 0, w_p) | 1 deg s |
-    | 7-9 | rate errors p - p_c, q - q_c, r - r_c | 10 deg/s |
-    | 10-16 | state p, q, r, alpha, beta, phi, theta | 3, 1, 1 rad/s; 0.5, 0.25, pi, 1 rad |
-    | 17-19 | reference z_c | phi pi, alpha 0.5, theta 1, beta 0.25 rad; p_c 3 rad/s |
-    | 20-22 | reference first derivative | 1 |
-    | 23-25 | reference second derivative | 5 |
-    | 26-28 | inversion command this step (da, dr, de) | position limits |
-    | 29-31 | surfaces applied in the previous step | position limits |
-    | 32-34 | rate command y_c = (p_c, q_c, r_c) | 3, 1, 1 rad/s |
-    | 35 | t / duration | 1 |
-    | 36-38 | only with ``observe_mismatch``: model mismatch, measured (p, q, r) accelerations - the design model's at the measured state and surface positions | 1 rad/s^2 |
+    @@OBSERVATION_TABLE@@
 
     Everything the inversion law reads (state, integrators, reference and its derivatives) is in it,
     and so is the command the law produced. The mismatch (entries 36-38) is what incremental NDI feeds
@@ -172,22 +161,48 @@ class ManeuverEnv(gym.Env):
         self.config = EnvConfig(**kwargs)
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.observation_space = spaces.Box(-K.OBS_CLIP, K.OBS_CLIP, (self.config.obs_dim,), np.float32)
+        self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (self.config.obs_dim,), np.float32)
         self._batch = EpisodeBatch(self.config, 1)
-        self._s, self._c = self._batch.S[0], self._batch.C[0]
         self._history: list | None = None
         self._fig = None
+        self._bind_rows()
+
+    def _bind_rows(self) -> None:
+        """Views of the batch's row and a scratch array for the kernel (rebuilt after a copy)."""
+        self._s, self._c, self._g = self._batch.S[0], self._batch.C[0], self._batch.G
+        self._w = np.empty(WORK)
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        for key in ("_s", "_c", "_g", "_w", "_fig"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._fig = None
+        self._bind_rows()
 
     @property
     def episode(self):
         return self._batch.episodes[0]
+
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of the aircraft state x = (p, q, r, alpha, beta, phi, theta) at the present sample."""
+        return self._batch.states()[0]
+
+    @property
+    def rate_command(self) -> np.ndarray:
+        """A copy of the rate command y_c = (p_c, q_c, r_c) at the present sample."""
+        return self._batch.rate_commands()[0]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         ep = draw_episode(self.config, self.np_random, options)
         self._batch.load(0, ep)
         obs = np.empty((1, self.config.obs_dim), np.float32)
-        out = np.zeros((1, K.NOUT))
+        out = np.zeros((1, NOUT))
         self._batch.reset_rows(np.zeros(1, dtype=np.int64), obs, out)
         if self.render_mode is not None:
             self._history = []
@@ -195,30 +210,29 @@ class ManeuverEnv(gym.Env):
         return obs[0], info_from_out(out[0], ep)
 
     def step(self, action):
-        if self._batch.episodes[0] is None:
+        ep = self._batch.episodes[0]
+        if ep is None:
             raise RuntimeError("call reset() before step()")
         a = check_action(action, (3,))
-        obs = np.empty(self.config.obs_dim, np.float32)
-        out = np.empty(K.NOUT)
-        if not K.step_single(self._s, self._c, self._batch.G, a, obs, out):
+        obs = np.empty(self.observation_space.shape, np.float32)
+        out = np.empty(NOUT)
+        if not step_single(self._s, self._c, self._g, a, obs, out, self._w):
             raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
         if self._history is not None:
             self._record(out)
-        info = info_from_out(out, self._batch.episodes[0])
-        return obs, out[K.O_REW].item(), bool(out[K.O_TERM]), bool(out[K.O_TRUNC]), info
+        info = info_from_out(out, ep)
+        return obs, float(out[O_REW]), bool(out[O_TERM]), bool(out[O_TRUNC]), info
 
     # rendering --------------------------------------------------------------------------------------
     def _record(self, out) -> None:
-        s = self._batch.S[0]
-        self._history.append((s[K.S_T], s[K.S_X:K.S_X + 7].copy(), out[K.O_UAPP:K.O_UAPP + 3].copy(),
-                              s[K.S_YC:K.S_YC + 3].copy(), np.radians(out[K.O_ERR:K.O_ERR + 3])))  # fmt: skip
+        self._history.append((out[OUT.t], self.state, out[OUT["u_applied"]].copy(), self.rate_command,
+                              np.radians(out[OUT["error"]])))  # fmt: skip
 
     def _figure(self):
         from ..plotting import time_history_figure
 
         t, x, u, yc, err = (np.array(v) for v in zip(*self._history, strict=False))
-        if self.config.task == "p_alpha_beta":
-            err = err[:, 1:]
+        err = err[:, tracked_slots(self.config.task)]
         title = f"{self.config.task}, uncertainty {self.config.uncertainty}\nt = {t[-1]:.2f} s"
         return time_history_figure(t, x, u, yc, err, self.config.task, title=title)
 
@@ -248,3 +262,14 @@ class ManeuverEnv(gym.Env):
 
             plt.close(self._fig)
             self._fig = None
+
+
+def observation_table() -> str:
+    """The card's observation table, from the observation layout."""
+    lines = ["| index | entry | scale |", "|---|---|---|"]
+    for span, name, doc in OBS.table():
+        lines.append(f"| {span} | {doc} | {OBS_SCALE_TEXT[name]} |")
+    return "\n    ".join(lines)
+
+
+ManeuverEnv.__doc__ = ManeuverEnv.__doc__.replace("@@OBSERVATION_TABLE@@", observation_table())

@@ -10,8 +10,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import kernel as K
-from .batch import EpisodeBatch
-from .config import TERMINATION_REASONS, EnvConfig, draw_episode
+from .batch import INFO_ARRAYS, INFO_FINAL_ARRAYS, EpisodeBatch
+from .config import EnvConfig, draw_episode
+from .layout import OBS_CLIP, OUT, TERMINATION_REASONS
 from .maneuver import ManeuverEnv, check_action
 
 __all__ = ["ManeuverVectorEnv"]
@@ -56,7 +57,7 @@ class ManeuverVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode = None
         self.single_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.single_observation_space = spaces.Box(-K.OBS_CLIP, K.OBS_CLIP, (self.config.obs_dim,), np.float32)
+        self.single_observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (self.config.obs_dim,), np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._batch = EpisodeBatch(self.config, self.num_envs)
@@ -69,6 +70,16 @@ class ManeuverVectorEnv(VectorEnv):
     @property
     def episodes(self):
         return list(self._batch.episodes)
+
+    @property
+    def states(self) -> np.ndarray:
+        """A copy of the sub-envs' aircraft states x (N, 7) at the present samples."""
+        return self._batch.states()
+
+    @property
+    def rate_commands(self) -> np.ndarray:
+        """A copy of the sub-envs' rate commands y_c = (p_c, q_c, r_c) (N, 3) at the present samples."""
+        return self._batch.rate_commands()
 
     def _seed(self, seed) -> None:
         if seed is None:
@@ -140,20 +151,17 @@ class ManeuverVectorEnv(VectorEnv):
         return obs, rewards, terminated, truncated, info
 
     def _info(self, out: np.ndarray) -> dict:
-        return {
-            "t": out[:, K.O_T],
-            "termination": _REASONS[out[:, K.O_REASON].astype(np.int64)],
-            "u_inv": out[:, K.O_UINV:K.O_UINV + 3],
-            "u_applied": out[:, K.O_UAPP:K.O_UAPP + 3],
-            "tracking_error_deg": out[:, K.O_ERR:K.O_ERR + 3],
-            "rms_error_deg": out[:, K.O_RMS],
-            "nmae": out[:, K.O_NMAE],
-            "residual_gate": out[:, K.O_GATE],
-            "rms_error_deg_per_output": out[:, K.O_RMSO:K.O_RMSO + 3],
-            "max_abs_u_deg": out[:, K.O_UMAX:K.O_UMAX + 3],
-            "rms_u_deg": out[:, K.O_URMS:K.O_URMS + 3],
-            "samples": out[:, K.O_N].astype(np.int64),
+        info = {
+            "t": out[:, OUT.t],
+            "termination": _REASONS[out[:, OUT.reason].astype(np.int64)],
+            "rms_error_deg": out[:, OUT.rms],
+            "nmae": out[:, OUT.nmae],
+            "residual_gate": out[:, OUT.gate],
+            "samples": out[:, OUT.samples].astype(np.int64),
         }
+        for key, field in INFO_ARRAYS + INFO_FINAL_ARRAYS:
+            info[key] = out[:, OUT[field]]
+        return info
 
 
 ManeuverVectorEnv.__doc__ += "\n\nSingle-env card:\n" + (ManeuverEnv.__doc__ or "")
