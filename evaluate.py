@@ -1,12 +1,12 @@
 #!/usr/bin/env python
 """Evaluate the inversion baseline and trained agents.
 
-    python evaluate.py paper [--json PATH] [--out DIR] [--no-figures]
-        The nine scenarios of Sec. V beside the paper's reported figures; PNG figures in the layout of
-        the paper's Figs. 2-10.
+python evaluate.py paper [--json PATH] [--out DIR] [--no-figures]
+    The nine scenarios of Sec. V beside the paper's reported figures; PNG figures in the layout of
+    the paper's Figs. 2-10.
 
-    python evaluate.py suite [--agent PATH ...] --episodes N --seed S [--uncertainty ...] [--actuators ...]
-        A held-out robustness suite of the baseline and each agent (see README).
+python evaluate.py suite [--agent PATH ...] --episodes N --seed S [--uncertainty ...] [--actuators ...]
+    A held-out robustness suite of the baseline and each agent (see README).
 """
 
 from __future__ import annotations
@@ -49,7 +49,9 @@ def run_paper(args) -> int:
         paper_u = rep.get("u_deg")
         rows.append(
             [
-                sc.task, sc.case, str(sc.figure),
+                sc.task,
+                sc.case,
+                str(sc.figure),
                 _fmt([round(v, 4) for v in summary["max_abs_error_deg"]]),
                 _fmt(rep.get("error_deg")),
                 _fmt([round(v, 1) for v in summary["max_abs_u_deg"]]),
@@ -57,16 +59,27 @@ def run_paper(args) -> int:
                 _fmt([round(v, 3) for v in summary["max_abs_rate_error_deg_s"]]),
                 rep.get("text", ""),
             ]
-        )  # fmt: skip
+        )
         if not args.no_figures:
             from inversion_gym.plotting import time_history_figure
 
             plant, design = CASE_CONDITIONS[sc.case]
-            title = f"Fig. {sc.figure}: {sc.task}, {sc.case}\naircraft: condition {plant}\ncontroller designed on {design}"
+            title = (
+                f"Fig. {sc.figure}: {sc.task}, {sc.case}\naircraft: condition {plant}\ncontroller designed on {design}"
+            )
             fig = time_history_figure(res.t, res.x, res.u, res.yc, res.tracking_error, sc.task, title=title)
             fig.savefig(out_dir / f"fig{sc.figure:02d}_{sc.task}_{sc.case}.png")
-    header = ["task", "case", "fig", "max |err| deg", "paper err deg", "max |u| deg (da, dr, de)", "paper u deg",
-              "max |y-yc| deg/s (p, q, r)", "paper notes"]  # fmt: skip
+    header = [
+        "task",
+        "case",
+        "fig",
+        "max |err| deg",
+        "paper err deg",
+        "max |u| deg (da, dr, de)",
+        "paper u deg",
+        "max |y-yc| deg/s (p, q, r)",
+        "paper notes",
+    ]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     for row in rows:
@@ -106,8 +119,12 @@ def _suite_settings(args, agents) -> dict:
         envelope = parse_kv(args.envelope, "--envelope")
     elif agents:
         envelope = (agents[0][2].get("env_kwargs") or {}).get("envelope")
-    settings = {"task": task or "phi_alpha_beta", "uncertainty": args.uncertainty, "spread": args.spread,
-                "actuators": args.actuators}  # fmt: skip
+    settings = {
+        "task": task or "phi_alpha_beta",
+        "uncertainty": args.uncertainty,
+        "spread": args.spread,
+        "actuators": args.actuators,
+    }
     if envelope:
         settings["envelope"] = envelope
     try:
@@ -162,15 +179,40 @@ def _write_suite_csv(path: Path, results: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["fault", "method", "episodes", "rms_error_deg", "rms_ci_low", "rms_ci_high",
-                    "nominal_rms_error_deg", "nmae", "control_effort_deg", "max_abs_da_deg", "max_abs_dr_deg",
-                    "max_abs_de_deg", "departures"])  # fmt: skip
+        w.writerow(
+            [
+                "fault",
+                "method",
+                "episodes",
+                "rms_error_deg",
+                "rms_ci_low",
+                "rms_ci_high",
+                "nominal_rms_error_deg",
+                "nmae",
+                "control_effort_deg",
+                "max_abs_da_deg",
+                "max_abs_dr_deg",
+                "max_abs_de_deg",
+                "departures",
+            ]
+        )
         rows = [("", n, r) for n, r in results["methods"].items()]
         rows += [(k, n, r) for k, per in results["faults"].items() for n, r in per.items()]
         for fault, name, r in rows:
-            w.writerow([fault, name, r["episodes"], r["rms_error_deg"], *r["rms_error_deg_ci95"],
-                        r.get("nominal_rms_error_deg", ""), r["nmae"], r["control_effort_deg"], *r["max_abs_u_deg"],
-                        r["departures"]])  # fmt: skip
+            w.writerow(
+                [
+                    fault,
+                    name,
+                    r["episodes"],
+                    r["rms_error_deg"],
+                    *r["rms_error_deg_ci95"],
+                    r.get("nominal_rms_error_deg", ""),
+                    r["nmae"],
+                    r["control_effort_deg"],
+                    *r["max_abs_u_deg"],
+                    r["departures"],
+                ]
+            )
 
 
 def run_suite(args) -> int:
@@ -190,8 +232,15 @@ def run_suite(args) -> int:
     methods = _suite_methods(args, agents)
     seeds = [args.seed + i for i in range(args.episodes)]
     results, traces, per_episode = _fly_suite(methods, settings, seeds, faults, args.seed)
-    results = {"settings": {**settings, "episodes": args.episodes, "seed": args.seed,
-                            "faults": [dataclasses.asdict(f) for f in faults]}, **results}  # fmt: skip
+    results = {
+        "settings": {
+            **settings,
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "faults": [dataclasses.asdict(f) for f in faults],
+        },
+        **results,
+    }
     _print_tables(results, settings["task"])
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -218,29 +267,44 @@ def _task_of(env_id):
 
 def _print_tables(results: dict, task: str) -> None:
     s = results["settings"]
-    print(f"held-out suite: task {task}, uncertainty {s['uncertainty']} (spread {s['spread']}), actuators "
-          f"{s['actuators']}, envelope overrides {s.get('envelope') or 'none'}, {s['episodes']} episodes from seed "
-          f"{s['seed']}\n")  # fmt: skip
-    head = ["method", "RMS err deg [95% CI]", "per output", "mean episode RMS [95% CI]", "nominal RMS", "nMAE",
-            "max |u| deg", "effort deg", "departures [95% CI]"]  # fmt: skip
+    print(
+        f"held-out suite: task {task}, uncertainty {s['uncertainty']} (spread {s['spread']}), actuators "
+        f"{s['actuators']}, envelope overrides {s.get('envelope') or 'none'}, {s['episodes']} episodes from seed "
+        f"{s['seed']}\n"
+    )
+    head = [
+        "method",
+        "RMS err deg [95% CI]",
+        "per output",
+        "mean episode RMS [95% CI]",
+        "nominal RMS",
+        "nMAE",
+        "max |u| deg",
+        "effort deg",
+        "departures [95% CI]",
+    ]
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for name, r in results["methods"].items():
-        print(f"| {name} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | "
-              f"{_fmt([round(v, 4) for v in r['rms_error_deg_per_output']])} | "
-              f"{r['mean_episode_rms_error_deg']:.4g} {_ci(r['mean_episode_rms_error_deg_ci95'])} | "
-              f"{r['nominal_rms_error_deg']:.4g} | "
-              f"{r['nmae']:.3g} | {_fmt([round(v, 1) for v in r['max_abs_u_deg']])} | {r['control_effort_deg']:.3g} | "
-              f"{r['departures']} {_ci(r['departures_ci95'])} |")  # fmt: skip
+        print(
+            f"| {name} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | "
+            f"{_fmt([round(v, 4) for v in r['rms_error_deg_per_output']])} | "
+            f"{r['mean_episode_rms_error_deg']:.4g} {_ci(r['mean_episode_rms_error_deg_ci95'])} | "
+            f"{r['nominal_rms_error_deg']:.4g} | "
+            f"{r['nmae']:.3g} | {_fmt([round(v, 1) for v in r['max_abs_u_deg']])} | {r['control_effort_deg']:.3g} | "
+            f"{r['departures']} {_ci(r['departures_ci95'])} |"
+        )
     if results["faults"]:
         print("\n| fault | method | RMS err deg [95% CI] | mean episode RMS [95% CI] | departures | terminations |")
         print("|---|---|---|---|---|---|")
         for key, per in results["faults"].items():
             for name, r in per.items():
                 ends = ", ".join(f"{k} {v}" for k, v in r["terminations"].items() if k != "time_limit")
-                print(f"| {key} | {name} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | "
-                      f"{r['mean_episode_rms_error_deg']:.4g} {_ci(r['mean_episode_rms_error_deg_ci95'])} | "
-                      f"{r['departures']} | {ends or '-'} |")
+                print(
+                    f"| {key} | {name} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | "
+                    f"{r['mean_episode_rms_error_deg']:.4g} {_ci(r['mean_episode_rms_error_deg_ci95'])} | "
+                    f"{r['departures']} | {ends or '-'} |"
+                )
     print()
 
 
@@ -291,14 +355,25 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--uncertainty", default="uniform")
     suite.add_argument("--spread", type=float, default=0.3)
     suite.add_argument("--actuators", default="realistic")
-    suite.add_argument("--envelope", nargs="+", metavar="KEY:[LOW,HIGH]",
-                       help="maneuver envelope overrides, e.g. lambda_c:[1,2] (default: the first agent's training "
-                            "envelope, else the env's)")  # fmt: skip
-    suite.add_argument("--faults", nargs="+", metavar="TYPE:SURFACE[:TIME[:VALUE]]",
-                       help="also fly every draw with each fault (stuck, loss_of_effectiveness, floating)")
-    suite.add_argument("--incremental", action="store_true",
-                       help="also fly agents.IncrementalExpert (INDI-style mismatch canceller; the first agent's "
-                            "residual settings if given)")
+    suite.add_argument(
+        "--envelope",
+        nargs="+",
+        metavar="KEY:[LOW,HIGH]",
+        help="maneuver envelope overrides, e.g. lambda_c:[1,2] (default: the first agent's training "
+        "envelope, else the env's)",
+    )
+    suite.add_argument(
+        "--faults",
+        nargs="+",
+        metavar="TYPE:SURFACE[:TIME[:VALUE]]",
+        help="also fly every draw with each fault (stuck, loss_of_effectiveness, floating)",
+    )
+    suite.add_argument(
+        "--incremental",
+        action="store_true",
+        help="also fly agents.IncrementalExpert (INDI-style mismatch canceller; the first agent's "
+        "residual settings if given)",
+    )
     suite.add_argument("--json", metavar="PATH")
     suite.add_argument("--csv", metavar="PATH")
     suite.add_argument("--plots", default="figures", help="folder for the plots (default: figures)")

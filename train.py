@@ -26,8 +26,17 @@ from inversion_gym.agents.io import META_KEY, CLIError, algo_of, load_yml, parse
 from inversion_gym.agents.seeds import EVAL_SEED_OFFSET, TRAIN_SEED_LIMIT
 
 HYPERPARAMS = Path(inversion_gym.agents.__file__).parent / "hyperparams"
-_SPECIAL = ("n_timesteps", "n_envs", "env_kwargs", "policy", "policy_kwargs", "residual", "warmup_steps",
-            "initial_log_std", "pretrain")
+_SPECIAL = (
+    "n_timesteps",
+    "n_envs",
+    "env_kwargs",
+    "policy",
+    "policy_kwargs",
+    "residual",
+    "warmup_steps",
+    "initial_log_std",
+    "pretrain",
+)
 _PRETRAIN_KEYS = ("expert", "samples", "epochs", "learning_rate", "anchor_steps", "anchor_learning_rate")
 _ACTIVATIONS = {"relu": "ReLU", "tanh": "Tanh", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
 
@@ -92,8 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", default="InversionGym/Maneuver-v0", help="registered env id")
     p.add_argument("--env-kwargs", nargs="+", metavar="K:V", help="env arguments, values read as YAML")
     p.add_argument("--seed", type=int, default=0, help=f"training seed, 0 <= seed < {TRAIN_SEED_LIMIT}")
-    p.add_argument("-n", "--timesteps", dest="n_timesteps", type=int, default=-1,
-                   help="total env steps (default: the hyperparameters' n_timesteps)")
+    p.add_argument(
+        "-n",
+        "--timesteps",
+        dest="n_timesteps",
+        type=int,
+        default=-1,
+        help="total env steps (default: the hyperparameters' n_timesteps)",
+    )
     p.add_argument("--n-envs", type=int, default=-1, help="parallel envs (default: hyperparameters' n_envs)")
     p.add_argument("--eval-freq", type=int, default=10_000, help="evaluate every N env steps (-1: never)")
     p.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation")
@@ -127,7 +142,9 @@ def pretrain_expert(spec, env, algo: str):
     from inversion_gym.agents.expert import make_expert
 
     if not isinstance(spec, dict) or "expert" not in spec or set(spec) - set(_PRETRAIN_KEYS):
-        raise CLIError(f"pretrain must be a mapping with 'expert' and optionally {list(_PRETRAIN_KEYS[1:])}, got {spec!r}")
+        raise CLIError(
+            f"pretrain must be a mapping with 'expert' and optionally {list(_PRETRAIN_KEYS[1:])}, got {spec!r}"
+        )
     if int(spec.get("anchor_steps", 0) or 0) > 0 and algo not in ("sac", "td3"):
         raise CLIError(f"pretrain.anchor_steps needs an off-policy algorithm (sac, td3), not {algo}")
     try:
@@ -141,11 +158,20 @@ def pretrain(model, env, expert, spec, seed: int, verbose: int) -> None:
     from inversion_gym.agents.bc import behaviour_clone, collect_expert_data
 
     obs, act = collect_expert_data(env, expert, int(spec.get("samples", 100_000)))
-    losses = behaviour_clone(model, obs, act, epochs=int(spec.get("epochs", 20)),
-                             learning_rate=float(spec.get("learning_rate", 1e-3)), seed=seed)  # fmt: skip
+    losses = behaviour_clone(
+        model,
+        obs,
+        act,
+        epochs=int(spec.get("epochs", 20)),
+        learning_rate=float(spec.get("learning_rate", 1e-3)),
+        seed=seed,
+    )
     if verbose:
-        print(f"pretrained on {len(obs)} samples of the {spec['expert']} expert: MSE {losses[0]:.3g} -> {losses[-1]:.3g}"
-              f" (expert action mean square {float((act ** 2).mean()):.3g})", flush=True)
+        print(
+            f"pretrained on {len(obs)} samples of the {spec['expert']} expert: MSE {losses[0]:.3g} -> {losses[-1]:.3g}"
+            f" (expert action mean square {float((act**2).mean()):.3g})",
+            flush=True,
+        )
 
 
 def check_args(args) -> None:
@@ -190,8 +216,9 @@ def create_envs(args, hyper):
     kwargs = hyper["env_kwargs"]
     try:
         env = VecMonitor(make_sb3_vec_env(args.env, n_envs=hyper["n_envs"], seed=args.seed, **kwargs))
-        eval_env = VecMonitor(make_sb3_vec_env(args.env, n_envs=args.n_eval_envs,
-                                               reset_seed=args.seed + EVAL_SEED_OFFSET, **kwargs))  # fmt: skip
+        eval_env = VecMonitor(
+            make_sb3_vec_env(args.env, n_envs=args.n_eval_envs, reset_seed=args.seed + EVAL_SEED_OFFSET, **kwargs)
+        )
     except (ValueError, TypeError) as exc:
         raise CLIError(f"env: {exc}") from None
     return env, eval_env
@@ -215,9 +242,15 @@ def create_model(args, hyper, env, run_dir: Path, resume: Path | None, expert):
     algo_kwargs = {k: v for k, v in hyper.items() if k not in _SPECIAL}
     try:
         model = ALGOS[args.algo](
-            hyper.get("policy", "MlpPolicy"), env, seed=args.seed, tensorboard_log=tb, verbose=args.verbose,
-            device=args.device, policy_kwargs=policy_kwargs_from(hyper.get("policy_kwargs")), **algo_kwargs,
-        )  # fmt: skip
+            hyper.get("policy", "MlpPolicy"),
+            env,
+            seed=args.seed,
+            tensorboard_log=tb,
+            verbose=args.verbose,
+            device=args.device,
+            policy_kwargs=policy_kwargs_from(hyper.get("policy_kwargs")),
+            **algo_kwargs,
+        )
     except TypeError as exc:
         if not any(run_dir.iterdir()):
             run_dir.rmdir()
@@ -240,13 +273,27 @@ def create_callbacks(args, hyper, model, eval_env, run_dir: Path, expert) -> lis
     n_envs = hyper["n_envs"]
     callbacks = []
     if args.save_freq > 0:
-        callbacks.append(CheckpointCallback(max(args.save_freq // n_envs, 1), str(run_dir), name_prefix="rl_model",
-                                            save_replay_buffer=hasattr(model, "replay_buffer"),
-                                            verbose=args.verbose))  # fmt: skip
+        callbacks.append(
+            CheckpointCallback(
+                max(args.save_freq // n_envs, 1),
+                str(run_dir),
+                name_prefix="rl_model",
+                save_replay_buffer=hasattr(model, "replay_buffer"),
+                verbose=args.verbose,
+            )
+        )
     if args.eval_freq > 0:
-        callbacks.append(EvalCallback(eval_env, n_eval_episodes=args.eval_episodes,
-                                      eval_freq=max(args.eval_freq // n_envs, 1), best_model_save_path=str(run_dir),
-                                      log_path=str(run_dir), deterministic=True, verbose=args.verbose))  # fmt: skip
+        callbacks.append(
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=args.eval_episodes,
+                eval_freq=max(args.eval_freq // n_envs, 1),
+                best_model_save_path=str(run_dir),
+                log_path=str(run_dir),
+                deterministic=True,
+                verbose=args.verbose,
+            )
+        )
     warmup = int(hyper.get("warmup_steps", 0) or 0)
     if warmup > 0:
         callbacks.append(ActorWarmup(warmup, verbose=args.verbose))
@@ -254,8 +301,14 @@ def create_callbacks(args, hyper, model, eval_env, run_dir: Path, expert) -> lis
     if expert is not None and int(spec.get("anchor_steps", 0) or 0) > 0:
         from inversion_gym.agents.bc import ExpertAnchor
 
-        callbacks.append(ExpertAnchor(expert, steps=int(spec["anchor_steps"]), start=warmup,
-                                      learning_rate=float(spec.get("anchor_learning_rate", 1e-4))))  # fmt: skip
+        callbacks.append(
+            ExpertAnchor(
+                expert,
+                steps=int(spec["anchor_steps"]),
+                start=warmup,
+                learning_rate=float(spec.get("anchor_learning_rate", 1e-4)),
+            )
+        )
     return callbacks
 
 
@@ -273,8 +326,13 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
         print(f"training {args.algo} on {args.env} for {remaining} steps -> {run_dir}", flush=True)
     try:
         if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress,
-                        reset_num_timesteps=not resumed, tb_log_name=run_dir.name)  # fmt: skip
+            model.learn(
+                total_timesteps=remaining,
+                callback=CallbackList(callbacks),
+                progress_bar=progress,
+                reset_num_timesteps=not resumed,
+                tb_log_name=run_dir.name,
+            )
     except KeyboardInterrupt:
         interrupted = True
     model.save(run_dir / f"{name}.zip")

@@ -29,8 +29,15 @@ def _policy_action(model, obs: torch.Tensor) -> torch.Tensor:
     return model.policy._predict(obs, deterministic=True)
 
 
-def behaviour_clone(model, observations: np.ndarray, actions: np.ndarray, epochs: int = 20,
-                    batch_size: int = 256, learning_rate: float = 1e-3, seed: int = 0) -> list[float]:  # fmt: skip
+def behaviour_clone(
+    model,
+    observations: np.ndarray,
+    actions: np.ndarray,
+    epochs: int = 20,
+    batch_size: int = 256,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+) -> list[float]:
     """Fit the policy's deterministic action to the expert's (MSE); returns the loss per epoch."""
     params = [p for m in actor_modules(model) for p in m.parameters()]
     opt = torch.optim.Adam(params, lr=learning_rate)
@@ -43,7 +50,7 @@ def behaviour_clone(model, observations: np.ndarray, actions: np.ndarray, epochs
         perm = torch.randperm(len(obs_t), generator=gen)
         total = 0.0
         for start in range(0, len(perm), batch_size):
-            idx = perm[start:start + batch_size]
+            idx = perm[start : start + batch_size]
             loss = torch.nn.functional.mse_loss(_policy_action(model, obs_t[idx]), act_t[idx])
             opt.zero_grad()
             loss.backward()
@@ -66,8 +73,15 @@ class ExpertAnchor(BaseCallback):
     outweighs the pull back to the expert.
     """
 
-    def __init__(self, expert, steps: int = 1, start: int = 0, batch_size: int = 256, learning_rate: float = 1e-4,
-                 verbose: int = 0):  # fmt: skip
+    def __init__(
+        self,
+        expert,
+        steps: int = 1,
+        start: int = 0,
+        batch_size: int = 256,
+        learning_rate: float = 1e-4,
+        verbose: int = 0,
+    ):
         super().__init__(verbose)
         self.expert, self.steps, self.start = expert, int(steps), int(start)
         self.batch_size, self.learning_rate = int(batch_size), float(learning_rate)

@@ -77,8 +77,10 @@ class IncrementalExpert:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
         if obs.shape[-1] != OBS_DIM_MISMATCH:
-            raise ValueError(f"IncrementalExpert needs the env's observe_mismatch=True ({OBS_DIM_MISMATCH} entries), "
-                             f"got shape {obs.shape}")
+            raise ValueError(
+                f"IncrementalExpert needs the env's observe_mismatch=True ({OBS_DIM_MISMATCH} entries), "
+                f"got shape {obs.shape}"
+            )
         flat = obs.reshape(-1, obs.shape[-1])
         act = np.clip(self.correction(flat) / self.scale, -1.0, 1.0).astype(np.float32)
         return act.reshape(obs.shape[:-1] + (3,)), state

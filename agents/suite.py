@@ -32,8 +32,17 @@ from inversion_gym.inversion import tracked_slots
 
 from .expert import IncrementalExpert, InversionExpert
 
-__all__ = ["Method", "EpisodeRecord", "baseline_method", "incremental_method", "agent_method", "run_method",
-           "episode_rms", "summarise", "evaluate_method"]  # fmt: skip
+__all__ = [
+    "Method",
+    "EpisodeRecord",
+    "baseline_method",
+    "incremental_method",
+    "agent_method",
+    "run_method",
+    "episode_rms",
+    "summarise",
+    "evaluate_method",
+]
 
 #: The env arguments an agent brings with it (its interface); the suite sets the rest.
 _AGENT_FIELDS = EnvConfig.agent_fields()
@@ -77,8 +86,9 @@ def agent_method(name: str, model, meta: dict) -> Method:
     return Method(name, lambda obs: model.predict(obs, deterministic=True)[0], kwargs)
 
 
-def run_method(method: Method, suite_kwargs: dict, seeds: list[int], options: dict | None = None,
-               trace: int | None = None) -> list[EpisodeRecord]:  # fmt: skip
+def run_method(
+    method: Method, suite_kwargs: dict, seeds: list[int], options: dict | None = None, trace: int | None = None
+) -> list[EpisodeRecord]:
     """Fly one episode per seed, all at once in a batched env; ``trace`` = index of an episode whose
     time history is kept (for the overlay plot)."""
     kwargs = {**method.env_kwargs, **suite_kwargs}
@@ -100,9 +110,13 @@ def run_method(method: Method, suite_kwargs: dict, seeds: list[int], options: di
         ended = (term | trunc) & ~done
         for i in np.flatnonzero(ended):
             final[i] = EpisodeRecord(
-                info["rms_error_deg_per_output"][i].copy(), int(info["samples"][i]), float(info["nmae"][i]),
-                info["max_abs_u_deg"][i].copy(), info["rms_u_deg"][i].copy(), str(info["termination"][i]),
-            )  # fmt: skip
+                info["rms_error_deg_per_output"][i].copy(),
+                int(info["samples"][i]),
+                float(info["nmae"][i]),
+                info["max_abs_u_deg"][i].copy(),
+                info["rms_u_deg"][i].copy(),
+                str(info["termination"][i]),
+            )
         done |= term | trunc
     if hist is not None:
         final[trace].trace = {k: np.array(v) for k, v in hist.items()}
@@ -156,7 +170,9 @@ def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
         "control_effort_deg_ci95": _bootstrap(lambda r: urms[r].mean(), n, rng),
         "departures": int(dep.sum()),
         "departures_ci95": _bootstrap(lambda r: float(dep[r].sum()), n, rng),
-        "terminations": {k: int(v) for k, v in zip(*np.unique([r.termination for r in records], return_counts=True), strict=False)},
+        "terminations": {
+            k: int(v) for k, v in zip(*np.unique([r.termination for r in records], return_counts=True), strict=False)
+        },
     }
     return out
 

@@ -23,8 +23,13 @@ ROOT = Path(__file__).resolve().parents[1]
 def end_to_end(cache_dir: str) -> float:
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     start = time.perf_counter()
-    subprocess.run([sys.executable, str(ROOT / "evaluate.py"), "paper", "--no-figures"], check=True, env=env,
-                   capture_output=True, cwd=ROOT)  # fmt: skip
+    subprocess.run(
+        [sys.executable, str(ROOT / "evaluate.py"), "paper", "--no-figures"],
+        check=True,
+        env=env,
+        capture_output=True,
+        cwd=ROOT,
+    )
     return time.perf_counter() - start
 
 
@@ -43,8 +48,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         cold = end_to_end(cache)
         warm = end_to_end(cache)
-    result = {"nine_scenarios_in_process_s_median": statistics.median(runs), "runs_s": runs,
-              "evaluate_paper_cold_cache_s": cold, "evaluate_paper_warm_cache_s": warm, "target_s": 10.0}  # fmt: skip
+    result = {
+        "nine_scenarios_in_process_s_median": statistics.median(runs),
+        "runs_s": runs,
+        "evaluate_paper_cold_cache_s": cold,
+        "evaluate_paper_warm_cache_s": warm,
+        "target_s": 10.0,
+    }
     out = ROOT / "bench" / "results" / "paper_timing.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2))

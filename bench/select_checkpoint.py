@@ -21,8 +21,12 @@ from inversion_gym.agents.suite import agent_method, baseline_method, evaluate_m
 
 def evaluate(method, kwargs, seeds) -> dict:
     res, _ = evaluate_method(method, kwargs, seeds)
-    return {"rms": res["rms_error_deg"], "mean_episode_rms": res["mean_episode_rms_error_deg"],
-            "departures": res["departures"], "nominal_rms": res["nominal_rms_error_deg"]}  # fmt: skip
+    return {
+        "rms": res["rms_error_deg"],
+        "mean_episode_rms": res["mean_episode_rms_error_deg"],
+        "departures": res["departures"],
+        "nominal_rms": res["nominal_rms_error_deg"],
+    }
 
 
 def main() -> None:
@@ -38,22 +42,39 @@ def main() -> None:
     ckpts += [q for q in (run / "best_model.zip",) if q.is_file()]
     seeds = [args.seed + i for i in range(args.episodes)]
     trained_on = load_agent(ckpts[0])[1].get("env_kwargs") or {}  # the run's task and maneuver envelope
-    kwargs = {"task": trained_on.get("task", "phi_alpha_beta"), "uncertainty": "uniform", "spread": 0.3,
-              "actuators": "realistic", "envelope": trained_on.get("envelope")}  # fmt: skip
+    kwargs = {
+        "task": trained_on.get("task", "phi_alpha_beta"),
+        "uncertainty": "uniform",
+        "spread": 0.3,
+        "actuators": "realistic",
+        "envelope": trained_on.get("envelope"),
+    }
     base = evaluate(baseline_method(), kwargs, seeds)
     rows = {"inversion": base}
     for ck in ckpts:
         model, meta = load_agent(ck)
         rows[ck.name] = evaluate(agent_method(ck.stem, model, meta), kwargs, seeds)
         r = rows[ck.name]
-        print(f"{ck.name:32s} rms {r['rms']:.4g} (base {base['rms']:.4g})  departures {r['departures']} "
-              f"(base {base['departures']})  nominal {r['nominal_rms']:.4f} (base {base['nominal_rms']:.4f})", flush=True)
-    ok = [k for k, r in rows.items() if k != "inversion" and r["departures"] <= base["departures"]
-          and r["nominal_rms"] <= 1.05 * base["nominal_rms"]]  # fmt: skip
+        print(
+            f"{ck.name:32s} rms {r['rms']:.4g} (base {base['rms']:.4g})  departures {r['departures']} "
+            f"(base {base['departures']})  nominal {r['nominal_rms']:.4f} (base {base['nominal_rms']:.4f})",
+            flush=True,
+        )
+    ok = [
+        k
+        for k, r in rows.items()
+        if k != "inversion" and r["departures"] <= base["departures"] and r["nominal_rms"] <= 1.05 * base["nominal_rms"]
+    ]
     pool = ok or [k for k in rows if k != "inversion"]
     best = min(pool, key=lambda k: rows[k]["rms"])
-    out = {"validation_seed": args.seed, "episodes": args.episodes, "settings": kwargs, "rows": rows, "selected": best,
-           "selected_meets_constraints": bool(ok)}  # fmt: skip
+    out = {
+        "validation_seed": args.seed,
+        "episodes": args.episodes,
+        "settings": kwargs,
+        "rows": rows,
+        "selected": best,
+        "selected_meets_constraints": bool(ok),
+    }
     (run / "selection.json").write_text(json.dumps(out, indent=2))
     print(f"selected {best} (meets the departure and nominal constraints: {bool(ok)})")
     if args.copy_to:

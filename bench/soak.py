@@ -76,9 +76,16 @@ def main() -> None:
         except Exception:  # counted, not hidden
             exceptions.append(traceback.format_exc(limit=3))
             steps += 1
-    result = {"steps": steps, "episodes": episodes, "terminations": dict(reasons), "non_finite": non_finite,
-              "exceptions": len(exceptions), "exception_samples": exceptions[:3],
-              "seconds": round(time.perf_counter() - start, 2), "seed": args.seed}  # fmt: skip
+    result = {
+        "steps": steps,
+        "episodes": episodes,
+        "terminations": dict(reasons),
+        "non_finite": non_finite,
+        "exceptions": len(exceptions),
+        "exception_samples": exceptions[:3],
+        "seconds": round(time.perf_counter() - start, 2),
+        "seed": args.seed,
+    }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2))

@@ -58,9 +58,14 @@ def main() -> None:
         pend.append(single_step_us("Pendulum-v1", 150, max_episode_steps=10**6))
         ours.append(single_step_us("InversionGym/Maneuver-v0", 1500))
     result = {
-        "machine": {"cpu_count": os.cpu_count(), "numba_threads": numba.get_num_threads(),
-                    "python": platform.python_version(), "numpy": np.__version__, "numba": numba.__version__,
-                    "gymnasium": gym.__version__},
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "numba_threads": numba.get_num_threads(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "numba": numba.__version__,
+            "gymnasium": gym.__version__,
+        },
         "single_env": {
             "inversion_gym_step_us_median": statistics.median(ours),
             "pendulum_v1_step_us_median": statistics.median(pend),
@@ -68,10 +73,10 @@ def main() -> None:
             "target_ratio": 0.5,
             "repeats": args.repeats,
             "note": "gym.make for both (OrderEnforcing + PassiveEnvChecker); ours: residual mode, zero action, "
-                    "inversion baseline at 200 Hz, one RK4 substep",
+            "inversion baseline at 200 Hz, one RK4 substep",
         },
         "batched_env_steps_per_s": {},
-    }  # fmt: skip
+    }
     for n in (1, 64, 1024, 4096):
         rates = [batched_rate(n, 1.0) for _ in range(5)]
         result["batched_env_steps_per_s"][str(n)] = {"median": statistics.median(rates), "runs": rates}
@@ -80,8 +85,10 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2))
     s = result["single_env"]
-    print(f"single env step: {s['inversion_gym_step_us_median']:.2f} us; Pendulum-v1: "
-          f"{s['pendulum_v1_step_us_median']:.2f} us; ratio {s['ratio_median']:.3f} (target <= 0.5)")  # fmt: skip
+    print(
+        f"single env step: {s['inversion_gym_step_us_median']:.2f} us; Pendulum-v1: "
+        f"{s['pendulum_v1_step_us_median']:.2f} us; ratio {s['ratio_median']:.3f} (target <= 0.5)"
+    )
     for n, r in result["batched_env_steps_per_s"].items():
         print(f"batched N = {n:>4}: {r['median']:,.0f} env-steps/s")
     print(f"written to {out}")

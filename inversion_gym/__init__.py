@@ -28,5 +28,13 @@ def _register() -> None:
 
 
 _register()
-__all__ = ["AircraftParams", "Gains", "InversionController", "Reference", "SingularSetError", "TASKS",
-           "ENV_IDS", "load_condition"]
+__all__ = [
+    "AircraftParams",
+    "Gains",
+    "InversionController",
+    "Reference",
+    "SingularSetError",
+    "TASKS",
+    "ENV_IDS",
+    "load_condition",
+]

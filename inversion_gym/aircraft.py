@@ -165,13 +165,33 @@ PARAM_SIZE = len(PARAM_NAMES) + 3
 
 #: The derivatives that ``perturbed`` (and the env's ``uncertainty="uniform"``) scale by default.
 UNCERTAIN_DERIVATIVES: tuple[str, ...] = (
-    "l_beta", "l_q", "l_r", "l_betaalpha", "l_ralpha", "l_p",
-    "mbar_alpha", "mbar_q", "m_alphadot",
-    "n_beta", "n_r", "n_p", "n_palpha", "n_q",
-    "z_alpha", "y_beta",
-    "l_da", "l_alphada", "l_dr", "mbar_de", "n_da", "n_alphada", "n_dr",
-    "z_de", "y_da", "y_dr",
-)  # fmt: skip
+    "l_beta",
+    "l_q",
+    "l_r",
+    "l_betaalpha",
+    "l_ralpha",
+    "l_p",
+    "mbar_alpha",
+    "mbar_q",
+    "m_alphadot",
+    "n_beta",
+    "n_r",
+    "n_p",
+    "n_palpha",
+    "n_q",
+    "z_alpha",
+    "y_beta",
+    "l_da",
+    "l_alphada",
+    "l_dr",
+    "mbar_de",
+    "n_da",
+    "n_alphada",
+    "n_dr",
+    "z_de",
+    "y_da",
+    "y_dr",
+)
 
 CONDITIONS: tuple[str, ...] = ("I", "II")
 

@@ -49,17 +49,15 @@ def drift_trig_kernel(x, P, out, sphi, cphi, sth, cth):
     gv = P[G_OVER_V]
     grav = gv * (cth * cphi - P[COS_THETA0])
     out[0] = (
-        P[L_BETA] * beta + P[L_Q] * q + P[L_R] * r
-        + (P[L_BETAALPHA] * beta + P[L_RALPHA] * r) * dalpha + P[L_P] * p - P[I1] * q * r
-    )  # fmt: skip
-    out[1] = (
-        P[MBAR_ALPHA] * dalpha + P[MBAR_Q] * q + P[I2] * p * r
-        - P[M_ALPHADOT] * p * beta + P[M_ALPHADOT] * grav
-    )  # fmt: skip
-    out[2] = (
-        P[N_BETA] * beta + P[N_R] * r + P[N_P] * p + P[N_PALPHA] * p * dalpha
-        - P[I3] * p * q + P[N_Q] * q
-    )  # fmt: skip
+        P[L_BETA] * beta
+        + P[L_Q] * q
+        + P[L_R] * r
+        + (P[L_BETAALPHA] * beta + P[L_RALPHA] * r) * dalpha
+        + P[L_P] * p
+        - P[I1] * q * r
+    )
+    out[1] = P[MBAR_ALPHA] * dalpha + P[MBAR_Q] * q + P[I2] * p * r - P[M_ALPHADOT] * p * beta + P[M_ALPHADOT] * grav
+    out[2] = P[N_BETA] * beta + P[N_R] * r + P[N_P] * p + P[N_PALPHA] * p * dalpha - P[I3] * p * q + P[N_Q] * q
     out[3] = q - p * beta + P[Z_ALPHA] * dalpha + grav
     out[4] = P[Y_BETA] * beta + p * (P[SIN_ALPHA0] + dalpha) - r * P[COS_ALPHA0] + gv * cth * sphi
     out[5] = p + q * tth * sphi + r * tth * cphi

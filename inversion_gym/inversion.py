@@ -198,9 +198,7 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, 
         pc, pcd = ref[0], ref[3]
         h31 = P[Z_ALPHA] * dalpha + gv * (cth * cphi - P[COS_THETA0]) - pc * beta
         h32 = P[Y_BETA] * beta + gv * cth * sphi + pc * sa
-        dh31 = (
-            P[Z_ALPHA] * alphad - pc * betad - gv * sth * cphi * thetad - gv * cth * sphi * phid - beta * pcd
-        )
+        dh31 = P[Z_ALPHA] * alphad - pc * betad - gv * sth * cphi * thetad - gv * cth * sphi * phid - beta * pcd
         dh32 = pc * alphad + P[Y_BETA] * betad - gv * sth * sphi * thetad + gv * cth * cphi * phid + sa * pcd
         yc[0] = pc
         yc[1] = -h31 + ref[4] - mu1 * zt1 - mu0 * xi[0]
@@ -385,8 +383,9 @@ class InversionController:
             raise ValueError(f"state x must be a finite array of shape (7,), got {x!r}")
         xi = self._xi if xi is None else np.asarray(xi, dtype=np.float64)
         u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
-        status, near_d, near_g = control_given_ref(self.task_id, x, xi, ref, self.design_params.array, self._gains,
-                                                   u, yc, ycd, xid, np.empty(7))  # fmt: skip
+        status, near_d, near_g = control_given_ref(
+            self.task_id, x, xi, ref, self.design_params.array, self._gains, u, yc, ycd, xid, np.empty(7)
+        )
         g_name = {0: "M1", 1: "M2", 2: "G3"}[self.task_id]
         return status, ControlOutput(u, yc, ycd, xid, {"M": near_d, g_name: near_g})
 

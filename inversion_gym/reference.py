@@ -91,8 +91,14 @@ def reference_kernel(refp, t, out):
     Before ``t0`` it rests at its initial value."""
     tau = max(t - refp[REF_T0], 0.0)
     wd = refp[REF_WD]
-    reference_from_phase(refp, math.exp(-refp[REF_LAMBDA] * tau), math.cos(wd * tau), math.sin(wd * tau),
-                         math.exp(-refp[REF_ROLL] * tau), out)  # fmt: skip
+    reference_from_phase(
+        refp,
+        math.exp(-refp[REF_LAMBDA] * tau),
+        math.cos(wd * tau),
+        math.sin(wd * tau),
+        math.exp(-refp[REF_ROLL] * tau),
+        out,
+    )
 
 
 def _check_triplet(name: str, value) -> tuple[float, float, float]:
@@ -123,8 +129,12 @@ class Reference:
     def __post_init__(self) -> None:
         object.__setattr__(self, "initial", _check_triplet("initial", self.initial))
         object.__setattr__(self, "terminal", _check_triplet("terminal", self.terminal))
-        bounds = {"lambda_c": {"low": 0.0, "low_open": True}, "t0": {},
-                  "zeta_c": {"low": 0.0, "high": 1.0, "low_open": True, "high_open": True}, "roll_rate": {"low": 0.0}}
+        bounds = {
+            "lambda_c": {"low": 0.0, "low_open": True},
+            "t0": {},
+            "zeta_c": {"low": 0.0, "high": 1.0, "low_open": True, "high_open": True},
+            "roll_rate": {"low": 0.0},
+        }
         for name, bound in bounds.items():
             object.__setattr__(self, name, number(f"Reference.{name}", getattr(self, name), **bound))
 

@@ -34,28 +34,56 @@ CASE_CONDITIONS: dict[str, tuple[str, str]] = {
     "offnominal_I": ("I", "II"),
 }
 _FIG = {
-    ("phi_alpha_beta", "nominal"): 2, ("phi_alpha_beta", "offnominal_II"): 3, ("phi_alpha_beta", "offnominal_I"): 4,
-    ("p_alpha_beta", "nominal"): 5, ("p_alpha_beta", "offnominal_II"): 6, ("p_alpha_beta", "offnominal_I"): 7,
-    ("phi_theta_beta", "nominal"): 8, ("phi_theta_beta", "offnominal_II"): 9, ("phi_theta_beta", "offnominal_I"): 10,
-}  # fmt: skip
+    ("phi_alpha_beta", "nominal"): 2,
+    ("phi_alpha_beta", "offnominal_II"): 3,
+    ("phi_alpha_beta", "offnominal_I"): 4,
+    ("p_alpha_beta", "nominal"): 5,
+    ("p_alpha_beta", "offnominal_II"): 6,
+    ("p_alpha_beta", "offnominal_I"): 7,
+    ("phi_theta_beta", "nominal"): 8,
+    ("phi_theta_beta", "offnominal_II"): 9,
+    ("phi_theta_beta", "offnominal_I"): 10,
+}
 
 #: What the paper reports for each scenario (docs/model.md's table): error bounds in deg over the task's
 #: error outputs, max |u| (da, dr, de) in deg ("about" or "<"), p error in deg/s, and the words.
 PAPER_REPORTED: dict[tuple[str, str], dict] = {
-    ("phi_alpha_beta", "nominal"): {"error_deg": (0.06, 0.08, 0.04), "u_deg": (20, 6, 7), "u_kind": "about",
-                                    "text": "response about 3 s"},
-    ("phi_alpha_beta", "offnominal_II"): {"u_deg": (25, 8, 5), "u_kind": "<", "text": "smooth, oscillatory error, convergent"},
+    ("phi_alpha_beta", "nominal"): {
+        "error_deg": (0.06, 0.08, 0.04),
+        "u_deg": (20, 6, 7),
+        "u_kind": "about",
+        "text": "response about 3 s",
+    },
+    ("phi_alpha_beta", "offnominal_II"): {
+        "u_deg": (25, 8, 5),
+        "u_kind": "<",
+        "text": "smooth, oscillatory error, convergent",
+    },
     ("phi_alpha_beta", "offnominal_I"): {"u_deg": (22, 6, 4), "u_kind": "<", "text": ""},
-    ("p_alpha_beta", "nominal"): {"error_deg": (0.04, 0.09), "p_error_deg_s": 0.0, "u_deg": (11, 6, 6),
-                                  "u_kind": "about", "text": "p error zero"},
-    ("p_alpha_beta", "offnominal_II"): {"error_deg": (0.12, 0.08), "p_error_deg_s": 1.8, "u_deg": (12, 6, 3),
-                                        "u_kind": "<", "text": "after 5 s (0.038 deg/s, 0.029, 0.0306 deg)"},
+    ("p_alpha_beta", "nominal"): {
+        "error_deg": (0.04, 0.09),
+        "p_error_deg_s": 0.0,
+        "u_deg": (11, 6, 6),
+        "u_kind": "about",
+        "text": "p error zero",
+    },
+    ("p_alpha_beta", "offnominal_II"): {
+        "error_deg": (0.12, 0.08),
+        "p_error_deg_s": 1.8,
+        "u_deg": (12, 6, 3),
+        "u_kind": "<",
+        "text": "after 5 s (0.038 deg/s, 0.029, 0.0306 deg)",
+    },
     ("p_alpha_beta", "offnominal_I"): {"text": "small oscillatory error"},
     ("phi_theta_beta", "nominal"): {"u_deg": (6, 11, 21), "u_kind": "about", "text": ""},
-    ("phi_theta_beta", "offnominal_II"): {"error_deg": (0.8, 0.6, 0.1), "u_deg": (5, 8, 7), "u_kind": "about",
-                                          "text": ""},
+    ("phi_theta_beta", "offnominal_II"): {
+        "error_deg": (0.8, 0.6, 0.1),
+        "u_deg": (5, 8, 7),
+        "u_kind": "about",
+        "text": "",
+    },
     ("phi_theta_beta", "offnominal_I"): {"text": "convergent"},
-}  # fmt: skip
+}
 
 
 def initial_state(alpha0: float = math.radians(1.5)) -> np.ndarray:
@@ -103,8 +131,9 @@ def scenario(task: str, case: str = "nominal") -> Scenario:
     if case not in CASES:
         raise ValueError(f"unknown case {case!r}; valid cases are {list(CASES)}")
     plant_name, design_name = CASE_CONDITIONS[case]
-    return Scenario(task, case, load_condition(plant_name), load_condition(design_name).design_model(),
-                    paper_reference(task))  # fmt: skip
+    return Scenario(
+        task, case, load_condition(plant_name), load_condition(design_name).design_model(), paper_reference(task)
+    )
 
 
 def paper_scenarios() -> list[Scenario]:

@@ -41,8 +41,9 @@ def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, out):
 def _samples_kernel(task, ts, S, refp, Pdesign, gains, U, YC, YCD, REF, STATUS):
     xid, work = np.empty(4), np.empty(16)
     for k in range(ts.shape[0]):
-        st, nd, ng = control_kernel(task, S[k, :7], S[k, 7:], ts[k], refp, Pdesign, gains, U[k], YC[k], YCD[k], xid,
-                                    work)
+        st, nd, ng = control_kernel(
+            task, S[k, :7], S[k, 7:], ts[k], refp, Pdesign, gains, U[k], YC[k], YCD[k], xid, work
+        )
         STATUS[k] = st
         reference_kernel(refp, ts[k], REF[k])
 
@@ -112,8 +113,12 @@ def simulate(
     gains = Gains.paper(task) if gains is None else gains
     g = np.append(gains.array, singular_tol)
     refp = reference.packed
-    s0 = np.concatenate([initial_state(plant.alpha0) if x0 is None else np.asarray(x0, float),
-                         np.zeros(4) if xi0 is None else np.asarray(xi0, float)])  # fmt: skip
+    s0 = np.concatenate(
+        [
+            initial_state(plant.alpha0) if x0 is None else np.asarray(x0, float),
+            np.zeros(4) if xi0 is None else np.asarray(xi0, float),
+        ]
+    )
     Pp, Pd = plant.array, design.array
     t0 = reference.t0
 
@@ -139,4 +144,3 @@ def simulate(
 
 def simulate_scenario(sc: Scenario, **kwargs) -> SimResult:
     return simulate(sc.plant, sc.design, sc.task, sc.reference, duration=sc.duration, **kwargs)
-

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import inversion_gym.agents
 import numpy as np
 import pytest
 import torch
@@ -17,12 +18,13 @@ from inversion_gym.agents.residual import ALGOS, ActorWarmup, actor_modules, zer
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecMonitor
 
-import inversion_gym  # noqa: F401
 from inversion_gym.envs.sb3 import make_sb3_vec_env
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(duration=0.2, action_repeat=2)
-PRETRAINED = sorted((ROOT / "agents" / "pretrained").glob("*.zip"))
+AGENTS_DIR = Path(inversion_gym.agents.__file__).parent
+HYPERPARAMS = AGENTS_DIR / "hyperparams"
+PRETRAINED = sorted((AGENTS_DIR / "pretrained").glob("*.zip"))
 
 
 def small_env(n=2, seed=0, **kw):
@@ -30,10 +32,12 @@ def small_env(n=2, seed=0, **kw):
 
 
 def make_model(algo, env):
-    kwargs = {"sac": dict(learning_starts=50, buffer_size=2000, batch_size=32, policy_kwargs=dict(net_arch=[32, 32])),
-              "td3": dict(learning_starts=50, buffer_size=2000, batch_size=32, policy_kwargs=dict(net_arch=[32, 32])),
-              "ppo": dict(n_steps=64, batch_size=32, n_epochs=2, policy_kwargs=dict(net_arch=[32, 32], log_std_init=-1.0))}
-    return ALGOS[algo]("MlpPolicy", env, seed=0, device="cpu", **kwargs[algo])  # fmt: skip
+    kwargs = {
+        "sac": dict(learning_starts=50, buffer_size=2000, batch_size=32, policy_kwargs=dict(net_arch=[32, 32])),
+        "td3": dict(learning_starts=50, buffer_size=2000, batch_size=32, policy_kwargs=dict(net_arch=[32, 32])),
+        "ppo": dict(n_steps=64, batch_size=32, n_epochs=2, policy_kwargs=dict(net_arch=[32, 32], log_std_init=-1.0)),
+    }
+    return ALGOS[algo]("MlpPolicy", env, seed=0, device="cpu", **kwargs[algo])
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
@@ -61,19 +65,18 @@ def test_train_save_load_evaluate(algo, tmp_path):
 
 
 def test_expert_reproduces_the_baseline():
-    # residual mode: the expert's zero residual gives the baseline's episodes exactly
-    env = small_env(n=2, seed=3)
+    # residual mode: the expert's action is zero, so with ideal actuators every surface flown is the
+    # inversion command the env reports (and that command is not zero: the law is flying a maneuver)
+    env = gym.make("InversionGym/PhiAlphaBeta-v0", uncertainty="uniform").unwrapped
     expert = InversionExpert.for_env(env)
     assert expert.action_mode == "residual"
-    r_expert, _ = evaluate_policy(expert, env, n_eval_episodes=4, return_episode_rewards=True)
-    env = small_env(n=2, seed=3)
-
-    class Zero:
-        def predict(self, obs, state=None, episode_start=None, deterministic=True):
-            return np.zeros((len(obs), 3), np.float32), state
-
-    r_zero, _ = evaluate_policy(Zero(), env, n_eval_episodes=4, return_episode_rewards=True)
-    assert r_expert == r_zero
+    obs, _ = env.reset(seed=3)
+    largest = 0.0
+    for _ in range(300):
+        obs, _, _, _, info = env.step(expert.predict(obs)[0])
+        np.testing.assert_array_equal(info["u_applied"], info["u_inv"])
+        largest = max(largest, float(np.abs(info["u_inv"]).max()))
+    assert largest > np.radians(1.0)
     # direct mode: the expert commands the inversion's surfaces (read from the float32 observation)
     e_res = gym.make("InversionGym/PhiAlphaBeta-v0").unwrapped
     e_dir = gym.make("InversionGym/PhiAlphaBeta-v0", action_mode="direct").unwrapped
@@ -131,7 +134,9 @@ def test_incremental_expert_cancels_the_model_mismatch():
         x = env._s[0:7]
         want = -np.linalg.solve(B(x, design)[:3], obs[36:39].astype(float))
         np.testing.assert_allclose(expert.correction(obs[None])[0], want, rtol=1e-4, atol=1e-7)
-        np.testing.assert_allclose(expert.predict(obs)[0], np.clip(want / np.radians(scale), -1, 1), rtol=1e-4, atol=1e-6)
+        np.testing.assert_allclose(
+            expert.predict(obs)[0], np.clip(want / np.radians(scale), -1, 1), rtol=1e-4, atol=1e-6
+        )
     assert np.abs(want).max() > 1e-4
     nominal = ManeuverEnv(observe_mismatch=True, residual_scale_deg=scale)
     obs, _ = nominal.reset(seed=0, options={"scenario": "nominal"})
@@ -142,8 +147,12 @@ def test_incremental_expert_cancels_the_model_mismatch():
     kw = dict(observe_mismatch=True, residual_scale_deg=scale)
     case = dict(uncertainty="paper")
     base = summarise(run_method(baseline_method(), case, [0], options={"scenario": "offnominal_II"}), "phi_alpha_beta")
-    indi = summarise(run_method(Method("indi", lambda o: expert.predict(o)[0], kw), case, [0],
-                                options={"scenario": "offnominal_II"}), "phi_alpha_beta")  # fmt: skip
+    indi = summarise(
+        run_method(
+            Method("indi", lambda o: expert.predict(o)[0], kw), case, [0], options={"scenario": "offnominal_II"}
+        ),
+        "phi_alpha_beta",
+    )
     assert indi["departures"] == base["departures"] == 0
     assert indi["rms_error_deg"] < 0.4 * base["rms_error_deg"]
     with pytest.raises(ValueError, match="observe_mismatch=True"):
@@ -155,14 +164,37 @@ def test_incremental_expert_cancels_the_model_mismatch():
     assert isinstance(make_expert("inversion", EnvConfig(action_mode="direct")), InversionExpert)
 
 
+@pytest.mark.slow
 def test_train_cli_pretrains_on_the_incremental_expert(tmp_path):
     train = str(ROOT / "train.py")
-    common = ["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0", "--n-envs", "2", "--log-folder", str(tmp_path),
-              "--eval-freq", "-1", "--no-progress", "--env-kwargs", "uncertainty:uniform", "observe_mismatch:true",
-              "residual_scale_deg:5", "duration:1.0"]  # fmt: skip
+    common = [
+        "--algo",
+        "sac",
+        "--env",
+        "InversionGym/PhiAlphaBeta-v0",
+        "--n-envs",
+        "2",
+        "--log-folder",
+        str(tmp_path),
+        "--eval-freq",
+        "-1",
+        "--no-progress",
+        "--env-kwargs",
+        "uncertainty:uniform",
+        "observe_mismatch:true",
+        "residual_scale_deg:5",
+        "duration:1.0",
+    ]
     hyper = ["learning_starts:50", "batch_size:32", "policy_kwargs:{net_arch: [32, 32]}", "warmup_steps:100"]
-    proc = _cli(train, *common, "-n", "100", "--hyperparams", *hyper,
-                "pretrain:{expert: incremental, samples: 4000, epochs: 60}")  # fmt: skip
+    proc = _cli(
+        train,
+        *common,
+        "-n",
+        "100",
+        "--hyperparams",
+        *hyper,
+        "pretrain:{expert: incremental, samples: 4000, epochs: 60}",
+    )
     assert proc.returncode == 0, proc.stderr
     assert "pretrained on 4000 samples of the incremental expert" in proc.stdout
     run = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_1"
@@ -176,15 +208,28 @@ def test_train_cli_pretrains_on_the_incremental_expert(tmp_path):
     got = model.predict(obs, deterministic=True)[0]
     assert np.abs(want).mean() > 0.01
     assert np.abs(got - want).mean() < 0.5 * np.abs(want).mean()  # cloned, and the warm-up held it
-    _one_line_error(_cli(train, *common, "-n", "10", "--hyperparams", "pretrain:{expert: pid}"), "pretrain: unknown expert 'pid'")
-    _one_line_error(_cli(train, *common, "-n", "10", "--hyperparams", "pretrain:{samples: 10}"), "pretrain must be a mapping")
+    _one_line_error(
+        _cli(train, *common, "-n", "10", "--hyperparams", "pretrain:{expert: pid}"), "pretrain: unknown expert 'pid'"
+    )
+    _one_line_error(
+        _cli(train, *common, "-n", "10", "--hyperparams", "pretrain:{samples: 10}"), "pretrain must be a mapping"
+    )
 
 
 def test_expert_anchor_pulls_the_actor_to_the_expert():
     """With RL's own learning rate at zero only the anchor moves the actor: toward the direct expert."""
     env = small_env(n=4, action_mode="direct")
-    model = ALGOS["sac"]("MlpPolicy", env, seed=0, device="cpu", learning_rate=0.0, learning_starts=50, buffer_size=2000,
-                         batch_size=32, policy_kwargs=dict(net_arch=[32, 32]))  # fmt: skip
+    model = ALGOS["sac"](
+        "MlpPolicy",
+        env,
+        seed=0,
+        device="cpu",
+        learning_rate=0.0,
+        learning_starts=50,
+        buffer_size=2000,
+        batch_size=32,
+        policy_kwargs=dict(net_arch=[32, 32]),
+    )
     expert = InversionExpert("direct")
     obs, act = collect_expert_data(small_env(n=4, seed=5, action_mode="direct"), expert, 400)
 
@@ -221,6 +266,7 @@ def _one_line_error(proc, *needles):
         assert n in lines[0], lines[0]
 
 
+@pytest.mark.slow
 def test_cli_errors_are_one_line(tmp_path):
     bad_yml = tmp_path / "bad.yml"
     bad_yml.write_text("default: [unclosed\n")
@@ -233,26 +279,58 @@ def test_cli_errors_are_one_line(tmp_path):
     _one_line_error(_cli(train, "--algo", "sac", "--conf-file", str(bad_yml)), "invalid yml")
     _one_line_error(_cli(train, "--algo", "sac", "--env", "CartPole-v9"), "unknown env 'CartPole-v9'")
     _one_line_error(_cli(train, "--algo", "sac", "--env-kwargs", "task:roll", "-n", "10"), "unknown task 'roll'")
-    _one_line_error(_cli(train, "--algo", "sac", "--hyperparams", "not_a_param:1", "-n", "10",
-                         "--log-folder", str(tmp_path)), "invalid hyperparameter")  # fmt: skip
-    _one_line_error(_cli(ev, "suite", "--agent", str(tmp_path / "missing.zip"), "--episodes", "1"), "model file not found")
+    _one_line_error(
+        _cli(train, "--algo", "sac", "--hyperparams", "not_a_param:1", "-n", "10", "--log-folder", str(tmp_path)),
+        "invalid hyperparameter",
+    )
+    _one_line_error(
+        _cli(ev, "suite", "--agent", str(tmp_path / "missing.zip"), "--episodes", "1"), "model file not found"
+    )
     _one_line_error(_cli(ev, "suite", "--agent", str(corrupt), "--episodes", "1"), "corrupt model file")
     _one_line_error(_cli(ev, "suite", "--faults", "stuck:wing", "--episodes", "1"), "unknown fault surface 'wing'")
     _one_line_error(_cli(ev, "suite", "--seed", "5", "--episodes", "1"), "--seed must be >=")
-    _one_line_error(_cli(ev, "suite", "--envelope", "lambda:[1,2]", "--episodes", "1"), "envelope: unknown key(s) ['lambda']")
+    _one_line_error(
+        _cli(ev, "suite", "--envelope", "lambda:[1,2]", "--episodes", "1"), "envelope: unknown key(s) ['lambda']"
+    )
 
 
+@pytest.mark.slow
 def test_train_cli_saves_run_and_resume_continues_the_count(tmp_path):
     train = str(ROOT / "train.py")
-    common = ["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0", "--env-kwargs", "duration:0.2",
-              "--hyperparams", "pretrain:null", "learning_starts:50", "batch_size:32", "policy_kwargs:{net_arch: [32, 32]}",
-              "--n-envs", "2", "--log-folder", str(tmp_path), "--eval-episodes", "2", "--n-eval-envs", "2",
-              "--no-progress"]  # fmt: skip
+    common = [
+        "--algo",
+        "sac",
+        "--env",
+        "InversionGym/PhiAlphaBeta-v0",
+        "--env-kwargs",
+        "duration:0.2",
+        "--hyperparams",
+        "pretrain:null",
+        "learning_starts:50",
+        "batch_size:32",
+        "policy_kwargs:{net_arch: [32, 32]}",
+        "--n-envs",
+        "2",
+        "--log-folder",
+        str(tmp_path),
+        "--eval-episodes",
+        "2",
+        "--n-eval-envs",
+        "2",
+        "--no-progress",
+    ]
     proc = _cli(train, *common, "-n", "400", "--eval-freq", "200", "--save-freq", "200", "-tb", str(tmp_path / "tb"))
     assert proc.returncode == 0, proc.stderr
     run = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_1"
-    for name in ("InversionGym-PhiAlphaBeta-v0.zip", "best_model.zip", "config.yml", "args.yml",
-                 "rl_model_200_steps.zip", "rl_model_replay_buffer_200_steps.pkl", "evaluations.npz"):  # fmt: skip
+    for name in (
+        "InversionGym-PhiAlphaBeta-v0.zip",
+        "best_model.zip",
+        "config.yml",
+        "args.yml",
+        "rl_model_200_steps.zip",
+        "rl_model_replay_buffer_200_steps.pkl",
+        "evaluations.npz",
+    ):
         assert (run / name).is_file(), name
     assert any((tmp_path / "tb").rglob("events.out.tfevents*"))
     model, meta = load_agent(run / "InversionGym-PhiAlphaBeta-v0.zip")
@@ -267,13 +345,15 @@ def test_train_cli_saves_run_and_resume_continues_the_count(tmp_path):
     assert proc.returncode == 0 and (tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_2").is_dir()
 
 
-def test_runs_started_together_get_their_own_folders(tmp_path):
-    """Two runs that look for the next number before either has written anything still get two folders."""
+def test_runs_started_together_get_their_own_folders(tmp_path, monkeypatch):
+    """Two runs that scanned for the next number before either made its folder still get two folders: the
+    second finds N taken at mkdir and moves on (a scan that is stale by then is what a race gives)."""
     sys.path.insert(0, str(ROOT))
-    from train import next_run_dir
+    import train
 
-    first = next_run_dir(tmp_path, "sac", "InversionGym/PhiAlphaBeta-v0")
-    second = next_run_dir(tmp_path, "sac", "InversionGym/PhiAlphaBeta-v0")
+    monkeypatch.setattr(train, "highest_run", lambda base, name: 0)  # both scans saw no run
+    first = train.next_run_dir(tmp_path, "sac", "InversionGym/PhiAlphaBeta-v0")
+    second = train.next_run_dir(tmp_path, "sac", "InversionGym/PhiAlphaBeta-v0")
     assert first.name == "InversionGym-PhiAlphaBeta-v0_1" and second.name == "InversionGym-PhiAlphaBeta-v0_2"
     assert first.is_dir() and second.is_dir() and not any(first.iterdir())
 
@@ -282,7 +362,7 @@ def test_hyperparameter_files_have_defaults_and_the_hard_profile():
     import yaml
 
     for algo in ALGOS:
-        table = yaml.safe_load((ROOT / "agents" / "hyperparams" / f"{algo}.yml").read_text())
+        table = yaml.safe_load((HYPERPARAMS / f"{algo}.yml").read_text())
         assert "default" in table and "InversionGym/PhiAlphaBeta-v0" in table
         assert table["InversionGym/PhiAlphaBeta-v0"]["env_kwargs"]["uncertainty"] == "uniform"
 
@@ -290,18 +370,33 @@ def test_hyperparameter_files_have_defaults_and_the_hard_profile():
 def test_a_residual_agent_is_shipped():
     names = [p.name for p in PRETRAINED]
     assert "sac_residual_phi_alpha_beta.zip" in names, names
-    model, meta = load_agent(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
+    model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta.zip")
     assert meta["env_kwargs"].get("action_mode", "residual") == "residual"
     assert meta["env_kwargs"]["uncertainty"] == "uniform" and meta["env_kwargs"]["actuators"] == "realistic"
     assert meta["env_kwargs"]["residual_gate_deg_s2"] and meta["env_kwargs"]["observe_mismatch"] is True
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not PRETRAINED, reason="no shipped agent")
 def test_suite_on_the_shipped_agents(tmp_path):
     js, csv_path, plots = tmp_path / "suite.json", tmp_path / "suite.csv", tmp_path / "plots"
-    proc = _cli(str(ROOT / "evaluate.py"), "suite", "--agent", *map(str, PRETRAINED), "--episodes", "3",
-                "--json", str(js), "--csv", str(csv_path), "--plots", str(plots), "--faults", "stuck:aileron:1",
-                cwd=tmp_path)  # fmt: skip
+    proc = _cli(
+        str(ROOT / "evaluate.py"),
+        "suite",
+        "--agent",
+        *map(str, PRETRAINED),
+        "--episodes",
+        "3",
+        "--json",
+        str(js),
+        "--csv",
+        str(csv_path),
+        "--plots",
+        str(plots),
+        "--faults",
+        "stuck:aileron:1",
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     res = json.loads(js.read_text())
     names = ["inversion"] + [p.stem for p in PRETRAINED]
@@ -320,11 +415,26 @@ def test_suite_on_the_shipped_agents(tmp_path):
     # the draws follow the first agent's training envelope unless --envelope says otherwise
     trained = load_agent(PRETRAINED[0])[1]["env_kwargs"].get("envelope")
     assert res["settings"].get("envelope") == trained
-    proc = _cli(str(ROOT / "evaluate.py"), "suite", "--agent", str(PRETRAINED[0]), "--episodes", "2", "--no-plots",
-                "--envelope", "lambda_c:[1.5,1.5]", "--incremental", "--json", str(js), cwd=tmp_path)  # fmt: skip
+    proc = _cli(
+        str(ROOT / "evaluate.py"),
+        "suite",
+        "--agent",
+        str(PRETRAINED[0]),
+        "--episodes",
+        "2",
+        "--no-plots",
+        "--envelope",
+        "lambda_c:[1.5,1.5]",
+        "--incremental",
+        "--json",
+        str(js),
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr
     res = json.loads(js.read_text())
     assert res["settings"]["envelope"] == {"lambda_c": [1.5, 1.5]}
     assert sorted(res["methods"]) == sorted(["inversion", PRETRAINED[0].stem, "incremental"])
     # the mismatch canceller changes nothing on the nominal aircraft
-    assert res["methods"]["incremental"]["nominal_rms_error_deg"] == res["methods"]["inversion"]["nominal_rms_error_deg"]
+    assert (
+        res["methods"]["incremental"]["nominal_rms_error_deg"] == res["methods"]["inversion"]["nominal_rms_error_deg"]
+    )

@@ -13,9 +13,19 @@ from .conftest import random_states
 
 
 def test_kernel_indices_match_field_order():
-    for const, name in [("L_BETA", "l_beta"), ("MBAR_ALPHA", "mbar_alpha"), ("N_Q", "n_q"), ("L_DA", "l_da"),
-                        ("Z_DE", "z_de"), ("Y_DR", "y_dr"), ("G_OVER_V", "g_over_V"), ("ALPHA0", "alpha0"),
-                        ("THETA0", "theta0"), ("I3", "i3"), ("N_ALPHADA", "n_alphada")]:
+    for const, name in [
+        ("L_BETA", "l_beta"),
+        ("MBAR_ALPHA", "mbar_alpha"),
+        ("N_Q", "n_q"),
+        ("L_DA", "l_da"),
+        ("Z_DE", "z_de"),
+        ("Y_DR", "y_dr"),
+        ("G_OVER_V", "g_over_V"),
+        ("ALPHA0", "alpha0"),
+        ("THETA0", "theta0"),
+        ("I3", "i3"),
+        ("N_ALPHADA", "n_alphada"),
+    ]:
         assert PARAM_NAMES[getattr(dynamics, const)] == name
 
 
@@ -62,8 +72,9 @@ def test_equation_terms_by_hand(cond_I):
     xd = state_derivative(x, u, P)
     assert xd[3] == pytest.approx(q - p * b + P.z_alpha * da + grav + P.z_de * u[2], rel=1e-14)
     assert xd[6] == pytest.approx(q * math.cos(phi) - r * math.sin(phi), rel=1e-14)
-    qdot = (P.mbar_alpha * da + P.mbar_q * q + P.i2 * p * r - P.m_alphadot * p * b + P.m_alphadot * grav
-            + P.mbar_de * u[2])
+    qdot = (
+        P.mbar_alpha * da + P.mbar_q * q + P.i2 * p * r - P.m_alphadot * p * b + P.m_alphadot * grav + P.mbar_de * u[2]
+    )
     assert xd[1] == pytest.approx(qdot, rel=1e-14)
 
 
@@ -85,8 +96,9 @@ def test_rk4_is_fourth_order(cond_I):
     x0 = np.array([1.0, 0.1, 0.05, 0.1, 0.02, 0.0, 0.1])
     u = np.array([-0.05, 0.01, -0.02])
     T = 0.2
-    exact = solve_ivp(lambda t, x: state_derivative(x, u, cond_I), (0, T), x0, rtol=1e-13, atol=1e-13,
-                      method="DOP853").y[:, -1]
+    exact = solve_ivp(
+        lambda t, x: state_derivative(x, u, cond_I), (0, T), x0, rtol=1e-13, atol=1e-13, method="DOP853"
+    ).y[:, -1]
     e1 = np.max(np.abs(rk4_step(x0, u, T, cond_I, substeps=10) - exact))
     e2 = np.max(np.abs(rk4_step(x0, u, T, cond_I, substeps=20) - exact))
     assert 12 < e1 / e2 < 20

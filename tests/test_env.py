@@ -224,17 +224,23 @@ def test_random_maneuvers_in_envelope():
         ManeuverEnv(task="p_alpha_beta", envelope={"phi": (0, 1)})
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(task="roll"), r"unknown task 'roll'; valid choices are \['phi_alpha_beta'"),
-    (dict(uncertainty="gaussian"), r"unknown uncertainty 'gaussian'; valid choices are \['none', 'paper', 'uniform'\]"),
-    (dict(actuators="hydraulic"), r"unknown actuators 'hydraulic'"),
-    (dict(action_mode="delta"), r"unknown action_mode 'delta'"),
-    (dict(spread=-0.1), r"spread must be a finite number >= 0"),
-    (dict(spread=1.5), r"spread must lie in \[0, 1\)"),
-    (dict(control_dt=0.0), r"control_dt must be a finite number > 0"),
-    (dict(delay_steps=1.5), r"delay_steps must be an integer >= 0"),
-    (dict(residual_scale_deg=(1, 2)), r"residual_scale_deg must be a number or 3 numbers"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(task="roll"), r"unknown task 'roll'; valid choices are \['phi_alpha_beta'"),
+        (
+            dict(uncertainty="gaussian"),
+            r"unknown uncertainty 'gaussian'; valid choices are \['none', 'paper', 'uniform'\]",
+        ),
+        (dict(actuators="hydraulic"), r"unknown actuators 'hydraulic'"),
+        (dict(action_mode="delta"), r"unknown action_mode 'delta'"),
+        (dict(spread=-0.1), r"spread must be a finite number >= 0"),
+        (dict(spread=1.5), r"spread must lie in \[0, 1\)"),
+        (dict(control_dt=0.0), r"control_dt must be a finite number > 0"),
+        (dict(delay_steps=1.5), r"delay_steps must be an integer >= 0"),
+        (dict(residual_scale_deg=(1, 2)), r"residual_scale_deg must be a number or 3 numbers"),
+    ],
+)
 def test_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ManeuverEnv(**kwargs)
@@ -252,10 +258,15 @@ def test_every_termination_reason():
         "beta_limit": _episode_end(ManeuverEnv(action_mode="direct"), np.array([0, 1.0, 0])),
         "theta_limit": _episode_end(ManeuverEnv(task="phi_theta_beta", theta_limit_deg=20), z, {"scenario": "nominal"}),
         "singular_M": _episode_end(ManeuverEnv(task="p_alpha_beta", singular_tol=0.9), z, {"scenario": "nominal"}),
-        "singular_M2": _episode_end(ManeuverEnv(task="phi_theta_beta", singular_tol=0.3), z,
-                                    {"reference": Reference((0, 0, 0), (90 * D, 0, 0), 3.0)}),
-        "non_finite": _episode_end(ManeuverEnv(), z, {"plant_params": load_condition("I").replace(l_p=1e300, mbar_q=1e300)}),
-    }  # fmt: skip
+        "singular_M2": _episode_end(
+            ManeuverEnv(task="phi_theta_beta", singular_tol=0.3),
+            z,
+            {"reference": Reference((0, 0, 0), (90 * D, 0, 0), 3.0)},
+        ),
+        "non_finite": _episode_end(
+            ManeuverEnv(), z, {"plant_params": load_condition("I").replace(l_p=1e300, mbar_q=1e300)}
+        ),
+    }
     # M1 (Eq. 9) is not reached from trim in ordinary flight; place the aircraft next to it
     P = load_condition("I")
     env = ManeuverEnv()
@@ -283,8 +294,17 @@ def test_info_contents():
     env = ManeuverEnv(task="phi_alpha_beta")
     obs, rew, infos = rollout(env, options={"scenario": "nominal"}, n=400)
     info = infos[-1]
-    for key in ("u_inv", "u_applied", "tracking_error_deg", "rms_error_deg", "nmae", "plant_params",
-                "design_params", "termination", "t"):  # fmt: skip
+    for key in (
+        "u_inv",
+        "u_applied",
+        "tracking_error_deg",
+        "rms_error_deg",
+        "nmae",
+        "plant_params",
+        "design_params",
+        "termination",
+        "t",
+    ):
         assert key in info
     errs = np.array([i["tracking_error_deg"] for i in infos[1:]])
     assert info["rms_error_deg"] == pytest.approx(np.sqrt(np.mean(errs**2)), rel=1e-9)
@@ -312,9 +332,14 @@ def test_bad_actions_raise_and_change_nothing():
     env = ManeuverEnv()
     env.reset(seed=0)
     before = env._s.copy()
-    for bad, match in [(np.array([np.nan, 0, 0]), "finite"), (np.array([0, np.inf, 0]), "finite"),
-                       (np.zeros(4), r"shape \(3,\)"), (np.zeros((1, 3)), r"shape \(3,\)"),
-                       (np.array(["a", "b", "c"]), "dtype"), (np.array([1 + 1j, 0, 0]), "dtype")]:  # fmt: skip
+    for bad, match in [
+        (np.array([np.nan, 0, 0]), "finite"),
+        (np.array([0, np.inf, 0]), "finite"),
+        (np.zeros(4), r"shape \(3,\)"),
+        (np.zeros((1, 3)), r"shape \(3,\)"),
+        (np.array(["a", "b", "c"]), "dtype"),
+        (np.array([1 + 1j, 0, 0]), "dtype"),
+    ]:
         with pytest.raises(ValueError, match=match):
             env.step(bad)
         np.testing.assert_array_equal(env._s, before)
@@ -349,8 +374,9 @@ def test_render_human(monkeypatch):
 def test_batched_equals_single_envs_step_for_step():
     n, steps = 8, 260
     kwargs = dict(uncertainty="uniform", spread=0.3, duration=0.5, actuators="realistic")
-    venv = gym.make_vec("InversionGym/Maneuver-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                        vector_kwargs={}, **kwargs)  # fmt: skip
+    venv = gym.make_vec(
+        "InversionGym/Maneuver-v0", num_envs=n, vectorization_mode="vector_entry_point", vector_kwargs={}, **kwargs
+    )
     assert isinstance(venv.unwrapped, ManeuverVectorEnv)
     singles = [gym.make("InversionGym/Maneuver-v0", **kwargs) for _ in range(n)]
     rng = np.random.default_rng(0)
@@ -440,11 +466,18 @@ def test_readme_carries_the_env_card():
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     start, end = readme.index("<!-- ENV CARD START"), readme.index("<!-- ENV CARD END -->")
-    card_in_readme = readme[readme.index("\n", start) + 1:end].strip()
+    card_in_readme = readme[readme.index("\n", start) + 1 : end].strip()
     card = inspect.cleandoc(ManeuverEnv.__doc__).replace("## ", "### ")
     assert card_in_readme == card
-    for section in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",
-                    "Episode End", "Arguments"):  # fmt: skip
+    for section in (
+        "Description",
+        "Action Space",
+        "Observation Space",
+        "Rewards",
+        "Starting State",
+        "Episode End",
+        "Arguments",
+    ):
         assert f"### {section}" in card
 
 
@@ -531,10 +564,12 @@ def test_residual_gate_follows_the_model_mismatch():
     gate, seen = 0.0, []
     for _ in range(60):
         _, r, _, _, info = env.step(a)
-        np.testing.assert_allclose(info["u_applied"] - info["u_inv"], gate * np.radians(scale) * a, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(
+            info["u_applied"] - info["u_inv"], gate * np.radians(scale) * a, rtol=1e-12, atol=1e-15
+        )
         e = np.abs(info["tracking_error_deg"])
         assert r == pytest.approx(1 - np.mean(np.minimum(e, 1)) - 0.1 * gate**2 * np.mean(a**2), rel=1e-12)
-        x, u = env._s[S['x']], info["u_applied"]
+        x, u = env._s[S["x"]], info["u_applied"]
         m = np.abs(state_derivative(x, u, plant)[:3] - state_derivative(x, u, design)[:3]).max() / D
         gate = max(gate, min(max((m - low) / (high - low), 0.0), 1.0))
         assert info["residual_gate"] == pytest.approx(gate, rel=1e-9, abs=1e-12)
@@ -547,30 +582,44 @@ def test_closed_residual_gate_makes_any_action_the_baseline():
     kw = dict(actuators="realistic", action_repeat=4, clip_command=True, residual_scale_deg=(10, 15, 10))
     rng = np.random.default_rng(0)
     _, _, base = rollout(ManeuverEnv(**kw), options={"scenario": "nominal"})
-    _, _, gated = rollout(ManeuverEnv(residual_gate_deg_s2=(1.0, 5.0), **kw), options={"scenario": "nominal"},
-                          actions=lambda k, obs: rng.uniform(-1, 1, 3))  # fmt: skip
+    _, _, gated = rollout(
+        ManeuverEnv(residual_gate_deg_s2=(1.0, 5.0), **kw),
+        options={"scenario": "nominal"},
+        actions=lambda k, obs: rng.uniform(-1, 1, 3),
+    )
     assert len(gated) == len(base) == 401
     for b, g in zip(base, gated, strict=True):
         np.testing.assert_array_equal(g["u_applied"], b["u_applied"])
         assert g["residual_gate"] == 0.0 and b["residual_gate"] == 1.0
     # without the gate the same actions move the surfaces
     rng = np.random.default_rng(0)
-    _, _, ungated = rollout(ManeuverEnv(**kw), options={"scenario": "nominal"}, actions=lambda k, obs: rng.uniform(-1, 1, 3))
+    _, _, ungated = rollout(
+        ManeuverEnv(**kw), options={"scenario": "nominal"}, actions=lambda k, obs: rng.uniform(-1, 1, 3)
+    )
     assert np.abs(ungated[-1]["u_applied"] - base[-1]["u_applied"]).max() > 1e-3
     # the perturbed aircraft of the paper's off-nominal case, and a fault on the nominal one, open it
-    for options in ({"scenario": "offnominal_II"}, {"scenario": "nominal", "fault": "loss_of_effectiveness:aileron:0:0.5"}):
+    for options in (
+        {"scenario": "offnominal_II"},
+        {"scenario": "nominal", "fault": "loss_of_effectiveness:aileron:0:0.5"},
+    ):
         _, _, infos = rollout(ManeuverEnv(residual_gate_deg_s2=(1.0, 5.0), **kw), options=options, n=50)
         assert infos[-1]["residual_gate"] == 1.0, options
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(residual_gate_deg_s2=(3.0, 1.0)), r"residual_gate_deg_s2 must satisfy 0 <= low < high"),
-    (dict(residual_gate_deg_s2=(-1.0, 1.0)), r"residual_gate_deg_s2 must satisfy 0 <= low < high"),
-    (dict(residual_gate_deg_s2=(1.0, float("nan"))), r"residual_gate_deg_s2 must satisfy"),
-    (dict(residual_gate_deg_s2=2.0), r"residual_gate_deg_s2 must be None or two numbers"),
-    (dict(residual_gate_deg_s2=("a", 1)), r"residual_gate_deg_s2 must be None or two numbers"),
-    (dict(residual_gate_deg_s2=(1.0, 3.0), action_mode="direct"), r"residual_gate_deg_s2 applies to action_mode='residual' only"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(residual_gate_deg_s2=(3.0, 1.0)), r"residual_gate_deg_s2 must satisfy 0 <= low < high"),
+        (dict(residual_gate_deg_s2=(-1.0, 1.0)), r"residual_gate_deg_s2 must satisfy 0 <= low < high"),
+        (dict(residual_gate_deg_s2=(1.0, float("nan"))), r"residual_gate_deg_s2 must satisfy"),
+        (dict(residual_gate_deg_s2=2.0), r"residual_gate_deg_s2 must be None or two numbers"),
+        (dict(residual_gate_deg_s2=("a", 1)), r"residual_gate_deg_s2 must be None or two numbers"),
+        (
+            dict(residual_gate_deg_s2=(1.0, 3.0), action_mode="direct"),
+            r"residual_gate_deg_s2 applies to action_mode='residual' only",
+        ),
+    ],
+)
 def test_bad_residual_gate(kwargs, match):
     with pytest.raises(ValueError, match=match):
         ManeuverEnv(**kwargs)
@@ -585,7 +634,7 @@ def test_clip_inversion_keeps_the_residual_authority_in_saturation():
         env._s[S.x + 5] -= 60 * D  # a large roll error: the law asks for far more aileron than there is
         env._s[S.x + 0] -= 2.0
         _, _, _, _, info = env.step(np.zeros(3))
-        u_inv = env._s[S['u_inv']].copy()
+        u_inv = env._s[S["u_inv"]].copy()
         assert abs(u_inv[0]) > 2 * lim[0]
         _, _, _, _, info = env.step(a)
         base = np.clip(u_inv, -lim, lim) if clip_inversion else u_inv
@@ -595,7 +644,9 @@ def test_clip_inversion_keeps_the_residual_authority_in_saturation():
 
 
 @pytest.mark.parametrize("gate", [None, (1.0, 5.0)])
-@pytest.mark.parametrize("index, limit_deg, reason", [(3, 35.0, "alpha_limit"), (4, 15.0, "beta_limit"), (6, 80.0, "theta_limit")])
+@pytest.mark.parametrize(
+    "index, limit_deg, reason", [(3, 35.0, "alpha_limit"), (4, 15.0, "beta_limit"), (6, 80.0, "theta_limit")]
+)
 def test_envelope_limits_end_the_episode_with_or_without_the_gate(gate, index, limit_deg, reason):
     env = ManeuverEnv(uncertainty="paper", residual_gate_deg_s2=gate)
     env.reset(seed=0)
@@ -623,7 +674,7 @@ def test_observe_mismatch_appends_the_model_mismatch():
         obs, _, _, _, info = env.step(a)
         obs0, _, _, _, _ = plain.step(a)
         np.testing.assert_array_equal(obs[:36], obs0)
-        x, u = env._s[S['x']], info["u_applied"]
+        x, u = env._s[S["x"]], info["u_applied"]
         m = state_derivative(x, u, plant)[:3] - state_derivative(x, u, design)[:3]
         np.testing.assert_allclose(obs[36:], np.clip(m, -10, 10), rtol=1e-5, atol=1e-6)
         big = max(big, np.abs(m).max())

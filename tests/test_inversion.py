@@ -119,8 +119,15 @@ def _controller_at(task, t):
     return sc, ctrl, res.x[k], res.t[k]
 
 
-@pytest.mark.parametrize("old,new", [("phi_alpha_beta", "phi_theta_beta"), ("phi_theta_beta", "p_alpha_beta"),
-                                     ("p_alpha_beta", "phi_alpha_beta"), ("phi_alpha_beta", "p_alpha_beta")])
+@pytest.mark.parametrize(
+    "old,new",
+    [
+        ("phi_alpha_beta", "phi_theta_beta"),
+        ("phi_theta_beta", "p_alpha_beta"),
+        ("p_alpha_beta", "phi_alpha_beta"),
+        ("phi_alpha_beta", "p_alpha_beta"),
+    ],
+)
 def test_selector_switch_is_bumpless(old, new):
     sc, ctrl, x, t = _controller_at(old, 1.3)
     before = ctrl.command(x, t)

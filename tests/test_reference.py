@@ -17,8 +17,15 @@ def test_closed_form_matches_integrated_eq40(lam):
     a2, a1, a0 = lam + 2 * zeta * wn, 2 * zeta * wn * lam + wn**2, lam * wn**2
     ts = np.linspace(0, 6, 61)
     for j in range(3):
-        sol = solve_ivp(lambda t, e: [e[1], e[2], -a2 * e[2] - a1 * e[1] - a0 * e[0]], (0, 6),
-                        [g0[j] - gs[j], 0.0, 0.0], t_eval=ts, rtol=1e-12, atol=1e-14, method="DOP853")
+        sol = solve_ivp(
+            lambda t, e: [e[1], e[2], -a2 * e[2] - a1 * e[1] - a0 * e[0]],
+            (0, 6),
+            [g0[j] - gs[j], 0.0, 0.0],
+            t_eval=ts,
+            rtol=1e-12,
+            atol=1e-14,
+            method="DOP853",
+        )
         out = ref(ts)
         np.testing.assert_allclose(out[:, 0, j], gs[j] + sol.y[0], atol=1e-10)
         np.testing.assert_allclose(out[:, 1, j], sol.y[1], atol=1e-9)
@@ -47,10 +54,16 @@ def test_roll_rate_profile():
     np.testing.assert_allclose(out[:, 2, 0], -1.5 * pcd, rtol=1e-14)
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(lambda_c=0.0), "lambda_c"), (dict(zeta_c=1.2), "zeta_c"), (dict(initial=(0, 0)), "initial"),
-    (dict(terminal=(0, math.nan, 0)), "terminal"), (dict(roll_rate=-1.0), "roll_rate"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(lambda_c=0.0), "lambda_c"),
+        (dict(zeta_c=1.2), "zeta_c"),
+        (dict(initial=(0, 0)), "initial"),
+        (dict(terminal=(0, math.nan, 0)), "terminal"),
+        (dict(roll_rate=-1.0), "roll_rate"),
+    ],
+)
 def test_bad_reference(kwargs, match):
     base = dict(initial=(0, 0, 0), terminal=(1, 1, 1), lambda_c=1.0)
     base.update(kwargs)

@@ -94,11 +94,17 @@ def test_floating_surface_trails_the_flow_and_ignores_commands():
     assert np.abs(runs[0][1]).max() > 1e-4
 
 
-@pytest.mark.parametrize("spec,match", [
-    ("stuck", r"must read type:surface"), ("melted:aileron", r"unknown fault type 'melted'"),
-    ("stuck:wing", r"unknown fault surface 'wing'"), ("loss_of_effectiveness:rudder:0:1.5", r"value in \[0, 1\]"),
-    ("stuck:rudder:x", r"time and value must be numbers"), ({"type": "stuck", "where": 1}, r"unknown fault key"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "spec,match",
+    [
+        ("stuck", r"must read type:surface"),
+        ("melted:aileron", r"unknown fault type 'melted'"),
+        ("stuck:wing", r"unknown fault surface 'wing'"),
+        ("loss_of_effectiveness:rudder:0:1.5", r"value in \[0, 1\]"),
+        ("stuck:rudder:x", r"time and value must be numbers"),
+        ({"type": "stuck", "where": 1}, r"unknown fault key"),
+    ],
+)
 def test_bad_faults(spec, match):
     with pytest.raises(ValueError, match=match):
         ManeuverEnv().reset(options={"fault": spec})
@@ -120,28 +126,44 @@ def test_bad_parameters_name_the_field():
 # ---- fuzzing -----------------------------------------------------------------------------------------
 extreme = st.sampled_from([-1e6, -1.0, -0.5, 0.0, 0.5, 1.0, 1e6, 1e300, -1e300])
 action_st = st.lists(st.one_of(extreme, st.floats(-3, 3, allow_nan=False)), min_size=3, max_size=3)
-config_st = st.fixed_dictionaries({
-    "task": st.sampled_from(["phi_alpha_beta", "phi_theta_beta", "p_alpha_beta"]),
-    "uncertainty": st.sampled_from(["none", "paper", "uniform"]),
-    "spread": st.floats(0.0, 0.5),
-    "actuators": st.sampled_from(["ideal", "realistic"]),
-    "action_mode": st.sampled_from(["residual", "direct"]),
-    "delay_steps": st.integers(0, 3),
-    "action_repeat": st.integers(1, 4),
-    "residual_scale_deg": st.floats(0.0, 30.0),
-    "clip_command": st.booleans(),
-})  # fmt: skip
-fault_st = st.one_of(st.none(), st.builds(
-    lambda ty, sf, t, v: f"{ty}:{sf}:{t}" + ("" if v is None else f":{v}"),
-    st.sampled_from(["stuck", "floating"]), st.sampled_from(["aileron", "rudder", "elevator"]),
-    st.floats(0.0, 2.0), st.one_of(st.none(), st.floats(-0.4, 0.4))),
-    st.builds(lambda sf, v: f"loss_of_effectiveness:{sf}:0.5:{v}", st.sampled_from(["aileron", "rudder", "elevator"]),
-              st.floats(0.0, 1.0)))  # fmt: skip
+config_st = st.fixed_dictionaries(
+    {
+        "task": st.sampled_from(["phi_alpha_beta", "phi_theta_beta", "p_alpha_beta"]),
+        "uncertainty": st.sampled_from(["none", "paper", "uniform"]),
+        "spread": st.floats(0.0, 0.5),
+        "actuators": st.sampled_from(["ideal", "realistic"]),
+        "action_mode": st.sampled_from(["residual", "direct"]),
+        "delay_steps": st.integers(0, 3),
+        "action_repeat": st.integers(1, 4),
+        "residual_scale_deg": st.floats(0.0, 30.0),
+        "clip_command": st.booleans(),
+    }
+)
+fault_st = st.one_of(
+    st.none(),
+    st.builds(
+        lambda ty, sf, t, v: f"{ty}:{sf}:{t}" + ("" if v is None else f":{v}"),
+        st.sampled_from(["stuck", "floating"]),
+        st.sampled_from(["aileron", "rudder", "elevator"]),
+        st.floats(0.0, 2.0),
+        st.one_of(st.none(), st.floats(-0.4, 0.4)),
+    ),
+    st.builds(
+        lambda sf, v: f"loss_of_effectiveness:{sf}:0.5:{v}",
+        st.sampled_from(["aileron", "rudder", "elevator"]),
+        st.floats(0.0, 1.0),
+    ),
+)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(cfg=config_st, fault=fault_st, seed=st.integers(0, 2**31 - 1), actions=st.lists(action_st, min_size=1, max_size=8),
-       steps=st.integers(50, 400))  # fmt: skip
+@given(
+    cfg=config_st,
+    fault=fault_st,
+    seed=st.integers(0, 2**31 - 1),
+    actions=st.lists(action_st, min_size=1, max_size=8),
+    steps=st.integers(50, 400),
+)
 def test_fuzz_env_never_emits_non_finite_values(cfg, fault, seed, actions, steps):
     env = ManeuverEnv(**cfg)
     obs, info = env.reset(seed=seed, options={"fault": fault})
@@ -165,10 +187,20 @@ def test_fuzz_env_never_emits_non_finite_values(cfg, fault, seed, actions, steps
 
 
 @settings(max_examples=15, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), spread=st.floats(0.0, 0.5), task=st.sampled_from(["phi_alpha_beta", "p_alpha_beta"]))
+@given(
+    seed=st.integers(0, 2**31 - 1), spread=st.floats(0.0, 0.5), task=st.sampled_from(["phi_alpha_beta", "p_alpha_beta"])
+)
 def test_fuzz_batched_env(seed, spread, task):
-    venv = ManeuverVectorEnv(16, task=task, uncertainty="uniform", spread=spread, actuators="realistic",
-                             action_mode="direct", duration=1.0, parallel_threshold=8)  # fmt: skip
+    venv = ManeuverVectorEnv(
+        16,
+        task=task,
+        uncertainty="uniform",
+        spread=spread,
+        actuators="realistic",
+        action_mode="direct",
+        duration=1.0,
+        parallel_threshold=8,
+    )
     obs, _ = venv.reset(seed=seed)
     rng = np.random.default_rng(seed)
     for _ in range(220):  # through at least one autoreset
@@ -177,11 +209,34 @@ def test_fuzz_batched_env(seed, spread, task):
 
 
 # ---- interrupted training --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
-    args = [sys.executable, str(ROOT / "train.py"), "--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0",
-            "--env-kwargs", "duration:0.5", "--hyperparams", "pretrain:null", "learning_starts:50", "batch_size:32",
-            "policy_kwargs:{net_arch: [32, 32]}", "--n-envs", "2", "--log-folder", str(tmp_path), "--eval-freq", "-1",
-            "--save-freq", "200", "--no-progress", "-n", "1000000"]  # fmt: skip
+    args = [
+        sys.executable,
+        str(ROOT / "train.py"),
+        "--algo",
+        "sac",
+        "--env",
+        "InversionGym/PhiAlphaBeta-v0",
+        "--env-kwargs",
+        "duration:0.5",
+        "--hyperparams",
+        "pretrain:null",
+        "learning_starts:50",
+        "batch_size:32",
+        "policy_kwargs:{net_arch: [32, 32]}",
+        "--n-envs",
+        "2",
+        "--log-folder",
+        str(tmp_path),
+        "--eval-freq",
+        "-1",
+        "--save-freq",
+        "200",
+        "--no-progress",
+        "-n",
+        "1000000",
+    ]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     run = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_1"
     deadline = time.time() + 300
@@ -200,8 +255,13 @@ def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     # the interrupt's own checkpoint holds every step: nothing lost (at most one interval in any case)
     assert int(newest.stem.split("_")[2]) == stopped_at
     assert (run / f"rl_model_replay_buffer_{stopped_at}_steps.pkl").is_file()
-    resumed = subprocess.run([*args[:-2], "-n", str(stopped_at + 200), "--resume", str(newest)],
-                             capture_output=True, text=True, cwd=ROOT, timeout=300)  # fmt: skip
+    resumed = subprocess.run(
+        [*args[:-2], "-n", str(stopped_at + 200), "--resume", str(newest)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
     assert resumed.returncode == 0, resumed.stderr
     assert "replay buffer restored" in resumed.stdout
     assert load_agent(final)[0].num_timesteps == stopped_at + 200

@@ -22,7 +22,8 @@ def nominal():
 
 def test_sampling_every_millisecond(nominal):
     t = nominal["phi_alpha_beta"].t
-    assert t[-1] == pytest.approx(8.0) and np.max(np.diff(t)) <= 0.005
+    assert t[0] == 0.0 and t[-1] == pytest.approx(8.0) and len(t) == 8001
+    np.testing.assert_allclose(np.diff(t), 1e-3, rtol=1e-9)
 
 
 def test_phi_alpha_beta_nominal_within_paper_error_bounds(nominal):
@@ -77,11 +78,17 @@ def test_offnominal_runs_converge_and_stay_near_paper():
             assert np.all(u < 2.5 * np.array(rep["u_deg"]) + 2), (sc.name, u)
 
 
+@pytest.mark.slow
 def test_evaluate_paper_cli_writes_json_and_figures(tmp_path):
     out = tmp_path / "figs"
     js = tmp_path / "paper.json"
-    proc = subprocess.run([sys.executable, str(ROOT / "evaluate.py"), "paper", "--json", str(js), "--out", str(out)],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "evaluate.py"), "paper", "--json", str(js), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     records = json.loads(js.read_text())
     assert len(records) == 9

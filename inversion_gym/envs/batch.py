@@ -18,8 +18,11 @@ __all__ = ["EpisodeBatch", "info_from_out", "INFO_ARRAYS"]
 #: info entries that are slices of an OUT row (name, OUT field).
 INFO_ARRAYS = (("u_inv", "u_inv"), ("u_applied", "u_applied"), ("tracking_error_deg", "error"))
 #: ... and those of the episode's last step only.
-INFO_FINAL_ARRAYS = (("rms_error_deg_per_output", "rms_per_output"), ("max_abs_u_deg", "max_abs_u"),
-                     ("rms_u_deg", "rms_u"))  # fmt: skip
+INFO_FINAL_ARRAYS = (
+    ("rms_error_deg_per_output", "rms_per_output"),
+    ("max_abs_u_deg", "max_abs_u"),
+    ("rms_u_deg", "rms_u"),
+)
 
 
 def shared_constants(cfg: EnvConfig) -> np.ndarray:
@@ -67,7 +70,9 @@ class EpisodeBatch:
 
     def load(self, i: int, ep: Episode) -> None:
         if ep.reference.t0 != 0.0:
-            raise ValueError(f"reset option reference must start at t0 = 0 (episodes start at t = 0), got {ep.reference.t0}")
+            raise ValueError(
+                f"reset option reference must start at t0 = 0 (episodes start at t = 0), got {ep.reference.t0}"
+            )
         c = self.C[i]
         c[C["plant"]] = ep.plant.array
         c[C["design"]] = ep.design.array
@@ -105,8 +110,16 @@ class EpisodeBatch:
         return self.S[:, S["yc"]].copy()
 
 
-_T, _REASON, _RMS, _NMAE, _GATE, _TERM, _TRUNC, _N = OUT.t, OUT.reason, OUT.rms, OUT.nmae, OUT.gate, \
-    OUT.terminated, OUT.truncated, OUT.samples  # fmt: skip
+_T, _REASON, _RMS, _NMAE, _GATE, _TERM, _TRUNC, _N = (
+    OUT.t,
+    OUT.reason,
+    OUT.rms,
+    OUT.nmae,
+    OUT.gate,
+    OUT.terminated,
+    OUT.truncated,
+    OUT.samples,
+)
 _ARRAYS = tuple((key, OUT[field]) for key, field in INFO_ARRAYS)
 _FINAL = tuple((key, OUT[field]) for key, field in INFO_FINAL_ARRAYS)
 

@@ -158,7 +158,9 @@ class EnvConfig:
         _choice("actuators", self.actuators, ACTUATORS)
         _choice("design_condition", self.design_condition, CONDITIONS)
         object.__setattr__(self, "spread", number("spread", self.spread, low=0.0, high=1.0, high_open=True))
-        object.__setattr__(self, "nominal_fraction", number("nominal_fraction", self.nominal_fraction, low=0.0, high=1.0))
+        object.__setattr__(
+            self, "nominal_fraction", number("nominal_fraction", self.nominal_fraction, low=0.0, high=1.0)
+        )
         names = tuple(self.uncertain_derivatives)
         unknown = sorted(set(names) - set(UNCERTAIN_DERIVATIVES))
         if unknown:
@@ -167,14 +169,28 @@ class EnvConfig:
         for name in ("residual_scale_deg", "position_limits_deg", "rate_limits_deg_s"):
             object.__setattr__(self, name, _triplet(name, getattr(self, name), allow_zero=name == "residual_scale_deg"))
         object.__setattr__(self, "residual_gate_deg_s2", self._checked_gate(self.residual_gate_deg_s2))
-        object.__setattr__(self, "reward_error_scale_deg",
-                           _triplet("reward_error_scale_deg", self.reward_error_scale_deg, what="one per tracked output"))
-        for name in ("actuator_tau", "control_dt", "duration", "reward_rate_scale_deg_s", "alpha_limit_deg",
-                     "beta_limit_deg"):  # fmt: skip
+        object.__setattr__(
+            self,
+            "reward_error_scale_deg",
+            _triplet("reward_error_scale_deg", self.reward_error_scale_deg, what="one per tracked output"),
+        )
+        for name in (
+            "actuator_tau",
+            "control_dt",
+            "duration",
+            "reward_rate_scale_deg_s",
+            "alpha_limit_deg",
+            "beta_limit_deg",
+        ):
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
         open_unit = {"low": 0.0, "low_open": True, "high_open": True}
-        object.__setattr__(self, "theta_limit_deg", number("theta_limit_deg (Euler kinematics are singular at 90)",
-                                                           self.theta_limit_deg, high=90.0, **open_unit))
+        object.__setattr__(
+            self,
+            "theta_limit_deg",
+            number(
+                "theta_limit_deg (Euler kinematics are singular at 90)", self.theta_limit_deg, high=90.0, **open_unit
+            ),
+        )
         object.__setattr__(self, "singular_tol", number("singular_tol", self.singular_tol, high=1.0, **open_unit))
         for name in ("residual_penalty", "departure_penalty"):
             object.__setattr__(self, name, _positive(name, getattr(self, name), allow_zero=True))
@@ -308,7 +324,10 @@ def draw_episode(cfg: EnvConfig, rng: np.random.Generator, options: Mapping | No
         if not isinstance(reference, Reference):
             raise ValueError(f"reset option reference must be a Reference, got {type(reference).__name__}")
         if (cfg.task == "p_alpha_beta") != (reference.roll_rate > 0):
-            raise ValueError(f"reset option reference: task {cfg.task} {'needs' if cfg.task == 'p_alpha_beta' else 'takes no'} roll_rate")
+            raise ValueError(
+                f"reset option reference: task {cfg.task} "
+                f"{'needs' if cfg.task == 'p_alpha_beta' else 'takes no'} roll_rate"
+            )
     if reference is None:
         reference = random_reference(cfg, rng, plant.alpha0)
     fault = Fault.parse(options["fault"]) if options.get("fault") is not None else cfg.fault

@@ -32,35 +32,97 @@ from ..reference import reference_from_phase, reference_phase
 from .layout import NU, NX, NXI, OBS, OBS_CLIP, OBS_DIM, OUT, TERMINATION_REASONS, C, G, S, W
 
 # ---- offsets (see layout) ---------------------------------------------------------------------------
-S_X, S_XI, S_T, S_ACT, S_APPLIED, S_UINV, S_YC, S_REF, S_PHASE = S.x, S.xi, S.t, S.actuators, S.applied, \
-    S.u_inv, S.yc, S.ref, S.phase  # fmt: skip
-S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX = S.sum_sq_u, S.max_abs_u, S.sum_sq_err, S.sum_abs_err, S.n, \
-    S.ref_min, S.ref_max  # fmt: skip
+S_X, S_XI, S_T, S_ACT, S_APPLIED, S_UINV, S_YC, S_REF, S_PHASE = (
+    S.x,
+    S.xi,
+    S.t,
+    S.actuators,
+    S.applied,
+    S.u_inv,
+    S.yc,
+    S.ref,
+    S.phase,
+)
+S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX = (
+    S.sum_sq_u,
+    S.max_abs_u,
+    S.sum_sq_err,
+    S.sum_abs_err,
+    S.n,
+    S.ref_min,
+    S.ref_max,
+)
 S_HEAD, S_STUCK, S_LATCHED, S_GATE, S_FIFO = S.fifo_head, S.stuck_position, S.fault_latched, S.gate, S.fifo
 C_PLANT, C_DESIGN, C_REF, C_HALF = C.plant, C.design, C.reference, C.half_step
-C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC = C.fault_type, C.fault_surface, C.fault_time, C.fault_value, \
-    C.fault_has_value, C.size  # fmt: skip
+C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC = (
+    C.fault_type,
+    C.fault_surface,
+    C.fault_time,
+    C.fault_value,
+    C.fault_has_value,
+    C.size,
+)
 P_SIZE, R_SIZE = C.design - C.plant, C.half_step - C.reference
-G_GAINS, G_TASK, G_DT, G_NSUB, G_REPEAT, G_DUR, G_MODE = G.gains, G.task, G.dt, G.substeps, G.repeat, G.duration, \
-    G.mode  # fmt: skip
-G_RSCALE, G_GATE, G_LIM, G_RATE, G_LAG, G_ACT, G_DELAY = G.residual_scale, G.gate, G.limits, G.rate_limits, G.lag, \
-    G.actuator_model, G.delay  # fmt: skip
-G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX = G.reward_scale, G.residual_penalty, G.departure_penalty, \
-    G.alpha_max, G.beta_max, G.theta_max  # fmt: skip
+G_GAINS, G_TASK, G_DT, G_NSUB, G_REPEAT, G_DUR, G_MODE = G.gains, G.task, G.dt, G.substeps, G.repeat, G.duration, G.mode
+G_RSCALE, G_GATE, G_LIM, G_RATE, G_LAG, G_ACT, G_DELAY = (
+    G.residual_scale,
+    G.gate,
+    G.limits,
+    G.rate_limits,
+    G.lag,
+    G.actuator_model,
+    G.delay,
+)
+G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX = (
+    G.reward_scale,
+    G.residual_penalty,
+    G.departure_penalty,
+    G.alpha_max,
+    G.beta_max,
+    G.theta_max,
+)
 G_CLIP, G_CLIPINV, G_OSCALE, NG = G.clip_command, G.clip_inversion, G.obs_inverse_scale, G.size
-O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP = OUT.reward, OUT.terminated, OUT.truncated, OUT.reason, \
-    OUT.error, OUT.u_inv, OUT.u_applied  # fmt: skip
-O_RMS, O_NMAE, O_T, O_RMSO, O_UMAX, O_URMS, O_N, O_GATE, NOUT = OUT.rms, OUT.nmae, OUT.t, OUT.rms_per_output, \
-    OUT.max_abs_u, OUT.rms_u, OUT.samples, OUT.gate, OUT.size  # fmt: skip
-W_RK4, W_REF_MID, W_REF_END, W_U, W_YC, W_YCD, W_XID, W_FD = W.rk4, W.ref_mid, W.ref_end, W.u, W.yc, W.ycd, \
-    W.xid, W.fd  # fmt: skip
-W_ERR, W_ACTION, W_CMD, W_APPLIED, W_EFFECTIVE, W_XOLD, W_XIOLD = W.error, W.action, W.command, W.applied, \
-    W.effective, W.x_before, W.xi_before  # fmt: skip
+O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP = (
+    OUT.reward,
+    OUT.terminated,
+    OUT.truncated,
+    OUT.reason,
+    OUT.error,
+    OUT.u_inv,
+    OUT.u_applied,
+)
+O_RMS, O_NMAE, O_T, O_RMSO, O_UMAX, O_URMS, O_N, O_GATE, NOUT = (
+    OUT.rms,
+    OUT.nmae,
+    OUT.t,
+    OUT.rms_per_output,
+    OUT.max_abs_u,
+    OUT.rms_u,
+    OUT.samples,
+    OUT.gate,
+    OUT.size,
+)
+W_RK4, W_REF_MID, W_REF_END, W_U, W_YC, W_YCD, W_XID, W_FD = W.rk4, W.ref_mid, W.ref_end, W.u, W.yc, W.ycd, W.xid, W.fd
+W_ERR, W_ACTION, W_CMD, W_APPLIED, W_EFFECTIVE, W_XOLD, W_XIOLD = (
+    W.error,
+    W.action,
+    W.command,
+    W.applied,
+    W.effective,
+    W.x_before,
+    W.xi_before,
+)
 W_MEASURED, W_PREDICTED, W_MISMATCH, WORK = W.measured, W.predicted, W.mismatch, W.size
-OB_ERR, OB_XI, OB_RATE_ERR, OB_X, OB_REF = OBS.tracking_error, OBS.integrators, OBS.rate_error, OBS.state, \
-    OBS.reference  # fmt: skip
-OB_REFD, OB_REFDD, OB_UINV, OB_UPREV, OB_YC, OB_TIME, OB_MISMATCH = OBS.reference_rate, OBS.reference_accel, \
-    OBS.u_inv, OBS.u_prev, OBS.rate_command, OBS.time, OBS.mismatch  # fmt: skip
+OB_ERR, OB_XI, OB_RATE_ERR, OB_X, OB_REF = OBS.tracking_error, OBS.integrators, OBS.rate_error, OBS.state, OBS.reference
+OB_REFD, OB_REFDD, OB_UINV, OB_UPREV, OB_YC, OB_TIME, OB_MISMATCH = (
+    OBS.reference_rate,
+    OBS.reference_accel,
+    OBS.u_inv,
+    OBS.u_prev,
+    OBS.rate_command,
+    OBS.time,
+    OBS.mismatch,
+)
 
 # ---- reason codes: indices into TERMINATION_REASONS ---------------------------------------------------
 R_NONE, R_TIME, R_ALPHA, R_BETA, R_THETA, R_NONFINITE = (
@@ -269,10 +331,18 @@ def evaluate_law(s, c, g, w):
     status. A non-finite command is zeroed (status -1)."""
     u, yc = w[W_U : W_U + NU], w[W_YC : W_YC + 3]
     status, _, _ = control_given_ref(
-        int(g[G_TASK]), s[S_X : S_X + NX], s[S_XI : S_XI + NXI], s[S_REF : S_REF + 9],
-        c[C_DESIGN : C_DESIGN + P_SIZE], g[G_GAINS : G_GAINS + 7], u, yc, w[W_YCD : W_YCD + 3],
-        w[W_XID : W_XID + NXI], w[W_FD : W_FD + NX],
-    )  # fmt: skip
+        int(g[G_TASK]),
+        s[S_X : S_X + NX],
+        s[S_XI : S_XI + NXI],
+        s[S_REF : S_REF + 9],
+        c[C_DESIGN : C_DESIGN + P_SIZE],
+        g[G_GAINS : G_GAINS + 7],
+        u,
+        yc,
+        w[W_YCD : W_YCD + 3],
+        w[W_XID : W_XID + NXI],
+        w[W_FD : W_FD + NX],
+    )
     for i in range(3):
         s[S_UINV + i] = u[i]
         s[S_YC + i] = yc[i]

@@ -59,47 +59,57 @@ class Layout:
 NX, NXI, NU = 7, 4, 3  # state, integrators, surfaces
 
 #: Dynamic state of one env; the transport-delay FIFO (3 x delay_steps) comes last.
-S = Layout("S", (
-    ("x", NX, "aircraft state (p, q, r, alpha, beta, phi, theta)"),
-    ("xi", NXI, "controller integrators"),
-    ("t", 1, "time, s"),
-    ("actuators", NU, "actuator positions"),
-    ("applied", NU, "surfaces applied in the last control step"),
-    ("u_inv", NU, "inversion command at the present sample"),
-    ("yc", 3, "rate command (p_c, q_c, r_c) at the present sample"),
-    ("ref", 9, "reference at t: values, first, second derivatives"),
-    ("phase", 4, "reference phase at t (see reference_from_phase)"),
-    ("sum_sq_u", NU, "sum of squared surfaces"),
-    ("max_abs_u", NU, "max |surface|"),
-    ("sum_sq_err", 3, "sum of squared output errors, deg^2"),
-    ("sum_abs_err", 3, "sum of |output errors|, deg"),
-    ("n", 1, "control samples so far"),
-    ("ref_min", 3, "smallest reference value so far, deg"),
-    ("ref_max", 3, "largest reference value so far, deg"),
-    ("fifo_head", 1, "head of the delay FIFO"),
-    ("stuck_position", NU, "where a stuck surface stays"),
-    ("fault_latched", 1, "1 once a stuck fault has struck"),
-    ("gate", 1, "residual gate (authority of the residual)"),
-    ("fifo", 0, "transport-delay FIFO, 3 x delay_steps (sized per config)"),
-))  # fmt: skip
+S = Layout(
+    "S",
+    (
+        ("x", NX, "aircraft state (p, q, r, alpha, beta, phi, theta)"),
+        ("xi", NXI, "controller integrators"),
+        ("t", 1, "time, s"),
+        ("actuators", NU, "actuator positions"),
+        ("applied", NU, "surfaces applied in the last control step"),
+        ("u_inv", NU, "inversion command at the present sample"),
+        ("yc", 3, "rate command (p_c, q_c, r_c) at the present sample"),
+        ("ref", 9, "reference at t: values, first, second derivatives"),
+        ("phase", 4, "reference phase at t (see reference_from_phase)"),
+        ("sum_sq_u", NU, "sum of squared surfaces"),
+        ("max_abs_u", NU, "max |surface|"),
+        ("sum_sq_err", 3, "sum of squared output errors, deg^2"),
+        ("sum_abs_err", 3, "sum of |output errors|, deg"),
+        ("n", 1, "control samples so far"),
+        ("ref_min", 3, "smallest reference value so far, deg"),
+        ("ref_max", 3, "largest reference value so far, deg"),
+        ("fifo_head", 1, "head of the delay FIFO"),
+        ("stuck_position", NU, "where a stuck surface stays"),
+        ("fault_latched", 1, "1 once a stuck fault has struck"),
+        ("gate", 1, "residual gate (authority of the residual)"),
+        ("fifo", 0, "transport-delay FIFO, 3 x delay_steps (sized per config)"),
+    ),
+)
 
 #: Constants of one env's episode.
-C = Layout("C", (
-    ("plant", PARAM_SIZE, "the aircraft flown (AircraftParams.array)"),
-    ("design", PARAM_SIZE, "the controller's design model"),
-    ("reference", REF_SIZE, "the packed reference (Reference.packed)"),
-    ("half_step", 4, "reference phase over half an RK4 substep"),
-    ("fault_type", 1, "0 none, else 1 + FAULT_TYPES index"),
-    ("fault_surface", 1, "SURFACES index"),
-    ("fault_time", 1, "s"),
-    ("fault_value", 1, "deflection (rad) or factor"),
-    ("fault_has_value", 1, "1 if fault_value was given"),
-))  # fmt: skip
+C = Layout(
+    "C",
+    (
+        ("plant", PARAM_SIZE, "the aircraft flown (AircraftParams.array)"),
+        ("design", PARAM_SIZE, "the controller's design model"),
+        ("reference", REF_SIZE, "the packed reference (Reference.packed)"),
+        ("half_step", 4, "reference phase over half an RK4 substep"),
+        ("fault_type", 1, "0 none, else 1 + FAULT_TYPES index"),
+        ("fault_surface", 1, "SURFACES index"),
+        ("fault_time", 1, "s"),
+        ("fault_value", 1, "deflection (rad) or factor"),
+        ("fault_has_value", 1, "1 if fault_value was given"),
+    ),
+)
 
 #: Observation entries (``ManeuverEnv``'s card is generated from this): name, size, description, scale.
 OBS_FIELDS = (
-    ("tracking_error", 3, "tracking error z - z_c of the task's outputs (p task: p - p_c, alpha~, beta~)",
-     "2 deg (p - p_c: 10 deg/s)"),
+    (
+        "tracking_error",
+        3,
+        "tracking error z - z_c of the task's outputs (p task: p - p_c, alpha~, beta~)",
+        "2 deg (p - p_c: 10 deg/s)",
+    ),
     ("integrators", NXI, "controller integrators xi (w1, w2, w3, 0), p task (w_alpha, w_beta, 0, w_p)", "1 deg s"),
     ("rate_error", 3, "rate errors p - p_c, q - q_c, r - r_c", "10 deg/s"),
     ("state", NX, "state p, q, r, alpha, beta, phi, theta", "3, 1, 1 rad/s; 0.5, 0.25, pi, 1 rad"),
@@ -110,9 +120,14 @@ OBS_FIELDS = (
     ("u_prev", NU, "surfaces applied in the previous step", "position limits"),
     ("rate_command", 3, "rate command y_c = (p_c, q_c, r_c)", "3, 1, 1 rad/s"),
     ("time", 1, "t / duration", "1"),
-    ("mismatch", 3, "only with ``observe_mismatch``: model mismatch, measured (p, q, r) accelerations - the design "
-     "model's at the measured state and surface positions", "1 rad/s^2"),
-)  # fmt: skip
+    (
+        "mismatch",
+        3,
+        "only with ``observe_mismatch``: model mismatch, measured (p, q, r) accelerations - the design "
+        "model's at the measured state and surface positions",
+        "1 rad/s^2",
+    ),
+)
 OBS = Layout("OBS", tuple((name, size, doc) for name, size, doc, _ in OBS_FIELDS))
 OBS_SCALE_TEXT = {name: scale for name, _, _, scale in OBS_FIELDS}
 OBS_DIM_MISMATCH = OBS.size
@@ -144,75 +159,89 @@ def _observation_scales() -> np.ndarray:
 OBS_SCALE = _observation_scales()
 
 #: Constants shared by all envs (the config), written once by ``EpisodeBatch``.
-G = Layout("G", (
-    ("gains", 7, "Gains.array and singular_tol"),
-    ("task", 1, "TASKS index"),
-    ("dt", 1, "control_dt"),
-    ("substeps", 1, "RK4 substeps per control step"),
-    ("repeat", 1, "action_repeat"),
-    ("duration", 1, "s"),
-    ("mode", 1, "0 residual, 1 direct"),
-    ("residual_scale", NU, "rad"),
-    ("gate", 2, "residual gate (low, high) deg/s^2; high 0 = off"),
-    ("limits", NU, "position limits, rad"),
-    ("rate_limits", NU, "rad/s"),
-    ("lag", 1, "first-order actuator lag over a control step, 1 - exp(-dt / tau)"),
-    ("actuator_model", 1, "0 ideal, 1 realistic"),
-    ("delay", 1, "delay_steps"),
-    ("reward_scale", 3, "rad (rad/s for p - p_c)"),
-    ("residual_penalty", 1, ""),
-    ("departure_penalty", 1, ""),
-    ("alpha_max", 1, "rad"),
-    ("beta_max", 1, "rad"),
-    ("theta_max", 1, "rad"),
-    ("clip_command", 1, "0 or 1"),
-    ("clip_inversion", 1, "0 or 1"),
-    ("obs_inverse_scale", OBS.size, "1 / OBS_SCALE of the task"),
-))  # fmt: skip
+G = Layout(
+    "G",
+    (
+        ("gains", 7, "Gains.array and singular_tol"),
+        ("task", 1, "TASKS index"),
+        ("dt", 1, "control_dt"),
+        ("substeps", 1, "RK4 substeps per control step"),
+        ("repeat", 1, "action_repeat"),
+        ("duration", 1, "s"),
+        ("mode", 1, "0 residual, 1 direct"),
+        ("residual_scale", NU, "rad"),
+        ("gate", 2, "residual gate (low, high) deg/s^2; high 0 = off"),
+        ("limits", NU, "position limits, rad"),
+        ("rate_limits", NU, "rad/s"),
+        ("lag", 1, "first-order actuator lag over a control step, 1 - exp(-dt / tau)"),
+        ("actuator_model", 1, "0 ideal, 1 realistic"),
+        ("delay", 1, "delay_steps"),
+        ("reward_scale", 3, "rad (rad/s for p - p_c)"),
+        ("residual_penalty", 1, ""),
+        ("departure_penalty", 1, ""),
+        ("alpha_max", 1, "rad"),
+        ("beta_max", 1, "rad"),
+        ("theta_max", 1, "rad"),
+        ("clip_command", 1, "0 or 1"),
+        ("clip_inversion", 1, "0 or 1"),
+        ("obs_inverse_scale", OBS.size, "1 / OBS_SCALE of the task"),
+    ),
+)
 
 #: Outputs of one env's step.
-OUT = Layout("OUT", (
-    ("reward", 1, ""),
-    ("terminated", 1, ""),
-    ("truncated", 1, ""),
-    ("reason", 1, "TERMINATION_REASONS index"),
-    ("error", 3, "output errors, deg (deg/s for p - p_c)"),
-    ("u_inv", NU, "inversion command flown, rad"),
-    ("u_applied", NU, "surfaces applied, rad"),
-    ("rms", 1, "running RMS over the tracked angles, deg"),
-    ("nmae", 1, "running normalised mean absolute error"),
-    ("t", 1, "s"),
-    ("rms_per_output", 3, "episode RMS per output (last step only), deg"),
-    ("max_abs_u", NU, "episode max |u| (last step only), deg"),
-    ("rms_u", NU, "episode RMS u (last step only), deg"),
-    ("samples", 1, "control samples of the episode"),
-    ("gate", 1, "residual gate"),
-))  # fmt: skip
+OUT = Layout(
+    "OUT",
+    (
+        ("reward", 1, ""),
+        ("terminated", 1, ""),
+        ("truncated", 1, ""),
+        ("reason", 1, "TERMINATION_REASONS index"),
+        ("error", 3, "output errors, deg (deg/s for p - p_c)"),
+        ("u_inv", NU, "inversion command flown, rad"),
+        ("u_applied", NU, "surfaces applied, rad"),
+        ("rms", 1, "running RMS over the tracked angles, deg"),
+        ("nmae", 1, "running normalised mean absolute error"),
+        ("t", 1, "s"),
+        ("rms_per_output", 3, "episode RMS per output (last step only), deg"),
+        ("max_abs_u", NU, "episode max |u| (last step only), deg"),
+        ("rms_u", NU, "episode RMS u (last step only), deg"),
+        ("samples", 1, "control samples of the episode"),
+        ("gate", 1, "residual gate"),
+    ),
+)
 
 #: A thread's scratch.
-W = Layout("W", (
-    ("rk4", RK4_ROWS * NX, "dynamics.rk4_kernel's stages and slopes"),
-    ("ref_mid", 9, "reference at the middle of an RK4 substep"),
-    ("ref_end", 9, "reference at the end of an RK4 substep"),
-    ("u", NU, "law: surfaces"),
-    ("yc", 3, "law: rate command"),
-    ("ycd", 3, "law: its derivative"),
-    ("xid", NXI, "law: integrator rates"),
-    ("fd", NX, "law: design-model drift"),
-    ("error", 3, "output errors at the sample, rad"),
-    ("action", NU, "the clipped action"),
-    ("command", NU, "surface command"),
-    ("applied", NU, "surfaces applied"),
-    ("effective", NU, "surfaces in effect (after faults)"),
-    ("x_before", NX, "state before the control step"),
-    ("xi_before", NXI, "integrators before the control step"),
-    ("measured", NX, "plant x' at the sample"),
-    ("predicted", NX, "design model's x' at the sample"),
-    ("mismatch", 3, "measured - predicted (p, q, r) accelerations"),
-))  # fmt: skip
+W = Layout(
+    "W",
+    (
+        ("rk4", RK4_ROWS * NX, "dynamics.rk4_kernel's stages and slopes"),
+        ("ref_mid", 9, "reference at the middle of an RK4 substep"),
+        ("ref_end", 9, "reference at the end of an RK4 substep"),
+        ("u", NU, "law: surfaces"),
+        ("yc", 3, "law: rate command"),
+        ("ycd", 3, "law: its derivative"),
+        ("xid", NXI, "law: integrator rates"),
+        ("fd", NX, "law: design-model drift"),
+        ("error", 3, "output errors at the sample, rad"),
+        ("action", NU, "the clipped action"),
+        ("command", NU, "surface command"),
+        ("applied", NU, "surfaces applied"),
+        ("effective", NU, "surfaces in effect (after faults)"),
+        ("x_before", NX, "state before the control step"),
+        ("xi_before", NXI, "integrators before the control step"),
+        ("measured", NX, "plant x' at the sample"),
+        ("predicted", NX, "design model's x' at the sample"),
+        ("mismatch", 3, "measured - predicted (p, q, r) accelerations"),
+    ),
+)
 
 #: info["termination"] values; the kernel's reason codes are their indices.
 TERMINATION_REASONS = (
-    "", "time_limit", "alpha_limit", "beta_limit", "theta_limit",
-    *(f"singular_{name}" for name in SINGULAR_SETS[1:]), "non_finite",
-)  # fmt: skip
+    "",
+    "time_limit",
+    "alpha_limit",
+    "beta_limit",
+    "theta_limit",
+    *(f"singular_{name}" for name in SINGULAR_SETS[1:]),
+    "non_finite",
+)

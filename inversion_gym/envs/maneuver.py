@@ -87,7 +87,8 @@ class ManeuverEnv(gym.Env):
     ``s_i = reward_error_scale_deg`` (one number or one per output; default 1 deg;
     ``reward_rate_scale_deg_s`` = 5 deg/s for p - p_c);
     averaged over the ``action_repeat`` samples, minus ``residual_penalty * mean(action^2)`` (default
-    0.1; times the gate squared, averaged over the samples, with ``residual_gate_deg_s2``), minus ``departure_penalty`` (default 100) on a termination. The best possible step reward
+    0.1; times the gate squared, averaged over the samples, with ``residual_gate_deg_s2``), minus
+    ``departure_penalty`` (default 100) on a termination. The best possible step reward
     is 1; the inversion baseline on the nominal aircraft earns about 0.98 to 0.995 per step.
 
     ## Starting State
@@ -109,7 +110,8 @@ class ManeuverEnv(gym.Env):
     * Truncation after ``duration`` seconds (default 8 s; 1600 steps at the defaults), with
       ``info["termination"] = "time_limit"``.
     * Termination, ``info["termination"]`` naming the reason: ``"alpha_limit"`` (|alpha| >
-      ``alpha_limit_deg`` = 35; the paper's (phi, theta, beta) maneuver reaches 33.4 deg and D1 is singular near 41 deg), ``"beta_limit"`` (|beta| > 15 deg), ``"theta_limit"`` (|theta| > 80 deg,
+      ``alpha_limit_deg`` = 35; the paper's (phi, theta, beta) maneuver reaches 33.4 deg and D1 is singular
+      near 41 deg), ``"beta_limit"`` (|beta| > 15 deg), ``"theta_limit"`` (|theta| > 80 deg,
       near the Euler singularity), ``"singular_M"``, ``"singular_M1"``, ``"singular_M2"`` (the law's D1, G1
       or G2 has |det| below ``singular_tol`` = 1e-2 of its trim value), ``"non_finite"`` (the integration
       overflowed; the last finite state is kept). Observations and rewards are always finite.
@@ -225,8 +227,9 @@ class ManeuverEnv(gym.Env):
 
     # rendering --------------------------------------------------------------------------------------
     def _record(self, out) -> None:
-        self._history.append((out[OUT.t], self.state, out[OUT["u_applied"]].copy(), self.rate_command,
-                              np.radians(out[OUT["error"]])))  # fmt: skip
+        self._history.append(
+            (out[OUT.t], self.state, out[OUT["u_applied"]].copy(), self.rate_command, np.radians(out[OUT["error"]]))
+        )
 
     def _figure(self):
         from ..plotting import time_history_figure

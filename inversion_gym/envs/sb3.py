@@ -85,8 +85,13 @@ class SB3VecEnv(VecEnv):
         return [None for _ in range(self.num_envs)]
 
 
-def make_sb3_vec_env(env_id: str = "InversionGym/Maneuver-v0", n_envs: int = 1, seed: int | None = None,
-                     reset_seed: int | None = None, **env_kwargs) -> SB3VecEnv:  # fmt: skip
+def make_sb3_vec_env(
+    env_id: str = "InversionGym/Maneuver-v0",
+    n_envs: int = 1,
+    seed: int | None = None,
+    reset_seed: int | None = None,
+    **env_kwargs,
+) -> SB3VecEnv:
     """An ``SB3VecEnv`` over ``n_envs`` batched envs of a registered id (kwargs as for ``gym.make``);
     ``seed`` seeds the first reset, ``reset_seed`` every reset."""
     import gymnasium as gym

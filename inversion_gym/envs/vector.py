@@ -31,7 +31,8 @@ class ManeuverVectorEnv(VectorEnv):
       resets that sub-env and returns its first observation with reward 0 and no flags;
       ``"SameStep"`` — the ended sub-env is reset within the step that ended it, and the step returns
       its first observation and info; the last observation and info of the ended episode are in
-      ``info["final_obs"]`` and ``info["final_info"]`` (masks ``_final_obs``, ``_final_info``); ``"Disabled"`` — ended sub-envs stay ended until ``reset(options={"reset_mask": m})``.
+      ``info["final_obs"]`` and ``info["final_info"]`` (masks ``_final_obs``, ``_final_info``);
+      ``"Disabled"`` — ended sub-envs stay ended until ``reset(options={"reset_mask": m})``.
     * ``info`` holds arrays over the sub-envs: ``t``, ``termination``, ``u_inv``, ``u_applied``,
       ``tracking_error_deg``, ``rms_error_deg``, ``nmae``, ``residual_gate``, ``samples``, and the episode summaries
       ``rms_error_deg_per_output``, ``max_abs_u_deg``, ``rms_u_deg`` (filled on a sub-env's last step,
@@ -41,8 +42,14 @@ class ManeuverVectorEnv(VectorEnv):
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
-                 parallel_threshold: int = 64, render_mode: str | None = None, **kwargs):  # fmt: skip
+    def __init__(
+        self,
+        num_envs: int = 1,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        parallel_threshold: int = 64,
+        render_mode: str | None = None,
+        **kwargs,
+    ):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         try:
@@ -141,8 +148,12 @@ class ManeuverVectorEnv(VectorEnv):
         elif mode == AutoresetMode.SAME_STEP and done.any():
             rows = np.flatnonzero(done)
             final_info = self._info(out.copy())
-            info_extra = {"final_obs": obs.copy(), "_final_obs": done.copy(), "final_info": final_info,
-                          "_final_info": done.copy()}  # fmt: skip
+            info_extra = {
+                "final_obs": obs.copy(),
+                "_final_obs": done.copy(),
+                "final_info": final_info,
+                "_final_info": done.copy(),
+            }
             reset_out = out.copy()
             self._reset_rows(rows, obs, reset_out, self._options)
             out[rows] = reset_out[rows]
