@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Wall time of the nine Sec. V scenarios (issue target: all nine under 10 s). Measures the simulations
+"""Wall time of the nine Sec. V scenarios (goal: all nine under 10 s). Measures the simulations
 in-process (median of repeats, numba cache warm) and `evaluate.py paper --no-figures` end to end, cold
 (empty numba cache: compilation included) and warm. Writes bench/results/paper_timing.json.
 

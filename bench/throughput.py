@@ -1,6 +1,9 @@
 #!/usr/bin/env python
-"""Step-time and batched-throughput benchmark (issue targets: one env step <= 0.5x Pendulum-v1's,
-batched >= 2,000,000 env-steps/s at N = 4096). Writes bench/results/throughput.json.
+"""Step time and batched throughput, each against a reference measured in the same run.
+
+Goals: one env step through ``gym.make`` at most 0.4x Pendulum-v1's step; the batched env at N = 4096 on all
+threads at least 0.6x the plant-only rate (Eq. 1 alone: one RK4 step of ``dynamics.rk4_kernel`` per env
+step, numba, one thread, N = 4096). Writes bench/results/throughput.json.
 
     python bench/throughput.py [--repeats 15] [--out bench/results/throughput.json]
 """
@@ -20,6 +23,34 @@ import numba
 import numpy as np
 
 import inversion_gym  # noqa: F401  (registers the ids)
+from inversion_gym.aircraft import load_condition
+from inversion_gym.dynamics import RK4_SIZE, rk4_kernel
+from inversion_gym.scenarios import initial_state
+
+PLANT_N = 4096
+
+
+@numba.njit(cache=True)
+def _plant_steps(X, U, P, h, steps):
+    """Eq. (1) alone: ``steps`` RK4 steps of every row of X, one thread."""
+    W = np.empty(RK4_SIZE)
+    for _ in range(steps):
+        for n in range(X.shape[0]):
+            rk4_kernel(X[n], U[n], h, P, W)
+
+
+def plant_only_rate(seconds: float) -> float:
+    """States advanced per second by the plant-only kernel (one RK4 step each, surfaces held at 2 deg)."""
+    P = load_condition("I").array
+    X = np.tile(initial_state(), (PLANT_N, 1))
+    U = np.full((PLANT_N, 3), np.radians(2.0))
+    _plant_steps(X, U, P, 0.005, 1)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        X[:] = initial_state()
+        _plant_steps(X, U, P, 0.005, 20)
+        steps += 20
+    return steps * PLANT_N / (time.perf_counter() - start)
 
 
 def single_step_us(env_id: str, steps: int, **kwargs) -> float:
@@ -70,27 +101,46 @@ def main() -> None:
             "inversion_gym_step_us_median": statistics.median(ours),
             "pendulum_v1_step_us_median": statistics.median(pend),
             "ratio_median": statistics.median(ours) / statistics.median(pend),
-            "target_ratio": 0.5,
+            "target_ratio": 0.4,
             "repeats": args.repeats,
             "note": "gym.make for both (OrderEnforcing + PassiveEnvChecker); ours: residual mode, zero action, "
             "inversion baseline at 200 Hz, one RK4 substep",
         },
         "batched_env_steps_per_s": {},
     }
-    for n in (1, 64, 1024, 4096):
+    plant, env4096 = [], []
+    for _ in range(5):  # interleaved, as above
+        plant.append(plant_only_rate(1.0))
+        env4096.append(batched_rate(PLANT_N, 1.0))
+    result["batched_vs_plant_only"] = {
+        "plant_only_steps_per_s_median": statistics.median(plant),
+        "plant_only_runs": plant,
+        "batched_env_steps_per_s_median": statistics.median(env4096),
+        "batched_runs": env4096,
+        "ratio_median": statistics.median(env4096) / statistics.median(plant),
+        "target_ratio": 0.6,
+        "note": f"N = {PLANT_N}; plant only: dynamics.rk4_kernel, one thread; env: all numba threads, residual "
+        "mode, zero action, inversion baseline at 200 Hz",
+    }
+    for n in (1, 64, 1024):
         rates = [batched_rate(n, 1.0) for _ in range(5)]
         result["batched_env_steps_per_s"][str(n)] = {"median": statistics.median(rates), "runs": rates}
-    result["batched_target_at_4096"] = 2_000_000
+    result["batched_env_steps_per_s"][str(PLANT_N)] = {"median": statistics.median(env4096), "runs": env4096}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2))
     s = result["single_env"]
     print(
         f"single env step: {s['inversion_gym_step_us_median']:.2f} us; Pendulum-v1: "
-        f"{s['pendulum_v1_step_us_median']:.2f} us; ratio {s['ratio_median']:.3f} (target <= 0.5)"
+        f"{s['pendulum_v1_step_us_median']:.2f} us; ratio {s['ratio_median']:.3f} (goal <= 0.4)"
     )
     for n, r in result["batched_env_steps_per_s"].items():
         print(f"batched N = {n:>4}: {r['median']:,.0f} env-steps/s")
+    b = result["batched_vs_plant_only"]
+    print(
+        f"plant only (1 thread): {b['plant_only_steps_per_s_median']:,.0f} steps/s; batched env N = {PLANT_N}: "
+        f"{b['batched_env_steps_per_s_median']:,.0f}; ratio {b['ratio_median']:.3f} (goal >= 0.6)"
+    )
     print(f"written to {out}")
 
 

@@ -95,9 +95,9 @@ def input_matrix_kernel(x, P, out):
 
 
 @kernel
-def xdot_kernel(x, u, P, out):
-    """x' = f(x) + B(x) u into ``out`` (7,)."""
-    drift_kernel(x, P, out)
+def xdot_trig_kernel(x, u, P, out, sphi, cphi, sth, cth):
+    """``xdot_kernel`` given sin, cos of phi and theta."""
+    drift_trig_kernel(x, P, out, sphi, cphi, sth, cth)
     b_pa, b_pr, b_qe, b_ra, b_rr, b_ae, b_ba, b_br = control_derivatives(x, P)
     out[0] += b_pa * u[0] + b_pr * u[1]
     out[1] += b_qe * u[2]
@@ -106,24 +106,36 @@ def xdot_kernel(x, u, P, out):
     out[4] += b_ba * u[0] + b_br * u[1]
 
 
-#: Rows of the RK4 scratch array (``rk4_kernel``): the four stage states, then the four derivatives.
-RK4_STAGES, RK4_SLOPES, RK4_ROWS = 0, 4, 8
+@kernel
+def xdot_kernel(x, u, P, out):
+    """x' = f(x) + B(x) u into ``out`` (7,)."""
+    xdot_trig_kernel(x, u, P, out, math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6]))
+
+
+#: Layout of the flat RK4 scratch (``rk4_kernel``): the four stage states, then the four slopes, 7 each.
+RK4_STAGES, RK4_SLOPES, RK4_SIZE = 0, 28, 56
 
 
 @kernel
 def rk4_kernel(x, u, h, P, W):
     """One classical RK4 step of Eq. (1) with u held, advancing x (7,) in place.
 
-    ``W`` (``RK4_ROWS``, 7) is scratch; on return its rows ``RK4_STAGES + k`` hold the states at which the
-    four slopes were taken (at t, t + h/2, t + h/2, t + h) and rows ``RK4_SLOPES + k`` the slopes, so that a
-    caller can integrate quantities driven by the state (the controller's integrators) with the same
-    stages.
+    ``W`` (``RK4_SIZE``,) is scratch; on return ``W[RK4_STAGES + 7 k : ... + 7]`` holds the state at which
+    slope k was taken (at t, t + h/2, t + h/2, t + h) and ``W[RK4_SLOPES + 7 k : ... + 7]`` the slope, so
+    that a caller can integrate quantities driven by the state (the controller's integrators) with the
+    same stages.
     """
-    x1, x2, x3, x4 = W[RK4_STAGES], W[RK4_STAGES + 1], W[RK4_STAGES + 2], W[RK4_STAGES + 3]
-    k1, k2, k3, k4 = W[RK4_SLOPES], W[RK4_SLOPES + 1], W[RK4_SLOPES + 2], W[RK4_SLOPES + 3]
+    rk4_trig_kernel(x, u, h, P, W, math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6]))
+
+
+@kernel
+def rk4_trig_kernel(x, u, h, P, W, sphi, cphi, sth, cth):
+    """``rk4_kernel`` given sin, cos of phi and theta at x (the first slope's), e.g. from the law."""
+    x1, x2, x3, x4 = W[0:7], W[7:14], W[14:21], W[21:28]
+    k1, k2, k3, k4 = W[28:35], W[35:42], W[42:49], W[49:56]
     for i in range(7):
         x1[i] = x[i]
-    xdot_kernel(x1, u, P, k1)
+    xdot_trig_kernel(x1, u, P, k1, sphi, cphi, sth, cth)
     for i in range(7):
         x2[i] = x[i] + 0.5 * h * k1[i]
     xdot_kernel(x2, u, P, k2)
@@ -158,7 +170,7 @@ def _batched_B(X, P, out):
 @njit(cache=True, error_model="numpy")
 def _batched_rk4(X, U, dt, P, substeps, out):
     h = dt / substeps
-    W = np.empty((RK4_ROWS, 7))
+    W = np.empty(RK4_SIZE)
     for n in range(X.shape[0]):
         out[n] = X[n]
         for _ in range(substeps):

@@ -166,12 +166,12 @@ def integrator_rate(task, x, ref, out):
 @kernel
 def integrate_over_rk4_step(task, stages, ref_start, ref_mid, ref_end, h, xi):
     """Advance the integrators xi by one RK4 step of length h, in place, with xi' = z - z_c taken at the
-    plant's four RK4 stage states ``stages`` (rows of ``dynamics.rk4_kernel``'s scratch) and the reference
-    at t, t + h/2 (twice) and t + h."""
-    e1 = z_tilde(task, stages[0], ref_start)
-    e2 = z_tilde(task, stages[1], ref_mid)
-    e3 = z_tilde(task, stages[2], ref_mid)
-    e4 = z_tilde(task, stages[3], ref_end)
+    plant's four RK4 stage states ``stages`` (28,: ``dynamics.rk4_kernel``'s scratch) and the reference at
+    t, t + h/2 (twice) and t + h."""
+    e1 = z_tilde(task, stages[0:7], ref_start)
+    e2 = z_tilde(task, stages[7:14], ref_mid)
+    e3 = z_tilde(task, stages[14:21], ref_mid)
+    e4 = z_tilde(task, stages[21:28], ref_end)
     for j in range(3):
         xi[XI_SLOT[task, j]] += h / 6.0 * (e1[j] + 2.0 * e2[j] + 2.0 * e3[j] + e4[j])
 
@@ -297,6 +297,12 @@ def control_kernel(task, x, xi, t, refp, P, gains, u, yc, ycd, xid, work):
 def control_given_ref(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd):
     """``control_kernel`` with the reference already evaluated into ``ref`` (9,); ``fd`` (7,) is work."""
     sphi, cphi, sth, cth = math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6])
+    return control_given_trig(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd, sphi, cphi, sth, cth)
+
+
+@kernel
+def control_given_trig(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd, sphi, cphi, sth, cth):
+    """``control_given_ref`` given sin, cos of phi and theta at x."""
     drift_trig_kernel(x, P, fd, sphi, cphi, sth, cth)
     status, near_g = outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, cth)
     if status != STATUS_OK:

@@ -45,7 +45,7 @@ _FIG = {
     ("phi_theta_beta", "offnominal_I"): 10,
 }
 
-#: What the paper reports for each scenario (docs/model.md's table): error bounds in deg over the task's
+#: What the paper reports for each scenario: error bounds in deg over the task's
 #: error outputs, max |u| (da, dr, de) in deg ("about" or "<"), p error in deg/s, and the words.
 PAPER_REPORTED: dict[tuple[str, str], dict] = {
     ("phi_alpha_beta", "nominal"): {

@@ -409,7 +409,7 @@ def test_suite_on_the_shipped_agents(tmp_path):
     assert csv_path.read_text().count("\n") == 1 + 2 * len(names)
     assert (plots / "suite_error_distribution.png").is_file() and (plots / "suite_maneuver.png").is_file()
     assert "| inversion |" in proc.stdout
-    # the gated residual agent is the baseline on the nominal aircraft (the 5 % target)
+    # the gated residual agent is the baseline on the nominal aircraft (the 5 % goal)
     base_nominal = res["methods"]["inversion"]["nominal_rms_error_deg"]
     assert res["methods"]["sac_residual_phi_alpha_beta"]["nominal_rms_error_deg"] <= 1.05 * base_nominal
     # the draws follow the first agent's training envelope unless --envelope says otherwise

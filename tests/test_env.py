@@ -460,25 +460,18 @@ def test_package_import_registers_ids():
     assert inversion_gym.ENV_IDS.keys() <= set(gym.registry)
 
 
-def test_readme_carries_the_env_card():
+def test_env_card_has_every_section_and_the_observation_layout():
     import inspect
-    from pathlib import Path
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    start, end = readme.index("<!-- ENV CARD START"), readme.index("<!-- ENV CARD END -->")
-    card_in_readme = readme[readme.index("\n", start) + 1 : end].strip()
-    card = inspect.cleandoc(ManeuverEnv.__doc__).replace("## ", "### ")
-    assert card_in_readme == card
-    for section in (
-        "Description",
-        "Action Space",
-        "Observation Space",
-        "Rewards",
-        "Starting State",
-        "Episode End",
-        "Arguments",
-    ):
-        assert f"### {section}" in card
+    from inversion_gym.envs.layout import OBS
+
+    card = inspect.cleandoc(ManeuverEnv.__doc__)
+    for section in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",
+                    "Episode End", "Arguments"):  # fmt: skip
+        assert f"## {section}" in card
+    for span, _, doc in OBS.table():  # the observation table is the layout the kernel writes
+        assert f"| {span} | {doc} |" in card
+    assert OBS.table()[-1][0] == "36-38" and OBS.table()[0][0] == "0-2"
 
 
 def test_reward_formula():

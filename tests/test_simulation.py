@@ -71,10 +71,10 @@ def test_offnominal_runs_converge_and_stay_near_paper():
         rep = PAPER_REPORTED[(sc.task, sc.case)]
         if "u_deg" in rep:
             # every control stays within a factor of 2.5 of what the paper prints (some printed values
-            # are typos, see MODEL.md), so a broken law shows
+            # are typos, see docs/model.md), so a broken law shows
             u = np.array(res.summary()["max_abs_u_deg"])
             if sc.name == "phi_theta_beta/offnominal_II":
-                u[2] = 0.0  # the printed 7 deg elevator is a typo (21 deg nominal; MODEL.md); we get 20.1
+                u[2] = 0.0  # the printed 7 deg elevator is a typo (21 deg nominal; docs/model.md); we get 20.1
             assert np.all(u < 2.5 * np.array(rep["u_deg"]) + 2), (sc.name, u)
 
 

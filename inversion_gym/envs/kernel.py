@@ -25,8 +25,19 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..dynamics import ALPHA0, RK4_ROWS, RK4_STAGES, X_ALPHA, X_BETA, X_THETA, rk4_kernel, xdot_kernel
-from ..inversion import FIRST_TRACKED, control_given_ref, integrate_over_rk4_step, z_tilde
+from ..dynamics import (
+    ALPHA0,
+    RK4_SIZE,
+    RK4_STAGES,
+    X_ALPHA,
+    X_BETA,
+    X_PHI,
+    X_THETA,
+    rk4_kernel,
+    rk4_trig_kernel,
+    xdot_kernel,
+)
+from ..inversion import FIRST_TRACKED, control_given_trig, integrate_over_rk4_step, z_tilde
 from ..jit import kernel
 from ..reference import reference_from_phase, reference_phase
 from .layout import NU, NX, NXI, OBS, OBS_CLIP, OBS_DIM, OUT, TERMINATION_REASONS, C, G, S, W
@@ -53,6 +64,7 @@ S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX = (
     S.ref_max,
 )
 S_HEAD, S_STUCK, S_LATCHED, S_GATE, S_FIFO = S.fifo_head, S.stuck_position, S.fault_latched, S.gate, S.fifo
+S_TRIG, S_TRIG_AT = S.trig, S.trig_at
 C_PLANT, C_DESIGN, C_REF, C_HALF = C.plant, C.design, C.reference, C.half_step
 C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC = (
     C.fault_type,
@@ -260,15 +272,18 @@ def integrate(s, c, g, effective, w):
     ref, phase = s[S_REF : S_REF + 9], s[S_PHASE : S_PHASE + 4]
     refp, half, plant = c[C_REF : C_REF + R_SIZE], c[C_HALF : C_HALF + 4], c[C_PLANT : C_PLANT + P_SIZE]
     ref_mid, ref_end = w[W_REF_MID : W_REF_MID + 9], w[W_REF_END : W_REF_END + 9]
-    rk4 = w[W_RK4 : W_RK4 + RK4_ROWS * NX].reshape((RK4_ROWS, NX))
+    rk4 = w[W_RK4 : W_RK4 + RK4_SIZE]
     t0 = s[S_T]
-    for _ in range(nsub):
+    for k in range(nsub):
         _advance_phase(phase, half)
         reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], ref_mid)
         _advance_phase(phase, half)
         reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], ref_end)
-        rk4_kernel(x, effective, h, plant, rk4)
-        integrate_over_rk4_step(task, rk4[RK4_STAGES:], ref, ref_mid, ref_end, h, xi)
+        if k == 0 and s[S_TRIG_AT] == x[X_PHI] and s[S_TRIG_AT + 1] == x[X_THETA]:  # the law's, at this x
+            rk4_trig_kernel(x, effective, h, plant, rk4, s[S_TRIG], s[S_TRIG + 1], s[S_TRIG + 2], s[S_TRIG + 3])
+        else:
+            rk4_kernel(x, effective, h, plant, rk4)
+        integrate_over_rk4_step(task, rk4[RK4_STAGES : RK4_STAGES + 4 * NX], ref, ref_mid, ref_end, h, xi)
         for i in range(9):
             ref[i] = ref_end[i]
     s[S_T] = t0 + g[G_DT]
@@ -330,19 +345,15 @@ def evaluate_law(s, c, g, w):
     """The law at the present sample (reference at t in s): u_inv and y_c into s; returns the law's
     status. A non-finite command is zeroed (status -1)."""
     u, yc = w[W_U : W_U + NU], w[W_YC : W_YC + 3]
-    status, _, _ = control_given_ref(
-        int(g[G_TASK]),
-        s[S_X : S_X + NX],
-        s[S_XI : S_XI + NXI],
-        s[S_REF : S_REF + 9],
-        c[C_DESIGN : C_DESIGN + P_SIZE],
-        g[G_GAINS : G_GAINS + 7],
-        u,
-        yc,
-        w[W_YCD : W_YCD + 3],
-        w[W_XID : W_XID + NXI],
-        w[W_FD : W_FD + NX],
-    )
+    phi, theta = s[S_X + X_PHI], s[S_X + X_THETA]
+    sphi, cphi, sth, cth = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    s[S_TRIG], s[S_TRIG + 1], s[S_TRIG + 2], s[S_TRIG + 3] = sphi, cphi, sth, cth
+    s[S_TRIG_AT], s[S_TRIG_AT + 1] = phi, theta
+    x, xi, ref = s[S_X : S_X + NX], s[S_XI : S_XI + NXI], s[S_REF : S_REF + 9]
+    design, gains = c[C_DESIGN : C_DESIGN + P_SIZE], g[G_GAINS : G_GAINS + 7]
+    ycd, xid, fd = w[W_YCD : W_YCD + 3], w[W_XID : W_XID + NXI], w[W_FD : W_FD + NX]
+    task = int(g[G_TASK])
+    status, _, _ = control_given_trig(task, x, xi, ref, design, gains, u, yc, ycd, xid, fd, sphi, cphi, sth, cth)
     for i in range(3):
         s[S_UINV + i] = u[i]
         s[S_YC + i] = yc[i]

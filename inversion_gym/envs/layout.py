@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ..aircraft import PARAM_SIZE
-from ..dynamics import RK4_ROWS
+from ..dynamics import RK4_SIZE
 from ..inversion import SINGULAR_SETS, TASKS
 from ..reference import REF_SIZE
 
@@ -71,6 +71,8 @@ S = Layout(
         ("yc", 3, "rate command (p_c, q_c, r_c) at the present sample"),
         ("ref", 9, "reference at t: values, first, second derivatives"),
         ("phase", 4, "reference phase at t (see reference_from_phase)"),
+        ("trig", 4, "sin, cos of phi and theta where the law last took them (the next RK4 step's first slope)"),
+        ("trig_at", 2, "the (phi, theta) of trig"),
         ("sum_sq_u", NU, "sum of squared surfaces"),
         ("max_abs_u", NU, "max |surface|"),
         ("sum_sq_err", 3, "sum of squared output errors, deg^2"),
@@ -214,7 +216,7 @@ OUT = Layout(
 W = Layout(
     "W",
     (
-        ("rk4", RK4_ROWS * NX, "dynamics.rk4_kernel's stages and slopes"),
+        ("rk4", RK4_SIZE, "dynamics.rk4_kernel's stages and slopes"),
         ("ref_mid", 9, "reference at the middle of an RK4 substep"),
         ("ref_end", 9, "reference at the end of an RK4 substep"),
         ("u", NU, "law: surfaces"),

@@ -17,7 +17,7 @@ from .maneuver import ManeuverEnv, check_action
 
 __all__ = ["ManeuverVectorEnv"]
 
-_REASONS = np.array(TERMINATION_REASONS, dtype=object)
+_REASONS = np.array(TERMINATION_REASONS)  # fixed-width strings: indexing them is cheap
 
 
 class ManeuverVectorEnv(VectorEnv):

@@ -1,0 +1,198 @@
+#!/usr/bin/env python
+"""Write the generated blocks of README.md and docs/*.md from their sources: the env card from
+ManeuverEnv's docstring, every table of numbers from the results files (docs/results/*.json,
+bench/results/*.json). ``--check`` writes nothing and exits 1 if a block is stale (the tests do the same).
+
+    python tools/sync_docs.py [--check]
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+BENCH = ROOT / "bench" / "results"
+FILES = ["README.md", "docs/env.md", "docs/results.md", "docs/robustness.md", "docs/paper.md", "docs/speed.md"]
+BLOCK = re.compile(
+    r"(<!-- generated: (?P<name>[\w-]+) \(tools/sync_docs.py\) -->\n)(?P<body>.*?)(<!-- end: (?P=name) -->)", re.S
+)
+
+#: Row labels of the suite tables (the JSON names the methods by file stem).
+LABELS = {
+    "inversion": "inversion (the paper's law, baseline)",
+    "incremental": "incremental expert (teacher)",
+    "sac_residual_phi_alpha_beta": "SAC residual (shipped)",
+    "sac_direct_phi_alpha_beta": "SAC direct, pure RL (shipped)",
+    "sac_residual_phi_alpha_beta_fullroll": "SAC residual, fullroll",
+    "sac_direct_phi_alpha_beta_fullroll": "SAC direct, fullroll",
+}
+
+
+def _load(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+def _ci(values) -> str:
+    return f"[{values[0]:.3g}, {values[1]:.3g}]"
+
+
+def env_card() -> str:
+    from inversion_gym.envs import ManeuverEnv
+
+    return inspect.cleandoc(ManeuverEnv.__doc__).replace("## ", "### ")
+
+
+def suite_table(name: str) -> str:
+    results = _load(RESULTS / name)
+    base = results["methods"]["inversion"]
+    lines = [
+        "| method | RMS error deg, pooled [95 % CI] | vs baseline | mean episode RMS deg [95 % CI] | median episode "
+        "RMS deg | nominal paper scenario RMS deg | departures / " + str(base["episodes"]) + " |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for method, r in results["methods"].items():
+        change = r["rms_error_deg"] / base["rms_error_deg"] - 1.0
+        vs = "" if method == "inversion" else (f"{100 * change:+.1f} %" if change < 1 else f"x {1 + change:.3g}")
+        lines.append(
+            f"| {LABELS.get(method, method)} | {r['rms_error_deg']:.4g} {_ci(r['rms_error_deg_ci95'])} | {vs} | "
+            f"{r['mean_episode_rms_error_deg']:.4g} {_ci(r['mean_episode_rms_error_deg_ci95'])} | "
+            f"{r['median_episode_rms_error_deg']:.4g} | {r['nominal_rms_error_deg']:.4g} | {r['departures']} |"
+        )
+    s = results["settings"]
+    lines.append("")
+    lines.append(
+        f"Settings: task {s['task']}, uncertainty {s['uncertainty']} (spread {s['spread']}), actuators "
+        f"{s['actuators']}, envelope overrides {s.get('envelope') or 'none'}, {s['episodes']} draws from seed "
+        f"{s['seed']} (`docs/results/{name}`)."
+    )
+    return "\n".join(lines)
+
+
+def fault_table() -> str:
+    lines = [
+        "| fault (actuators) | RMS error deg [95 % CI] | mean episode RMS deg | departures | how they ended |",
+        "|---|---|---|---|---|",
+    ]
+    for actuators in ("realistic", "ideal"):
+        results = _load(RESULTS / f"faults_{actuators}.json")
+        rows = [("none", results["methods"]["inversion"])]
+        rows += [(key, per["inversion"]) for key, per in results["faults"].items()]
+        for key, r in rows:
+            ends = ", ".join(f"{k} {v}" for k, v in r["terminations"].items() if k != "time_limit") or "-"
+            lines.append(
+                f"| {key} ({actuators}) | {r['rms_error_deg']:.3g} {_ci(r['rms_error_deg_ci95'])} | "
+                f"{r['mean_episode_rms_error_deg']:.3g} | {r['departures']} / {r['episodes']} | {ends} |"
+            )
+    return "\n".join(lines)
+
+
+def _fmt(values, nd=3) -> str:
+    if values is None:
+        return "-"
+    return "(" + ", ".join(f"{v:.{nd}g}" if isinstance(v, float) else str(v) for v in values) + ")"
+
+
+def paper_table() -> str:
+    from inversion_gym.scenarios import PAPER_REPORTED
+
+    head = ["task", "case", "fig", "max abs err deg", "paper err deg", "max abs u deg (da, dr, de)", "paper u deg",
+            "max abs y - yc deg/s (p, q, r)", "paper notes"]  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for rec in _load(RESULTS / "paper.json"):
+        rep = PAPER_REPORTED[(rec["task"], rec["case"])]
+        paper_u = rep.get("u_deg")
+        cells = [
+            rec["task"], rec["case"], str(rec["figure"]),
+            _fmt([round(v, 4) for v in rec["max_abs_error_deg"]]), _fmt(rep.get("error_deg")),
+            _fmt([round(v, 1) for v in rec["max_abs_u_deg"]]),
+            ("" if paper_u is None else rep["u_kind"] + " ") + _fmt(paper_u),
+            _fmt([round(v, 3) for v in rec["max_abs_rate_error_deg_s"]]), rep.get("text", ""),
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def sampled_table() -> str:
+    rows = _load(BENCH / "sampled_data.json")
+    cols = ["continuous", "1000 Hz", "400 Hz", "200 Hz", "100 Hz", "50 Hz"]
+    lines = ["| task | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for task, row in rows.items():
+        cells = [str(tuple(row["continuous"]))] + [str(tuple(row[c]["max_abs_error"])) for c in cols[1:]]
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def speed_table() -> str:
+    r = _load(BENCH / "throughput.json")
+    s, b = r["single_env"], r["batched_vs_plant_only"]
+    lines = [
+        "| measure | median | goal |",
+        "|---|---|---|",
+        f"| one env step (gym.make, residual, zero action, the law included) | "
+        f"{s['inversion_gym_step_us_median']:.2f} us | |",
+        f"| Pendulum-v1 step (gym.make) | {s['pendulum_v1_step_us_median']:.2f} us | |",
+        f"| ratio | {s['ratio_median']:.3f} | <= {s['target_ratio']} |",
+        f"| plant only: Eq. (1), one RK4 step, one thread, N = 4096 | "
+        f"{b['plant_only_steps_per_s_median']:,.0f} steps/s | |",
+        f"| batched env, N = 4096, all threads | {b['batched_env_steps_per_s_median']:,.0f} env-steps/s | |",
+        f"| ratio | {b['ratio_median']:.3f} | >= {b['target_ratio']} |",
+    ]  # fmt: skip
+    for n, v in r["batched_env_steps_per_s"].items():
+        if n != "4096":
+            lines.append(f"| batched env, N = {n} | {v['median']:,.0f} env-steps/s | |")
+    m = r["machine"]
+    lines.append("")
+    lines.append(
+        f"Machine: {m['cpu_count']} cores, {m['numba_threads']} numba threads; Python {m['python']}, numpy "
+        f"{m['numpy']}, numba {m['numba']}, gymnasium {m['gymnasium']} (`bench/results/throughput.json`)."
+    )
+    return "\n".join(lines)
+
+
+RENDER = {
+    "env-card": env_card,
+    "suite": lambda: suite_table("suite.json"),
+    "suite-fullroll": lambda: suite_table("suite_fullroll.json"),
+    "suite-fullroll-lambda1-3": lambda: suite_table("suite_fullroll_lambda1-3.json"),
+    "faults": fault_table,
+    "paper": paper_table,
+    "sampled-data": sampled_table,
+    "speed": speed_table,
+}
+
+
+def synced(text: str) -> str:
+    """``text`` with every generated block rendered anew."""
+
+    def block(m: re.Match) -> str:
+        return m.group(1) + RENDER[m.group("name")]() + "\n" + m.group(4)
+
+    return BLOCK.sub(block, text)
+
+
+def main(argv=None) -> int:
+    check = "--check" in (argv if argv is not None else sys.argv[1:])
+    stale = []
+    for name in FILES:
+        path = ROOT / name
+        text = path.read_text()
+        new = synced(text)
+        if new != text:
+            stale.append(name)
+            if not check:
+                path.write_text(new)
+    if check and stale:
+        print(f"stale generated blocks in {stale}; run python tools/sync_docs.py", file=sys.stderr)
+        return 1
+    if not check:
+        print(f"rewrote {stale or 'nothing'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
