@@ -1,0 +1,106 @@
+"""The house: layering, packaging and the one validation rule."""
+
+import ast
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from inversion_gym import Gains, Reference
+from inversion_gym.aircraft import load_condition
+from inversion_gym.envs import EnvConfig
+from inversion_gym.inversion import SingularSetError
+from inversion_gym.scenarios import paper_reference
+from inversion_gym.simulation import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The layers, lowest first: a module may import only modules of its own layer or below.
+LAYERS = [
+    {"validation", "jit"},
+    {"aircraft"},
+    {"dynamics"},
+    {"reference"},
+    {"inversion"},
+    {"scenarios"},
+    {"simulation", "plotting"},
+    {"envs"},
+    {"agents"},
+]
+
+
+def _layer(module: str) -> int:
+    part = module.split(".")[1] if module.startswith("inversion_gym.") else module
+    return next(i for i, names in enumerate(LAYERS) if part in names)
+
+
+def _package_imports(path: Path, package: str) -> set[str]:
+    """inversion_gym modules imported by a file (relative imports resolved)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if mod.startswith("inversion_gym.") or mod == "inversion_gym":
+                found.add(mod)
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.startswith("inversion_gym.")}
+    return {m for m in found if m != "inversion_gym"}
+
+
+def test_lower_layers_never_import_higher_ones():
+    files = [(p, "inversion_gym." + p.stem if p.parent.name == "inversion_gym" else "inversion_gym.envs." + p.stem)
+             for p in (ROOT / "inversion_gym").rglob("*.py") if p.stem != "__init__"]  # fmt: skip
+    files += [(p, "inversion_gym.agents." + p.stem) for p in (ROOT / "agents").glob("*.py") if p.stem != "__init__"]
+    checked = 0
+    for path, module in files:
+        own = _layer(module)
+        for imported in _package_imports(path, module):
+            assert _layer(imported) <= own, f"{module} (layer {own}) imports {imported} (layer {_layer(imported)})"
+            checked += 1
+    assert checked > 40
+
+
+def test_nothing_installs_a_top_level_agents_module(tmp_path):
+    code = "import importlib.util, inversion_gym.agents; print(importlib.util.find_spec('agents'))"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "None"
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: Gains(lambda1=True),
+        lambda: Gains(mu0=0.0),
+        lambda: load_condition("I").replace(l_p=True),
+        lambda: Reference((0, 0, 0), (1, 1, 1), lambda_c=True),
+        lambda: EnvConfig(spread=True),
+        lambda: EnvConfig(substeps=2.0),
+        lambda: EnvConfig(clip_command=1),
+        lambda: EnvConfig(theta_limit_deg=90.0),
+    ],
+)
+def test_one_validation_rule_everywhere(make):
+    """Bools are not numbers, floats are not integers, ints are not flags, bounds are bounds: in every
+    constructor alike."""
+    with pytest.raises(ValueError):
+        make()
+
+
+def test_simulation_reports_how_near_the_singular_set_it_stopped():
+    P = load_condition("I")
+    d = math.radians
+    alpha, beta, phi = d(30), 0.1, d(150)
+    sa, ca = math.sin(P.alpha0) + alpha - P.alpha0, math.cos(P.alpha0)
+    theta = math.atan(-ca / (sa * math.cos(phi) + beta * math.sin(phi) * ca))  # on M1 (Eq. 9)
+    x0 = np.array([0.0, 0.0, 0.0, alpha, beta, phi, theta + 0.05])
+    with pytest.raises(SingularSetError) as info:
+        simulate(P, P.design_model(), "phi_alpha_beta", paper_reference("phi_alpha_beta"), duration=2.0, x0=x0)
+    assert info.value.set_name in ("M", "M1")
+    assert 0.0 < info.value.nearness < 1e-2
