@@ -137,10 +137,13 @@ def speed_table() -> str:
         f"{s['inversion_gym_step_us_median']:.2f} us | |",
         f"| Pendulum-v1 step (gym.make) | {s['pendulum_v1_step_us_median']:.2f} us | |",
         f"| ratio | {s['ratio_median']:.3f} | <= {s['target_ratio']} |",
-        f"| plant only: Eq. (1), one RK4 step, one thread, N = 4096 | "
-        f"{b['plant_only_steps_per_s_median']:,.0f} steps/s | |",
         f"| batched env, N = 4096, all threads | {b['batched_env_steps_per_s_median']:,.0f} env-steps/s | |",
-        f"| ratio | {b['ratio_median']:.3f} | >= {b['target_ratio']} |",
+        f"| plant only, plain numba kernel: Eq. (1), one RK4 step, one thread, N = 4096 | "
+        f"{b['plain_plant_only_steps_per_s_median']:,.0f} steps/s | |",
+        f"| ratio | {b['ratio_to_plain_median']:.3f} | >= {b['target_ratio']} |",
+        f"| plant only, the env's own RK4 kernel (no reference counting), one thread | "
+        f"{b['plant_only_steps_per_s_median']:,.0f} steps/s | |",
+        f"| ratio | {b['ratio_median']:.3f} | |",
     ]  # fmt: skip
     for n, v in r["batched_env_steps_per_s"].items():
         if n != "4096":

@@ -17,7 +17,15 @@ from .maneuver import ManeuverEnv, check_action
 
 __all__ = ["ManeuverVectorEnv"]
 
-_REASONS = np.array(TERMINATION_REASONS)  # fixed-width strings: indexing them is cheap
+_REASONS = np.array(TERMINATION_REASONS)
+
+
+def _reasons(codes: np.ndarray) -> np.ndarray:
+    """TERMINATION_REASONS of the codes, as fixed-width strings ("" where the episode goes on)."""
+    names = np.zeros(codes.shape, dtype=_REASONS.dtype)  # all "": cheaper than gathering every entry
+    ended = np.flatnonzero(codes)
+    names[ended] = _REASONS[codes[ended].astype(np.int64)]
+    return names
 
 
 class ManeuverVectorEnv(VectorEnv):
@@ -164,7 +172,7 @@ class ManeuverVectorEnv(VectorEnv):
     def _info(self, out: np.ndarray) -> dict:
         info = {
             "t": out[:, OUT.t],
-            "termination": _REASONS[out[:, OUT.reason].astype(np.int64)],
+            "termination": _reasons(out[:, OUT.reason]),
             "rms_error_deg": out[:, OUT.rms],
             "nmae": out[:, OUT.nmae],
             "residual_gate": out[:, OUT.gate],
