@@ -137,7 +137,11 @@ def _suite_settings(args, agents) -> dict:
 def _suite_methods(args, agents) -> list:
     from inversion_gym.agents.suite import agent_method, baseline_method, incremental_method
 
-    methods = [baseline_method()] + [agent_method(name, model, meta) for name, model, meta in agents]
+    try:
+        baselines = [baseline_method()] + [baseline_method(b) for b in args.baseline or [] if b != "inversion"]
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    methods = baselines + [agent_method(name, model, meta) for name, model, meta in agents]
     if args.incremental:
         methods.append(incremental_method(agents[0][2].get("env_kwargs") if agents else None))
     names = [m.name for m in methods]
@@ -367,6 +371,13 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         metavar="TYPE:SURFACE[:TIME[:VALUE]]",
         help="also fly every draw with each fault (stuck, loss_of_effectiveness, floating)",
+    )
+    suite.add_argument(
+        "--baseline",
+        nargs="+",
+        metavar="NAME",
+        help="also fly these laws with a zero residual beside the paper's (inversion): anti_windup, governor, "
+        "anti_windup+governor",
     )
     suite.add_argument(
         "--incremental",

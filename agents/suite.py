@@ -29,10 +29,12 @@ from gymnasium.vector import AutoresetMode
 from inversion_gym.envs import EnvConfig, ManeuverVectorEnv
 from inversion_gym.envs.config import Fault
 from inversion_gym.inversion import tracked_slots
+from inversion_gym.saturation import SATURATION_MODES
 
 from .expert import IncrementalExpert, InversionExpert
 
 __all__ = [
+    "BASELINES",
     "Method",
     "EpisodeRecord",
     "baseline_method",
@@ -66,9 +68,17 @@ class EpisodeRecord:
     trace: dict | None = None
 
 
-def baseline_method() -> Method:
+#: The baselines the suite can fly: the paper's law and its saturation-aware variants (zero residual).
+BASELINES = ("inversion", *SATURATION_MODES[1:])
+
+
+def baseline_method(name: str = "inversion") -> Method:
+    """The paper's law (``"inversion"``) or a saturation-aware law (``inversion_gym.saturation``), flown with
+    a zero residual."""
+    if name not in BASELINES:
+        raise ValueError(f"unknown baseline {name!r}; valid choices are {list(BASELINES)}")
     expert = InversionExpert("residual")
-    return Method("inversion", lambda obs: expert.predict(obs)[0], {})
+    return Method(name, lambda obs: expert.predict(obs)[0], {} if name == "inversion" else {"saturation": name})
 
 
 def incremental_method(env_kwargs: dict | None = None) -> Method:

@@ -51,6 +51,7 @@ from .dynamics import (
 )
 from .jit import kernel
 from .reference import Reference, reference_kernel
+from .saturation import Saturation, command_excess, governed_reference, governor_target
 from .validation import number
 
 __all__ = [
@@ -320,8 +321,10 @@ class ControlOutput:
     u: np.ndarray  # surfaces (da, dr, de), rad
     yc: np.ndarray  # rate command (p_c, q_c, r_c), rad/s
     yc_dot: np.ndarray  # its analytic time derivative, rad/s^2
-    xi_dot: np.ndarray  # integrator derivative
+    xi_dot: np.ndarray  # integrator derivative (zero while the anti-windup holds the integrators)
     nearness: dict  # {"M": ..., "M1"|"M2": ...} determinant / trim determinant
+    excess: float = 0.0  # max_i |u_i| / limit_i (saturation.command_excess)
+    governor_dot: tuple[float, float] | None = None  # (tau', kappa') with the reference governor
 
 
 class InversionController:
@@ -331,6 +334,10 @@ class InversionController:
     state ``xi``. ``command(x, t)`` evaluates the law; the integrators are advanced by whoever integrates
     the plant (``xi_dot`` is returned), and can be read, set and reset. ``switch`` changes the outer loop
     in flight without a jump in the rate command (bumpless transfer).
+
+    ``saturation`` (``inversion_gym.saturation``): anti-windup and/or the reference governor; default the
+    paper's law. With the governor the controller also holds the references' time and rate
+    ``governor_state = (tau, kappa)``, advanced like xi by whoever integrates (``governor_dot``).
     """
 
     def __init__(
@@ -340,11 +347,14 @@ class InversionController:
         reference: Reference | None = None,
         gains: Gains | None = None,
         singular_tol: float = 1e-2,
+        saturation: Saturation | str | None = None,
     ):
         if not isinstance(design_params, AircraftParams):
             raise ValueError(f"design_params must be an AircraftParams, got {type(design_params).__name__}")
         self.singular_tol = number("singular_tol", singular_tol, low=0.0, high=1.0, low_open=True, high_open=True)
         self.design_params = design_params
+        self.saturation = Saturation.parse(saturation)
+        self._sat = self.saturation.packed
         self._xi = np.zeros(4)
         self._set_task(task, reference, gains)
 
@@ -363,6 +373,7 @@ class InversionController:
         self.reference = reference
         self._refp = reference.packed
         self._gains = np.append(self.gains.array, self.singular_tol)
+        self._governor = (reference.t0, 1.0)
 
     # integrator state ---------------------------------------------------------------------------
     @property
@@ -378,8 +389,19 @@ class InversionController:
         self._xi = value.copy()
 
     def reset(self, xi=None) -> None:
-        """Zero the integrators (or set them to ``xi``)."""
+        """Zero the integrators (or set them to ``xi``); the governor restarts at (t0, 1)."""
         self.xi = np.zeros(4) if xi is None else xi
+        self._governor = (self.reference.t0, 1.0)
+
+    @property
+    def governor_state(self) -> tuple[float, float]:
+        """(tau, kappa): the references' time and its rate (the reference governor's state)."""
+        return self._governor
+
+    @governor_state.setter
+    def governor_state(self, value) -> None:
+        tau, kappa = (number(f"governor_state[{i}]", v) for i, v in enumerate(value))
+        self._governor = (tau, number("governor_state[1] (kappa)", kappa, low=0.0, high=1.0))
 
     # evaluation ---------------------------------------------------------------------------------
     def _evaluate(self, x, ref, xi):
@@ -393,11 +415,24 @@ class InversionController:
             self.task_id, x, xi, ref, self.design_params.array, self._gains, u, yc, ycd, xid, np.empty(7)
         )
         g_name = {0: "M1", 1: "M2", 2: "G3"}[self.task_id]
-        return status, ControlOutput(u, yc, ycd, xid, {"M": near_d, g_name: near_g})
+        excess, governor_dot = command_excess(u, self._sat), None
+        if self.saturation.anti_windup and excess > 1.0:
+            xid[:] = 0.0
+        if self.saturation.governor:
+            kappa = self._governor[1]
+            governor_dot = (
+                kappa,
+                (governor_target(excess, self._sat) - kappa) / self.saturation.governor_time_constant,
+            )
+        return status, ControlOutput(u, yc, ycd, xid, {"M": near_d, g_name: near_g}, excess, governor_dot)
 
     def _reference_at(self, t: float) -> np.ndarray:
+        """The reference the law flies at t: the commanded one, or the governed one at (tau, kappa)."""
         ref = np.empty(9)
-        reference_kernel(self._refp, float(t), ref)
+        if self.saturation.governor:
+            governed_reference(self._refp, self._governor[0], self._governor[1], ref)
+        else:
+            reference_kernel(self._refp, float(t), ref)
         return ref
 
     @staticmethod

@@ -15,8 +15,26 @@ from scipy.integrate import solve_ivp
 
 from .aircraft import AircraftParams
 from .dynamics import xdot_kernel
-from .inversion import OUTPUT_INDEX, SINGULAR_SETS, Gains, SingularSetError, control_kernel, task_index, tracked_slots
+from .inversion import (
+    OUTPUT_INDEX,
+    SINGULAR_SETS,
+    Gains,
+    SingularSetError,
+    control_given_ref,
+    control_kernel,
+    task_index,
+    tracked_slots,
+)
 from .reference import Reference, reference_kernel
+from .saturation import (
+    SAT_ANTI_WINDUP,
+    SAT_GOVERNOR,
+    SAT_TIME_CONSTANT,
+    Saturation,
+    command_excess,
+    governed_reference,
+    governor_target,
+)
 from .scenarios import Scenario, initial_state
 
 __all__ = ["SimResult", "simulate", "simulate_scenario"]
@@ -35,6 +53,43 @@ def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, out):
     out[:7] = xd
     out[7:] = xid
     return status, near_d if status == 1 else near_g
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_saturation_kernel(task, t, s, refp, Pplant, Pdesign, gains, sat, out):
+    """``_rhs_kernel`` with the saturation-aware options: s = (x, xi[, tau, kappa])."""
+    u, yc, ycd, xid, ref, fd = np.empty(3), np.empty(3), np.empty(3), np.empty(4), np.empty(9), np.empty(7)
+    x = s[:7]
+    governed = sat[SAT_GOVERNOR] > 0.0
+    if governed:
+        governed_reference(refp, s[11], s[12], ref)
+    else:
+        reference_kernel(refp, t, ref)
+    status, near_d, near_g = control_given_ref(task, x, s[7:11], ref, Pdesign, gains, u, yc, ycd, xid, fd)
+    excess = command_excess(u, sat)
+    if sat[SAT_ANTI_WINDUP] > 0.0 and excess > 1.0:
+        xid[:] = 0.0
+    xd = np.empty(7)
+    xdot_kernel(x, u, Pplant, xd)
+    out[:7] = xd
+    out[7:11] = xid
+    if governed:
+        out[11] = s[12]
+        out[12] = (governor_target(excess, sat) - s[12]) / sat[SAT_TIME_CONSTANT]
+    return status, near_d if status == 1 else near_g
+
+
+@njit(cache=True, error_model="numpy")
+def _saturation_samples_kernel(task, ts, S, refp, Pdesign, gains, sat, U, YC, YCD, REF):
+    """The law's command at the samples of a saturation-aware run; REF the commanded reference."""
+    xid, ref, fd = np.empty(4), np.empty(9), np.empty(7)
+    for k in range(ts.shape[0]):
+        if sat[SAT_GOVERNOR] > 0.0:
+            governed_reference(refp, S[k, 11], S[k, 12], ref)
+        else:
+            reference_kernel(refp, ts[k], ref)
+        control_given_ref(task, S[k, :7], S[k, 7:11], ref, Pdesign, gains, U[k], YC[k], YCD[k], xid, fd)
+        reference_kernel(refp, ts[k], REF[k])
 
 
 @njit(cache=True, error_model="numpy")
@@ -60,6 +115,7 @@ class SimResult:
     yc: np.ndarray  # (n, 3) rate command
     yc_dot: np.ndarray  # (n, 3)
     ref: np.ndarray  # (n, 3, 3) reference value, first and second derivative per output slot
+    tau: np.ndarray | None = None  # (n,) the references' time under the governor (else None: tau = t)
 
     @property
     def outputs(self) -> np.ndarray:
@@ -104,11 +160,18 @@ def simulate(
     singular_tol: float = 1e-2,
     rtol: float = 1e-11,
     atol: float = 1e-12,
+    saturation: Saturation | str | None = None,
 ) -> SimResult:
     """Integrate the continuous closed loop (plant, design-model controller) with DOP853.
 
-    Raises ``SingularSetError`` if the trajectory reaches a singular set of the law.
+    ``saturation``: the law's saturation-aware options (``inversion_gym.saturation``; default the
+    paper's law). With the governor, the result's ``tau`` is the references' time and ``ref`` stays the
+    commanded maneuver. Raises ``SingularSetError`` if the trajectory reaches a singular set of the law.
     """
+    sat = Saturation.parse(saturation)
+    if sat.active:
+        return _simulate_saturation(plant, design, task, reference, duration, sample_dt, x0, xi0, gains,
+                                    singular_tol, rtol, atol, sat)  # fmt: skip
     tid = task_index(task)
     gains = Gains.paper(task) if gains is None else gains
     g = np.append(gains.array, singular_tol)
@@ -140,6 +203,38 @@ def simulate(
     REF, STATUS = np.empty((m, 9)), np.empty(m, dtype=np.int64)
     _samples_kernel(tid, ts, S, refp, Pd, g, U, YC, YCD, REF, STATUS)
     return SimResult(task, ts, S[:, :7], S[:, 7:], U, YC, YCD, REF.reshape(m, 3, 3))
+
+
+def _simulate_saturation(plant, design, task, reference, duration, sample_dt, x0, xi0, gains, singular_tol, rtol,
+                         atol, sat: Saturation) -> SimResult:  # fmt: skip
+    tid = task_index(task)
+    gains = Gains.paper(task) if gains is None else gains
+    g = np.append(gains.array, singular_tol)
+    refp, satp = reference.packed, sat.packed
+    x_start = initial_state(plant.alpha0) if x0 is None else np.asarray(x0, float)
+    parts = [x_start, np.zeros(4) if xi0 is None else np.asarray(xi0, float)]
+    if sat.governor:
+        parts.append(np.array([reference.t0, 1.0]))  # tau, kappa
+    s0 = np.concatenate(parts)
+    Pp, Pd = plant.array, design.array
+
+    def rhs(t, s):
+        out = np.empty(len(s0))
+        status, nearness = _rhs_saturation_kernel(tid, t, s, refp, Pp, Pd, g, satp, out)
+        if status:
+            raise SingularSetError(SINGULAR_SETS[status], nearness, t)
+        return out
+
+    ts = reference.t0 + np.arange(int(round(duration / sample_dt)) + 1) * sample_dt
+    sol = solve_ivp(rhs, (ts[0], ts[-1]), s0, method="DOP853", t_eval=ts, rtol=rtol, atol=atol)
+    if not sol.success:
+        raise RuntimeError(f"closed-loop integration failed: {sol.message}")
+    S = np.ascontiguousarray(sol.y.T)
+    m = len(ts)
+    U, YC, YCD, REF = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 9))
+    _saturation_samples_kernel(tid, ts, S, refp, Pd, g, satp, U, YC, YCD, REF)
+    tau = S[:, 11].copy() if sat.governor else ts.copy()
+    return SimResult(task, ts, S[:, :7], S[:, 7:11], U, YC, YCD, REF.reshape(m, 3, 3), tau)
 
 
 def simulate_scenario(sc: Scenario, **kwargs) -> SimResult:

@@ -23,6 +23,7 @@ LAYERS = [
     {"aircraft"},
     {"dynamics"},
     {"reference"},
+    {"saturation"},
     {"inversion"},
     {"scenarios"},
     {"simulation", "plotting"},

@@ -53,6 +53,7 @@ def shared_constants(cfg: EnvConfig) -> np.ndarray:
     g[G.theta_max] = d(cfg.theta_limit_deg)
     g[G.clip_command] = 1.0 if cfg.clip_command else 0.0
     g[G.clip_inversion] = 1.0 if cfg.clip_inversion else 0.0
+    g[G["saturation"]] = cfg.saturation.packed
     g[G["obs_inverse_scale"]] = 1.0 / OBS_SCALE[task_index(cfg.task)]
     return g
 
@@ -110,6 +111,7 @@ class EpisodeBatch:
         return self.S[:, S["yc"]].copy()
 
 
+_TAU = OUT.reference_time
 _T, _REASON, _RMS, _NMAE, _GATE, _TERM, _TRUNC, _N = (
     OUT.t,
     OUT.reason,
@@ -134,6 +136,7 @@ def info_from_out(out: np.ndarray, ep: Episode) -> dict:
         "rms_error_deg": v[_RMS],
         "nmae": v[_NMAE],
         "residual_gate": v[_GATE],
+        "reference_time": v[_TAU],
         "plant_params": ep.plant,
         "design_params": ep.design,
         "scenario": ep.scenario,

@@ -16,6 +16,7 @@ import numpy as np
 from ..aircraft import CONDITIONS, UNCERTAIN_DERIVATIVES, AircraftParams, load_condition
 from ..inversion import TASKS
 from ..reference import ROLL_RATE, Reference
+from ..saturation import Saturation
 from ..scenarios import CASE_CONDITIONS, CASES, paper_reference
 from ..validation import choice, flag, integer, number, numbers
 from .layout import OBS_DIM, OBS_DIM_MISMATCH
@@ -150,6 +151,7 @@ class EnvConfig:
     singular_tol: float = 1e-2
     envelope: Mapping | None = None
     fault: Fault | None = None
+    saturation: Saturation | str | Mapping | None = _agent(None)
 
     def __post_init__(self) -> None:
         _choice("task", self.task, TASKS)
@@ -201,6 +203,7 @@ class EnvConfig:
         for name in ("clip_command", "clip_inversion", "observe_mismatch"):
             object.__setattr__(self, name, flag(name, getattr(self, name)))
         object.__setattr__(self, "envelope", self._checked_envelope(self.envelope))
+        object.__setattr__(self, "saturation", Saturation.parse(self.saturation, self.position_limits_deg))
         if self.fault is not None:
             object.__setattr__(self, "fault", Fault.parse(self.fault))
 

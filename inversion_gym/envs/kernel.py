@@ -39,7 +39,16 @@ from ..dynamics import (
 )
 from ..inversion import FIRST_TRACKED, control_given_trig, integrate_over_rk4_step, z_tilde
 from ..jit import kernel
-from ..reference import reference_from_phase, reference_phase
+from ..reference import reference_from_phase, reference_kernel, reference_phase
+from ..saturation import (
+    SAT_ANTI_WINDUP,
+    SAT_GOVERNOR,
+    SAT_SIZE,
+    advance_governor,
+    command_excess,
+    governed_reference,
+    governor_target,
+)
 from .layout import NU, NX, NXI, OBS, OBS_CLIP, OBS_DIM, OUT, TERMINATION_REASONS, C, G, S, W
 
 # ---- offsets (see layout) ---------------------------------------------------------------------------
@@ -65,6 +74,7 @@ S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX = (
 )
 S_HEAD, S_STUCK, S_LATCHED, S_GATE, S_FIFO = S.fifo_head, S.stuck_position, S.fault_latched, S.gate, S.fifo
 S_TRIG, S_TRIG_AT = S.trig, S.trig_at
+S_TAU, S_KAPPA, S_KT, S_HELD, S_LREF = S.tau, S.kappa, S.kappa_target, S.held, S.law_ref
 C_PLANT, C_DESIGN, C_REF, C_HALF = C.plant, C.design, C.reference, C.half_step
 C_FTYPE, C_FSURF, C_FTIME, C_FVAL, C_FHASVAL, NC = (
     C.fault_type,
@@ -94,6 +104,7 @@ G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX = (
     G.theta_max,
 )
 G_CLIP, G_CLIPINV, G_OSCALE, NG = G.clip_command, G.clip_inversion, G.obs_inverse_scale, G.size
+G_SAT = G.saturation
 O_REW, O_TERM, O_TRUNC, O_REASON, O_ERR, O_UINV, O_UAPP = (
     OUT.reward,
     OUT.terminated,
@@ -125,6 +136,8 @@ W_ERR, W_ACTION, W_CMD, W_APPLIED, W_EFFECTIVE, W_XOLD, W_XIOLD = (
     W.xi_before,
 )
 W_MEASURED, W_PREDICTED, W_MISMATCH, WORK = W.measured, W.predicted, W.mismatch, W.size
+W_LREF0, W_LREF_MID, W_LREF_END = W.law_ref_start, W.law_ref_mid, W.law_ref_end
+O_TAU = OUT.reference_time
 OB_ERR, OB_XI, OB_RATE_ERR, OB_X, OB_REF = OBS.tracking_error, OBS.integrators, OBS.rate_error, OBS.state, OBS.reference
 OB_REFD, OB_REFDD, OB_UINV, OB_UPREV, OB_YC, OB_TIME, OB_MISMATCH = (
     OBS.reference_rate,
@@ -283,10 +296,34 @@ def integrate(s, c, g, effective, w):
             rk4_trig_kernel(x, effective, h, plant, rk4, s[S_TRIG], s[S_TRIG + 1], s[S_TRIG + 2], s[S_TRIG + 3])
         else:
             rk4_kernel(x, effective, h, plant, rk4)
-        integrate_over_rk4_step(task, rk4[RK4_STAGES : RK4_STAGES + 4 * NX], ref, ref_mid, ref_end, h, xi)
+        stages = rk4[RK4_STAGES : RK4_STAGES + 4 * NX]
+        if g[G_SAT + SAT_GOVERNOR] > 0.0:
+            integrate_governed(s, c, g, stages, h, xi, w, k == 0)
+        elif s[S_HELD] == 0.0:
+            integrate_over_rk4_step(task, stages, ref, ref_mid, ref_end, h, xi)
         for i in range(9):
             ref[i] = ref_end[i]
     s[S_T] = t0 + g[G_DT]
+
+
+@kernel
+def integrate_governed(s, c, g, stages, h, xi, w, first):
+    """With the reference governor: the integrators follow the governed reference z_c(tau) over the RK4
+    substep (unless the anti-windup holds them), and (tau, kappa) advance by h toward kappa*."""
+    refp, sat = c[C_REF : C_REF + R_SIZE], g[G_SAT : G_SAT + SAT_SIZE]
+    start, mid, end = w[W_LREF0 : W_LREF0 + 9], w[W_LREF_MID : W_LREF_MID + 9], w[W_LREF_END : W_LREF_END + 9]
+    tau, kappa, target = s[S_TAU], s[S_KAPPA], s[S_KT]
+    if first:
+        reference_kernel(refp, tau, start)
+    tau_mid, _ = advance_governor(tau, kappa, target, 0.5 * h, sat)
+    tau_end, kappa_end = advance_governor(tau, kappa, target, h, sat)
+    reference_kernel(refp, tau_mid, mid)
+    reference_kernel(refp, tau_end, end)
+    if s[S_HELD] == 0.0:
+        integrate_over_rk4_step(int(g[G_TASK]), stages, start, mid, end, h, xi)
+    for i in range(9):
+        start[i] = end[i]
+    s[S_TAU], s[S_KAPPA] = tau_end, kappa_end
 
 
 # ---- stage 6-9: the new sample -----------------------------------------------------------------------
@@ -350,6 +387,11 @@ def evaluate_law(s, c, g, w):
     s[S_TRIG], s[S_TRIG + 1], s[S_TRIG + 2], s[S_TRIG + 3] = sphi, cphi, sth, cth
     s[S_TRIG_AT], s[S_TRIG_AT + 1] = phi, theta
     x, xi, ref = s[S_X : S_X + NX], s[S_XI : S_XI + NXI], s[S_REF : S_REF + 9]
+    sat = g[G_SAT : G_SAT + SAT_SIZE]
+    governed = sat[SAT_GOVERNOR] > 0.0
+    if governed:  # the law flies the governed reference; the commanded one (in ref) is what is scored
+        ref = s[S_LREF : S_LREF + 9]
+        governed_reference(c[C_REF : C_REF + R_SIZE], s[S_TAU], s[S_KAPPA], ref)
     design, gains = c[C_DESIGN : C_DESIGN + P_SIZE], g[G_GAINS : G_GAINS + 7]
     ycd, xid, fd = w[W_YCD : W_YCD + 3], w[W_XID : W_XID + NXI], w[W_FD : W_FD + NX]
     task = int(g[G_TASK])
@@ -357,6 +399,10 @@ def evaluate_law(s, c, g, w):
     for i in range(3):
         s[S_UINV + i] = u[i]
         s[S_YC + i] = yc[i]
+    if governed or sat[SAT_ANTI_WINDUP] > 0.0:
+        excess = command_excess(u, sat)
+        s[S_HELD] = 1.0 if sat[SAT_ANTI_WINDUP] > 0.0 and excess > 1.0 else 0.0
+        s[S_KT] = governor_target(excess, sat)
     if status == 0 and not _finite(u, NU):
         for i in range(NU):
             s[S_UINV + i] = 0.0
@@ -434,13 +480,15 @@ def _put(obs, g, i, value):
 @kernel
 def write_observation(s, g, err, obs, w):
     """The observation (see OBS): each entry times its inverse scale, clipped; the mismatch entries (with
-    ``observe_mismatch``) from w's mismatch."""
+    ``observe_mismatch``) from w's mismatch. The reference entries are the law's (the governed one with the
+    governor); the tracking errors are against the commanded maneuver."""
+    lref = S_LREF if g[G_SAT + SAT_GOVERNOR] > 0.0 else S_REF
     for i in range(3):
         _put(obs, g, OB_ERR + i, err[i])
         _put(obs, g, OB_RATE_ERR + i, s[S_X + i] - s[S_YC + i])
-        _put(obs, g, OB_REF + i, s[S_REF + i])
-        _put(obs, g, OB_REFD + i, s[S_REF + 3 + i])
-        _put(obs, g, OB_REFDD + i, s[S_REF + 6 + i])
+        _put(obs, g, OB_REF + i, s[lref + i])
+        _put(obs, g, OB_REFD + i, s[lref + 3 + i])
+        _put(obs, g, OB_REFDD + i, s[lref + 6 + i])
         _put(obs, g, OB_UINV + i, s[S_UINV + i] / g[G_LIM + i])
         _put(obs, g, OB_UPREV + i, s[S_APPLIED + i] / g[G_LIM + i])
         _put(obs, g, OB_YC + i, s[S_YC + i])
@@ -466,6 +514,7 @@ def finish_step(s, c, g, obs, out, w, track, pen, reps, reason):
     out[O_REASON] = float(R_TIME if truncated else reason)
     out[O_T] = s[S_T]
     out[O_GATE] = s[S_GATE]
+    out[O_TAU] = s[S_TAU] if g[G_SAT + SAT_GOVERNOR] > 0.0 else s[S_T]
     if obs.shape[0] > OBS_DIM and not g[G_GATE + 1] > 0.0:  # the gate has it from the last control step
         model_mismatch(s, c, w[W_APPLIED : W_APPLIED + NU], w[W_EFFECTIVE : W_EFFECTIVE + NU], w)
     err = w[W_ERR : W_ERR + 3]
@@ -524,6 +573,7 @@ def reset_one(s, c, g, obs, out, w):
     phase = s[S_PHASE : S_PHASE + 4]
     reference_phase(refp, 0.0, phase)
     reference_from_phase(refp, phase[0], phase[1], phase[2], phase[3], s[S_REF : S_REF + 9])
+    s[S_KAPPA], s[S_KT] = 1.0, 1.0  # tau = 0: the references' time starts with the episode's
     status = evaluate_law(s, c, g, w)
     for i in range(3):
         s[S_RMIN + i] = s[S_REF + i] / _D

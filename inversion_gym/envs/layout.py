@@ -16,6 +16,7 @@ from ..aircraft import PARAM_SIZE
 from ..dynamics import RK4_SIZE
 from ..inversion import SINGULAR_SETS, TASKS
 from ..reference import REF_SIZE
+from ..saturation import SAT_SIZE
 
 __all__ = ["Layout", "OBS", "OBS_CLIP", "OBS_DIM", "OBS_DIM_MISMATCH", "OBS_SCALE", "TERMINATION_REASONS"]
 
@@ -84,6 +85,11 @@ S = Layout(
         ("stuck_position", NU, "where a stuck surface stays"),
         ("fault_latched", 1, "1 once a stuck fault has struck"),
         ("gate", 1, "residual gate (authority of the residual)"),
+        ("tau", 1, "the references' time under the reference governor (saturation.py)"),
+        ("kappa", 1, "its rate"),
+        ("kappa_target", 1, "the governor's target rate, from the last sample's command"),
+        ("held", 1, "1 while the anti-windup holds the integrators (from the last sample's command)"),
+        ("law_ref", 9, "the reference the governed law flies at the present sample"),
         ("fifo", 0, "transport-delay FIFO, 3 x delay_steps (sized per config)"),
     ),
 )
@@ -186,6 +192,7 @@ G = Layout(
         ("theta_max", 1, "rad"),
         ("clip_command", 1, "0 or 1"),
         ("clip_inversion", 1, "0 or 1"),
+        ("saturation", SAT_SIZE, "Saturation.packed: the law's saturation-aware options"),
         ("obs_inverse_scale", OBS.size, "1 / OBS_SCALE of the task"),
     ),
 )
@@ -209,6 +216,7 @@ OUT = Layout(
         ("rms_u", NU, "episode RMS u (last step only), deg"),
         ("samples", 1, "control samples of the episode"),
         ("gate", 1, "residual gate"),
+        ("reference_time", 1, "tau: the references' time (t without the governor), s"),
     ),
 )
 
@@ -234,6 +242,9 @@ W = Layout(
         ("measured", NX, "plant x' at the sample"),
         ("predicted", NX, "design model's x' at the sample"),
         ("mismatch", 3, "measured - predicted (p, q, r) accelerations"),
+        ("law_ref_start", 9, "governed reference at the start of an RK4 substep"),
+        ("law_ref_mid", 9, "... at its middle"),
+        ("law_ref_end", 9, "... at its end"),
     ),
 )
 

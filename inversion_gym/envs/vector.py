@@ -176,6 +176,7 @@ class ManeuverVectorEnv(VectorEnv):
             "rms_error_deg": out[:, OUT.rms],
             "nmae": out[:, OUT.nmae],
             "residual_gate": out[:, OUT.gate],
+            "reference_time": out[:, OUT.reference_time],
             "samples": out[:, OUT.samples].astype(np.int64),
         }
         for key, field in INFO_ARRAYS + INFO_FINAL_ARRAYS:

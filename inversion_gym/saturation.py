@@ -1,0 +1,129 @@
+"""Saturation-aware options of the inversion law: where the paper's law breaks.
+
+The paper's law assumes the surfaces deliver what it commands. Where a roll asks for more aileron than
+there is, the outer integrators wind up and the law's commands run away. Two options, each off by default
+(then the law is the paper's, bit for bit), know the surfaces' position limits and nothing of the aircraft:
+
+* **anti-windup** by conditional integration (Astrom & Hagglund, *Advanced PID Control*, 2006, Sec. 3.5):
+  the integrators xi hold while the law commands any surface beyond its limit,
+  ``e = max_i |u_i| / limit_i > 1``;
+* a **reference governor** that slows the Eq. (40) filter while the surfaces saturate: the references run
+  on their own time tau, ``tau' = kappa``, and kappa follows ``kappa* = clip(1 - gain (e - 1), 0, 1)``
+  with time constant ``T``, ``kappa' = (kappa* - kappa) / T``. The law flies ``z_c(tau)`` with the
+  derivatives ``kappa z_c'(tau)`` and ``kappa^2 z_c''(tau)``. Without saturation kappa stays 1, tau = t
+  and the law is the paper's. The maneuver is still scored against the commanded ``z_c(t)``.
+
+The kernels below are the one implementation that ``InversionController``, the continuous simulation and
+the env kernel share.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from .jit import kernel
+from .reference import reference_kernel
+from .validation import flag, number, numbers
+
+__all__ = ["Saturation", "SATURATION_MODES", "command_excess", "governor_target", "governed_reference"]
+
+#: The named modes (``Saturation.parse``).
+SATURATION_MODES = ("none", "anti_windup", "governor", "anti_windup+governor")
+#: Layout of ``Saturation.packed``.
+SAT_ANTI_WINDUP, SAT_GOVERNOR, SAT_LIMITS, SAT_GAIN, SAT_TIME_CONSTANT, SAT_SIZE = 0, 1, 2, 5, 6, 7
+
+
+@dataclasses.dataclass(frozen=True)
+class Saturation:
+    """The saturation-aware options of the law (see the module docstring); limits in deg."""
+
+    anti_windup: bool = False
+    governor: bool = False
+    limits_deg: tuple[float, float, float] = (21.5, 30.0, 25.0)
+    governor_gain: float = 1.0
+    governor_time_constant: float = 0.05
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "anti_windup", flag("Saturation.anti_windup", self.anti_windup))
+        object.__setattr__(self, "governor", flag("Saturation.governor", self.governor))
+        limits = numbers("Saturation.limits_deg", self.limits_deg, 3, "aileron, rudder, elevator", low=0.0,
+                         low_open=True)  # fmt: skip
+        object.__setattr__(self, "limits_deg", limits)
+        object.__setattr__(self, "governor_gain", number("Saturation.governor_gain", self.governor_gain, low=0.0,
+                                                         low_open=True))  # fmt: skip
+        tc = number("Saturation.governor_time_constant", self.governor_time_constant, low=0.0, low_open=True)
+        object.__setattr__(self, "governor_time_constant", tc)
+
+    @property
+    def active(self) -> bool:
+        return self.anti_windup or self.governor
+
+    @property
+    def name(self) -> str:
+        parts = [n for n, on in (("anti_windup", self.anti_windup), ("governor", self.governor)) if on]
+        return "+".join(parts) or "none"
+
+    @property
+    def packed(self) -> np.ndarray:
+        """The vector the kernels read."""
+        return np.array([float(self.anti_windup), float(self.governor), *np.radians(self.limits_deg),
+                         self.governor_gain, self.governor_time_constant])  # fmt: skip
+
+    @classmethod
+    def parse(cls, spec, limits_deg=(21.5, 30.0, 25.0)) -> Saturation:
+        """From a Saturation, None or a mode name of ``SATURATION_MODES`` (with these limits), or a mapping of
+        the fields."""
+        if isinstance(spec, Saturation):
+            return spec
+        if spec is None:
+            return cls(limits_deg=limits_deg)
+        if isinstance(spec, str):
+            if spec not in SATURATION_MODES:
+                raise ValueError(f"unknown saturation {spec!r}; valid choices are {list(SATURATION_MODES)}")
+            return cls("anti_windup" in spec, "governor" in spec, limits_deg)
+        if isinstance(spec, Mapping):
+            unknown = sorted(set(spec) - {f.name for f in dataclasses.fields(cls)})
+            if unknown:
+                raise ValueError(f"unknown saturation key(s) {unknown}; valid keys are "
+                                 f"{[f.name for f in dataclasses.fields(cls)]}")  # fmt: skip
+            return cls(**{"limits_deg": limits_deg, **spec})
+        raise ValueError(f"saturation must be None, one of {list(SATURATION_MODES)}, a mapping or a Saturation, "
+                         f"got {spec!r}")  # fmt: skip
+
+
+@kernel
+def command_excess(u, sat):
+    """e = max_i |u_i| / limit_i: above 1 the law asks a surface for more than it has."""
+    e = 0.0
+    for i in range(3):
+        e = max(e, abs(u[i]) / sat[SAT_LIMITS + i])
+    return e
+
+
+@kernel
+def governor_target(excess, sat):
+    """kappa* = clip(1 - gain (e - 1), 0, 1): 1 within the limits, 0 at e >= 1 + 1 / gain."""
+    if not excess > 1.0:
+        return 1.0
+    return max(1.0 - sat[SAT_GAIN] * (excess - 1.0), 0.0)
+
+
+@kernel
+def advance_governor(tau, kappa, target, dt, sat):
+    """(tau, kappa) after dt with the target held: kappa relaxes to it exponentially and tau integrates it."""
+    tc = sat[SAT_TIME_CONSTANT]
+    decay = math.exp(-dt / tc)
+    return tau + target * dt + (kappa - target) * tc * (1.0 - decay), target + (kappa - target) * decay
+
+
+@kernel
+def governed_reference(refp, tau, kappa, out):
+    """The reference the governed law flies, into ``out`` (9,): z_c(tau), kappa z_c'(tau), kappa^2 z_c''(tau)."""
+    reference_kernel(refp, tau, out)
+    for j in range(3):
+        out[3 + j] *= kappa
+        out[6 + j] *= kappa * kappa

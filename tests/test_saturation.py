@@ -1,0 +1,120 @@
+"""The saturation-aware options of the law (inversion_gym.saturation)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from inversion_gym import InversionController, Reference
+from inversion_gym.aircraft import load_condition
+from inversion_gym.envs import ManeuverEnv
+from inversion_gym.envs.layout import OBS, OBS_SCALE, S
+from inversion_gym.saturation import SATURATION_MODES, Saturation
+from inversion_gym.scenarios import paper_reference, scenario
+from inversion_gym.simulation import simulate, simulate_scenario
+
+D = math.pi / 180
+MODES = SATURATION_MODES[1:]
+#: A roll the surfaces cannot follow: 360 deg at lambda_c 3 asks for about 450 deg/s.
+HARD_ROLL = Reference((0.0, D * 1.5, 0.0), (2 * math.pi, D * 5, 0.0), 3.0)
+
+
+def fly(env, n, options=None, action=np.zeros(3)):
+    obs, info = env.reset(seed=0, options=options)
+    rows = [(obs, info, env.state, env._s[S["xi"]].copy())]
+    for _ in range(n):
+        obs, _, term, trunc, info = env.step(action)
+        rows.append((obs, info, env.state, env._s[S["xi"]].copy()))
+        if term or trunc:
+            break
+    return rows
+
+
+def test_option_off_is_the_paper_law_bit_for_bit():
+    for kw in ({"actuators": "realistic", "uncertainty": "uniform"}, {"task": "p_alpha_beta"}):
+        plain = fly(ManeuverEnv(**kw), 600)
+        off = fly(ManeuverEnv(saturation=Saturation(), **kw), 600)
+        named = fly(ManeuverEnv(saturation="none", **kw), 600)
+        for a, b, c in zip(plain, off, named, strict=True):
+            np.testing.assert_array_equal(a[0], b[0])
+            np.testing.assert_array_equal(a[2], b[2])
+            np.testing.assert_array_equal(a[2], c[2])
+            assert a[1]["rms_error_deg"] == b[1]["rms_error_deg"]
+    sc = scenario("phi_alpha_beta", "offnominal_II")
+    a, b = simulate_scenario(sc), simulate_scenario(sc, saturation="none")
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.u, b.u)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_without_saturation_every_option_is_the_paper_law(mode):
+    """Ideal actuators and the nominal maneuver (max |aileron| 20.7 deg < 21.5): nothing saturates, so each
+    option flies the paper's law (to 1e-9 deg), and the exactness with the design model still holds."""
+    paper = fly(ManeuverEnv(), 1600, {"scenario": "nominal"})
+    aware = fly(ManeuverEnv(saturation=mode), 1600, {"scenario": "nominal"})
+    assert len(paper) == len(aware) == 1601
+    for a, b in zip(paper, aware, strict=True):
+        np.testing.assert_allclose(b[2], a[2], rtol=0, atol=1e-9 * D)
+        assert b[1]["reference_time"] == pytest.approx(b[1]["t"], abs=1e-12)
+    sc = scenario("phi_alpha_beta")
+    exact = simulate(sc.design, sc.design, "phi_alpha_beta", sc.reference, saturation=mode)
+    assert np.degrees(np.abs(exact.output_error)).max() < 1e-6
+
+
+def test_anti_windup_holds_the_integrators_only_while_a_surface_saturates():
+    rows = fly(ManeuverEnv(saturation="anti_windup", actuators="realistic"), 300, {"reference": HARD_ROLL})
+    lim = np.radians([21.5, 30.0, 25.0])
+    held = moved = 0
+    for before, after in zip(rows[:-1], rows[1:], strict=False):
+        saturated = np.any(np.abs(after[1]["u_inv"]) > lim)  # the command that step flew
+        if saturated:
+            np.testing.assert_array_equal(after[3], before[3])
+            held += 1
+        else:
+            moved += not np.array_equal(after[3], before[3])
+    assert held > 20 and moved > 5
+    # the paper's law winds up on the same roll: its integrators move on every step
+    paper = fly(ManeuverEnv(actuators="realistic"), 300, {"reference": HARD_ROLL})
+    assert all(not np.array_equal(a[3], b[3]) for a, b in zip(paper[:-1], paper[1:], strict=False))
+
+
+def test_governor_slows_the_reference_only_while_a_surface_saturates():
+    rows = fly(ManeuverEnv(saturation="governor", actuators="realistic"), 400, {"reference": HARD_ROLL})
+    lag = np.array([r[1]["t"] - r[1]["reference_time"] for r in rows])
+    assert lag[0] == 0.0 and lag[-1] > 0.1  # the roll was slowed
+    assert np.all(np.diff(lag) >= -1e-12)  # tau never runs ahead of t
+    calm = fly(ManeuverEnv(saturation="governor", actuators="realistic"), 400, {"scenario": "nominal"})
+    assert max(abs(r[1]["t"] - r[1]["reference_time"]) for r in calm) < 1e-9
+
+
+def test_the_score_is_against_the_commanded_maneuver():
+    """A governor that all but freezes the reference: the law tracks its frozen reference well, and the
+    score (reward, errors, RMS) is against the commanded maneuver, so it is large."""
+    sat = {"governor": True, "governor_gain": 1e6, "governor_time_constant": 0.01}
+    env = ManeuverEnv(saturation=sat, actuators="realistic")
+    rows = fly(env, 400, {"reference": HARD_ROLL})
+    t = np.array([r[1]["t"] for r in rows])
+    x = np.array([r[2] for r in rows])
+    commanded = HARD_ROLL(t)[:, 0, :]  # z_c(t), an independent evaluation of Eq. (40)
+    err_cmd = np.degrees(x[:, [5, 3, 4]] - commanded)
+    np.testing.assert_allclose([r[1]["tracking_error_deg"] for r in rows], err_cmd, atol=1e-9)
+    assert rows[-1][1]["rms_error_deg"] == pytest.approx(np.sqrt(np.mean(err_cmd[1:] ** 2)), rel=1e-9)
+    assert rows[-1][1]["rms_error_deg"] > 20.0
+    law_ref = np.array([r[0][OBS["reference"]] * OBS_SCALE[0, OBS["reference"]] for r in rows])
+    err_law = np.degrees(x[:, [5, 3, 4]] - law_ref)
+    assert np.sqrt(np.mean(err_law**2)) < 0.2 * rows[-1][1]["rms_error_deg"]
+
+
+def test_controller_carries_the_options():
+    design = load_condition("I").design_model()
+    ctrl = InversionController(design, "phi_alpha_beta", paper_reference("phi_alpha_beta"), saturation="governor")
+    x = np.array([0.0, 0.0, 0.0, D * 1.5, 0.0, -1.0, 0.0])  # a 57 deg roll error: far beyond the aileron
+    out = ctrl.command(x, 0.0)
+    assert out.excess > 1.0 and out.governor_dot[0] == 1.0 and out.governor_dot[1] < 0.0
+    held = InversionController(design, "phi_alpha_beta", paper_reference("phi_alpha_beta"), saturation="anti_windup")
+    assert np.all(held.command(x, 0.0).xi_dot == 0.0)
+    assert np.any(
+        InversionController(design, "phi_alpha_beta", paper_reference("phi_alpha_beta")).command(x, 0.0).xi_dot
+    )
+    with pytest.raises(ValueError, match="unknown saturation 'hedge'"):
+        ManeuverEnv(saturation="hedge")
