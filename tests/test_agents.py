@@ -289,6 +289,7 @@ def test_cli_errors_are_one_line(tmp_path):
     _one_line_error(_cli(ev, "suite", "--agent", str(corrupt), "--episodes", "1"), "corrupt model file")
     _one_line_error(_cli(ev, "suite", "--faults", "stuck:wing", "--episodes", "1"), "unknown fault surface 'wing'")
     _one_line_error(_cli(ev, "suite", "--seed", "5", "--episodes", "1"), "--seed must be >=")
+    _one_line_error(_cli(ev, "suite", "--baseline", "pid", "--episodes", "1"), "unknown baseline 'pid'")
     _one_line_error(
         _cli(ev, "suite", "--envelope", "lambda:[1,2]", "--episodes", "1"), "envelope: unknown key(s) ['lambda']"
     )

@@ -118,3 +118,17 @@ def test_controller_carries_the_options():
     )
     with pytest.raises(ValueError, match="unknown saturation 'hedge'"):
         ManeuverEnv(saturation="hedge")
+
+
+def test_the_suite_flies_the_saturation_aware_laws_as_baselines():
+    from inversion_gym.agents.suite import BASELINES, baseline_method, evaluate_method
+
+    settings = {"task": "phi_alpha_beta", "uncertainty": "uniform", "actuators": "realistic"}
+    seeds = list(range(950_000, 950_040))
+    paper, _ = evaluate_method(baseline_method("inversion"), settings, seeds)
+    aware, _ = evaluate_method(baseline_method("anti_windup+governor"), settings, seeds)
+    assert paper["departures"] >= 4 and aware["departures"] < paper["departures"]
+    assert aware["nominal_rms_error_deg"] == pytest.approx(paper["nominal_rms_error_deg"], rel=1e-9)
+    assert set(BASELINES) == {"inversion", *MODES}
+    with pytest.raises(ValueError, match="unknown baseline 'pid'"):
+        baseline_method("pid")

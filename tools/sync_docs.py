@@ -17,7 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 BENCH = ROOT / "bench" / "results"
-FILES = ["README.md", "docs/env.md", "docs/results.md", "docs/robustness.md", "docs/paper.md", "docs/speed.md"]
+FILES = ["README.md", "docs/env.md", "docs/results.md", "docs/robustness.md", "docs/paper.md", "docs/speed.md",
+         "docs/saturation.md"]  # fmt: skip
 BLOCK = re.compile(
     r"(<!-- generated: (?P<name>[\w-]+) \(tools/sync_docs.py\) -->\n)(?P<body>.*?)(<!-- end: (?P=name) -->)", re.S
 )
@@ -25,6 +26,9 @@ BLOCK = re.compile(
 #: Row labels of the suite tables (the JSON names the methods by file stem).
 LABELS = {
     "inversion": "inversion (the paper's law, baseline)",
+    "anti_windup": "anti-windup (saturation-aware law)",
+    "governor": "reference governor (saturation-aware law)",
+    "anti_windup+governor": "anti-windup + governor (saturation-aware law)",
     "incremental": "incremental expert (teacher)",
     "sac_residual_phi_alpha_beta": "SAC residual (shipped)",
     "sac_direct_phi_alpha_beta": "SAC direct, pure RL (shipped)",
@@ -75,17 +79,17 @@ def suite_table(name: str) -> str:
 
 def fault_table() -> str:
     lines = [
-        "| fault (actuators) | RMS error deg [95 % CI] | mean episode RMS deg | departures | how they ended |",
-        "|---|---|---|---|---|",
+        "| fault (actuators) | method | RMS error deg [95 % CI] | mean episode RMS deg | departures | how they ended |",
+        "|---|---|---|---|---|---|",
     ]
     for actuators in ("realistic", "ideal"):
         results = _load(RESULTS / f"faults_{actuators}.json")
-        rows = [("none", results["methods"]["inversion"])]
-        rows += [(key, per["inversion"]) for key, per in results["faults"].items()]
-        for key, r in rows:
+        rows = [("none", name, r) for name, r in results["methods"].items()]
+        rows += [(key, name, r) for key, per in results["faults"].items() for name, r in per.items()]
+        for key, name, r in rows:
             ends = ", ".join(f"{k} {v}" for k, v in r["terminations"].items() if k != "time_limit") or "-"
             lines.append(
-                f"| {key} ({actuators}) | {r['rms_error_deg']:.3g} {_ci(r['rms_error_deg_ci95'])} | "
+                f"| {key} ({actuators}) | {name} | {r['rms_error_deg']:.3g} {_ci(r['rms_error_deg_ci95'])} | "
                 f"{r['mean_episode_rms_error_deg']:.3g} | {r['departures']} / {r['episodes']} | {ends} |"
             )
     return "\n".join(lines)
@@ -162,6 +166,7 @@ RENDER = {
     "suite": lambda: suite_table("suite.json"),
     "suite-fullroll": lambda: suite_table("suite_fullroll.json"),
     "suite-fullroll-lambda1-3": lambda: suite_table("suite_fullroll_lambda1-3.json"),
+    "suite-full-envelope": lambda: suite_table("suite_full_envelope.json"),
     "faults": fault_table,
     "paper": paper_table,
     "sampled-data": sampled_table,

@@ -137,6 +137,13 @@ class ManeuverEnv(gym.Env):
       delay of k control steps. The inversion law does not know the limits.
     * ``control_dt`` (0.005 s), ``substeps`` (1), ``action_repeat`` (1), ``duration`` (8 s).
     * ``observe_mismatch`` (False): append the model mismatch to the observation (39 entries).
+    * ``saturation`` (None: the paper's law): the law's saturation-aware options (``inversion_gym.saturation``),
+      ``"anti_windup"`` (the integrators hold while the law commands a surface beyond its position limit),
+      ``"governor"`` (the Eq. (40) references run on their own time tau, slowed while the commands exceed the
+      limits), ``"anti_windup+governor"``, a mapping of ``Saturation``'s fields or a ``Saturation``. The law
+      knows the position limits, never the aircraft. The maneuver is scored against the commanded
+      references z_c(t) in any case: the tracking errors in the reward, the info and observation entries
+      0-2 are against them, while entries 17-25 hold the reference the law flies (the governed one).
     * ``residual_scale_deg``, ``residual_gate_deg_s2``, ``reward_error_scale_deg``, ``reward_rate_scale_deg_s``,
       ``residual_penalty``, ``departure_penalty``, ``alpha_limit_deg``, ``beta_limit_deg``,
       ``theta_limit_deg``, ``singular_tol``, ``envelope``, ``fault``: as above.
@@ -150,6 +157,7 @@ class ManeuverEnv(gym.Env):
     over the tracked angles: phi/alpha|theta/beta, or alpha/beta for the p task), ``nmae`` (running mean
     absolute error of each tracked angle divided by the range its reference has covered, at least 1
     deg, averaged), ``residual_gate`` (the residual's present authority, 1 without a gate),
+    ``reference_time`` (tau, the time of the references the law flies: t unless the governor slows them),
     ``plant_params``, ``design_params`` and ``scenario``; on the episode's last step
     also ``rms_error_deg_per_output``, ``max_abs_u_deg``, ``rms_u_deg`` (per output or surface, over
     every control sample of the episode) and ``samples``.
