@@ -1,9 +1,11 @@
 #!/usr/bin/env python
 """Pick a run's checkpoint on validation draws (seeds apart from training and from the reported suite):
-the lowest pooled RMS error among those with no more departures than the baseline and a nominal RMS
-within 5 % of the baseline's (else the lowest RMS overall, flagged). Writes a JSON table beside.
+the lowest ``--metric`` (pooled RMS error, or the mean episode RMS) among those with no more departures
+than the ``--baseline`` law and a nominal RMS within 5 % of its (else the lowest overall, flagged), on the
+run's own envelope. Writes a JSON table beside.
 
-    python bench/select_checkpoint.py RUN_DIR [--episodes 50] [--seed 950000] [--copy-to PATH]
+    python bench/select_checkpoint.py RUN_DIR [--episodes 50] [--seed 950000] [--baseline NAME]
+        [--metric {rms,mean_episode_rms}] [--copy-to PATH]
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=VALIDATION_SEED)
     p.add_argument("--copy-to", default=None)
+    p.add_argument("--baseline", default="inversion", help="the law whose departures and nominal error bound the pick")
+    p.add_argument("--metric", default="rms", choices=("rms", "mean_episode_rms"), help="what the pick minimises")
     args = p.parse_args()
     run = Path(args.run_dir)
     ckpts = [q for q in (run / "pretrained.zip",) if q.is_file()]
@@ -49,14 +53,16 @@ def main() -> None:
         "actuators": "realistic",
         "envelope": trained_on.get("envelope"),
     }
-    base = evaluate(baseline_method(), kwargs, seeds)
+    kwargs = {k: v for k, v in kwargs.items() if v is not None}
+    base = evaluate(baseline_method(args.baseline), kwargs, seeds)
     rows = {"inversion": base}
     for ck in ckpts:
         model, meta = load_agent(ck)
         rows[ck.name] = evaluate(agent_method(ck.stem, model, meta), kwargs, seeds)
         r = rows[ck.name]
         print(
-            f"{ck.name:32s} rms {r['rms']:.4g} (base {base['rms']:.4g})  departures {r['departures']} "
+            f"{ck.name:32s} rms {r['rms']:.4g} (base {base['rms']:.4g})  mean episode {r['mean_episode_rms']:.4g} "
+            f"(base {base['mean_episode_rms']:.4g})  departures {r['departures']} "
             f"(base {base['departures']})  nominal {r['nominal_rms']:.4f} (base {base['nominal_rms']:.4f})",
             flush=True,
         )
@@ -66,8 +72,10 @@ def main() -> None:
         if k != "inversion" and r["departures"] <= base["departures"] and r["nominal_rms"] <= 1.05 * base["nominal_rms"]
     ]
     pool = ok or [k for k in rows if k != "inversion"]
-    best = min(pool, key=lambda k: rows[k]["rms"])
+    best = min(pool, key=lambda k: rows[k][args.metric])
     out = {
+        "baseline": args.baseline,
+        "metric": args.metric,
         "validation_seed": args.seed,
         "episodes": args.episodes,
         "settings": kwargs,
