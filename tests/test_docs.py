@@ -47,3 +47,13 @@ def test_readme_is_a_short_front_door():
     for link in ("docs/model.md", "docs/env.md", "docs/results.md", "docs/paper.md", "docs/robustness.md",
                  "docs/speed.md", "docs/saturation.md"):  # fmt: skip
         assert link in text and (ROOT / link).is_file()
+
+
+def test_the_readme_snippets_run():
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    code = "\n".join(re.findall(r"```python\n(.*?)```", text, re.S))
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    assert namespace["summary"]["episodes"] == 20 and namespace["action"].shape == (3,)
