@@ -681,3 +681,21 @@ def test_observe_mismatch_appends_the_model_mismatch():
     assert vec.reset(seed=5)[0].shape == (3, 39) and vec.single_observation_space.shape == (39,)
     with pytest.raises(ValueError, match="observe_mismatch must be True or False"):
         ManeuverEnv(observe_mismatch=1)
+
+
+def test_a_copied_or_pickled_env_flies_its_own_episode():
+    import copy
+    import pickle
+
+    env = ManeuverEnv(uncertainty="uniform")
+    env.reset(seed=0)
+    for _ in range(100):
+        env.step(np.zeros(3))
+    for clone in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+        obs, _ = clone.reset(seed=1)
+        _, _, _, _, info = clone.step(np.zeros(3))
+        assert info["t"] == pytest.approx(0.005)
+        fresh = ManeuverEnv(uncertainty="uniform")
+        fresh_obs, _ = fresh.reset(seed=1)
+        np.testing.assert_array_equal(obs, fresh_obs)
+    assert env.step(np.zeros(3))[4]["t"] == pytest.approx(0.505)  # the original is untouched
