@@ -353,12 +353,14 @@ def build_parser() -> argparse.ArgumentParser:
     paper.set_defaults(func=run_paper)
     suite = sub.add_parser("suite", help="held-out robustness suite of the baseline and agents")
     suite.add_argument("--agent", nargs="+", metavar="PATH", help="SB3 model zip(s); loads only these paths")
-    suite.add_argument("--episodes", type=int, default=50)
-    suite.add_argument("--seed", type=int, default=TEST_SEED, help=f"first held-out seed (>= {SUITE_MIN_SEED})")
+    suite.add_argument("--episodes", type=int, default=50, help="held-out draws per method (default: 50)")
+    suite.add_argument(
+        "--seed", type=int, default=TEST_SEED, help=f"first held-out seed (>= {SUITE_MIN_SEED}; default: {TEST_SEED})"
+    )
     suite.add_argument("--task", default=None, help="default: the first agent's task, else phi_alpha_beta")
-    suite.add_argument("--uncertainty", default="uniform")
-    suite.add_argument("--spread", type=float, default=0.3)
-    suite.add_argument("--actuators", default="realistic")
+    suite.add_argument("--uncertainty", default="uniform", help="none, paper or uniform (default: uniform)")
+    suite.add_argument("--spread", type=float, default=0.3, help="uniform uncertainty's spread (default: 0.3)")
+    suite.add_argument("--actuators", default="realistic", help="ideal or realistic (default: realistic)")
     suite.add_argument(
         "--envelope",
         nargs="+",

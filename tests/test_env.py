@@ -699,3 +699,12 @@ def test_a_copied_or_pickled_env_flies_its_own_episode():
         fresh_obs, _ = fresh.reset(seed=1)
         np.testing.assert_array_equal(obs, fresh_obs)
     assert env.step(np.zeros(3))[4]["t"] == pytest.approx(0.505)  # the original is untouched
+
+
+def test_a_misspelt_argument_is_a_value_error_listing_the_valid_ones():
+    with pytest.raises(
+        ValueError, match=r"unknown env argument\(s\) \['uncertanty'\]; valid arguments are .*'uncertainty'"
+    ):
+        ManeuverEnv(uncertanty="uniform")
+    with pytest.raises(ValueError, match=r"unknown env argument\(s\) \['actuator'\]"):
+        ManeuverVectorEnv(2, actuator="realistic")

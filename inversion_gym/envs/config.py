@@ -237,6 +237,16 @@ class EnvConfig:
         return base
 
     @classmethod
+    def from_kwargs(cls, **kwargs) -> EnvConfig:
+        """``EnvConfig(**kwargs)``, with an unknown argument a ValueError that names it and lists the valid
+        ones (a misspelt keyword would otherwise be a TypeError)."""
+        valid = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(kwargs) - set(valid))
+        if unknown:
+            raise ValueError(f"unknown env argument(s) {unknown}; valid arguments are {valid}")
+        return cls(**kwargs)
+
+    @classmethod
     def agent_fields(cls) -> tuple[str, ...]:
         """The fields of the agent's interface (see ``_agent``)."""
         return tuple(f.name for f in dataclasses.fields(cls) if f.metadata.get("agent"))

@@ -168,7 +168,7 @@ class ManeuverEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, **kwargs):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid choices are {self.metadata['render_modes']}")
-        self.config = EnvConfig(**kwargs)
+        self.config = EnvConfig.from_kwargs(**kwargs)
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (self.config.obs_dim,), np.float32)

@@ -67,7 +67,7 @@ class ManeuverVectorEnv(VectorEnv):
             raise ValueError(f"unknown autoreset_mode {autoreset_mode!r}; valid choices are {valid}") from None
         if render_mode is not None:
             raise ValueError("ManeuverVectorEnv does not render; use a single ManeuverEnv with render_mode")
-        self.config = EnvConfig(**kwargs)
+        self.config = EnvConfig.from_kwargs(**kwargs)
         self.num_envs = int(num_envs)
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode = None
