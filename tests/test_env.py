@@ -708,3 +708,28 @@ def test_a_misspelt_argument_is_a_value_error_listing_the_valid_ones():
         ManeuverEnv(uncertanty="uniform")
     with pytest.raises(ValueError, match=r"unknown env argument\(s\) \['actuator'\]"):
         ManeuverVectorEnv(2, actuator="realistic")
+
+
+def test_a_rejected_reset_leaves_the_episode_and_the_rng_as_they_were():
+    bad = {"reference": Reference((0, 0, 0), (1, 0.1, 0), 1.5, t0=1.0), "plant_params": "II"}
+    env, twin = ManeuverEnv(uncertainty="uniform"), ManeuverEnv(uncertainty="uniform")
+    for e in (env, twin):
+        e.reset(seed=3)
+        for _ in range(100):
+            e.step(np.zeros(3))
+    with pytest.raises(ValueError, match="t0 = 0"):
+        env.reset(seed=9, options=bad)
+    a, b = env.step(np.zeros(3)), twin.step(np.zeros(3))
+    np.testing.assert_array_equal(a[0], b[0])
+    assert a[4]["t"] == pytest.approx(0.505) and a[4]["plant_params"] == b[4]["plant_params"]
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])  # the RNG was not reseeded
+    venv, vtwin = ManeuverVectorEnv(3, uncertainty="uniform"), ManeuverVectorEnv(3, uncertainty="uniform")
+    for e in (venv, vtwin):
+        e.reset(seed=3)
+        for _ in range(50):
+            e.step(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="t0 = 0"):
+        venv.reset(seed=9, options=bad)
+    for _ in range(2000):  # through the autoresets: the rejected options were not stored
+        a, b = venv.step(np.zeros((3, 3))), vtwin.step(np.zeros((3, 3)))
+        np.testing.assert_array_equal(a[0], b[0])

@@ -182,6 +182,20 @@ class ManeuverEnv(gym.Env):
         self._s, self._c, self._g = self._batch.S[0], self._batch.C[0], self._batch.G
         self._w = np.empty(WORK)
 
+    def _snapshot(self):
+        rng = self._np_random
+        return (rng, None if rng is None else rng.bit_generator.state, self._np_random_seed,
+                self._batch.S.copy(), self._batch.C.copy(), list(self._batch.episodes))  # fmt: skip
+
+    def _restore(self, saved) -> None:
+        rng, rng_state, seed, S, C, episodes = saved
+        if rng is not None:
+            rng.bit_generator.state = rng_state
+        self._np_random, self._np_random_seed = rng, seed
+        self._batch.S[:] = S
+        self._batch.C[:] = C
+        self._batch.episodes[:] = episodes
+
     def __getstate__(self):
         state = dict(self.__dict__)
         for key in ("_s", "_c", "_g", "_w", "_fig"):
@@ -208,12 +222,17 @@ class ManeuverEnv(gym.Env):
         return self._batch.rate_commands()[0]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        ep = draw_episode(self.config, self.np_random, options)
-        self._batch.load(0, ep)
-        obs = np.empty((1, self.config.obs_dim), np.float32)
-        out = np.zeros((1, NOUT))
-        self._batch.reset_rows(np.zeros(1, dtype=np.int64), obs, out)
+        saved = self._snapshot()
+        try:
+            super().reset(seed=seed)
+            ep = draw_episode(self.config, self.np_random, options)
+            self._batch.load(0, ep)
+            obs = np.empty((1, self.config.obs_dim), np.float32)
+            out = np.zeros((1, NOUT))
+            self._batch.reset_rows(np.zeros(1, dtype=np.int64), obs, out)
+        except Exception:  # a rejected reset leaves the env, its episode and its RNG as they were
+            self._restore(saved)
+            raise
         if self.render_mode is not None:
             self._history = []
             self._record(out[0])

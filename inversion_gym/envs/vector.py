@@ -115,17 +115,38 @@ class ManeuverVectorEnv(VectorEnv):
         self._batch.reset_rows(rows.astype(np.int64), obs, out)
 
     def reset(self, *, seed=None, options: dict | None = None):
-        self._seed(seed)
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
-        rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
         if mask is not None and np.asarray(mask).shape != (self.num_envs,):
             raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {np.asarray(mask).shape}")
+        rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        saved = self._snapshot()
+        try:
+            self._seed(seed)
+            out = np.zeros((self.num_envs, K.NOUT))
+            obs = self._obs.copy()
+            self._reset_rows(rows, obs, out, options)
+        except Exception:  # a rejected reset leaves every sub-env, its RNG and the stored options as they were
+            self._restore(saved)
+            raise
+        self._obs[:] = obs
         self._options = options
-        out = np.zeros((self.num_envs, K.NOUT))
-        self._reset_rows(rows, self._obs, out, options)
         self._pending[rows] = False
         return self._obs.copy(), self._info(out)
+
+    def _snapshot(self):
+        states = [None if r is None else r.bit_generator.state for r in self._rngs]
+        return list(self._rngs), states, self._batch.S.copy(), self._batch.C.copy(), list(self._batch.episodes)
+
+    def _restore(self, saved) -> None:
+        rngs, states, S, C, episodes = saved
+        for rng, state in zip(rngs, states, strict=True):
+            if rng is not None:
+                rng.bit_generator.state = state
+        self._rngs = rngs
+        self._batch.S[:] = S
+        self._batch.C[:] = C
+        self._batch.episodes[:] = episodes
 
     def step(self, actions):
         A = check_action(actions, (self.num_envs, 3))
