@@ -248,7 +248,7 @@ def run_suite(args) -> int:
     _print_tables(results, settings["task"])
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(results, indent=2))
+        Path(args.json).write_text(json.dumps(results, indent=2, allow_nan=False))
         print(f"JSON written to {args.json}")
     if args.csv:
         _write_suite_csv(Path(args.csv), results)

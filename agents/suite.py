@@ -170,7 +170,8 @@ def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
         "median_episode_rms_error_deg": float(np.median(ep_rms)),
         "mean_episode_rms_error_deg": float(ep_rms.mean()),
         "mean_episode_rms_error_deg_ci95": _bootstrap(lambda r: ep_rms[r].mean(), n, rng),
-        "rms_error_deg_completed_episodes": pooled(np.flatnonzero(~dep)) if (~dep).any() else float("nan"),
+        # None (JSON null) when every episode departed: there is no completed episode to pool
+        "rms_error_deg_completed_episodes": pooled(np.flatnonzero(~dep)) if (~dep).any() else None,
         "mean_episode_samples": float(ns.mean()),
         "nmae": float(nmae.mean()),
         "nmae_ci95": _bootstrap(lambda r: nmae[r].mean(), n, rng),

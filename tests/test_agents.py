@@ -439,3 +439,12 @@ def test_suite_on_the_shipped_agents(tmp_path):
     assert (
         res["methods"]["incremental"]["nominal_rms_error_deg"] == res["methods"]["inversion"]["nominal_rms_error_deg"]
     )
+
+
+def test_the_suite_summary_is_strict_json_when_every_episode_departs():
+    from inversion_gym.agents.suite import EpisodeRecord, summarise
+
+    departed = [EpisodeRecord(np.ones(3), 10, 0.1, np.ones(3), np.ones(3), "beta_limit") for _ in range(3)]
+    summary = summarise(departed, "phi_alpha_beta")
+    assert summary["departures"] == 3 and summary["rms_error_deg_completed_episodes"] is None
+    json.dumps(summary, allow_nan=False)  # raises on NaN or inf

@@ -733,3 +733,11 @@ def test_a_rejected_reset_leaves_the_episode_and_the_rng_as_they_were():
     for _ in range(2000):  # through the autoresets: the rejected options were not stored
         a, b = venv.step(np.zeros((3, 3))), vtwin.step(np.zeros((3, 3)))
         np.testing.assert_array_equal(a[0], b[0])
+
+
+def test_the_vector_env_refuses_a_step_before_reset():
+    venv = ManeuverVectorEnv(2)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros((2, 3)))
+    venv.reset(seed=0)
+    assert np.all(np.isfinite(venv.step(np.zeros((2, 3)))[1]))

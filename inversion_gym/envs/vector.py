@@ -81,6 +81,7 @@ class ManeuverVectorEnv(VectorEnv):
         self._pending = np.zeros(self.num_envs, dtype=bool)  # NextStep: reset on the next step
         self._parallel = self.num_envs >= parallel_threshold
         self._options = None
+        self._started = False  # set by the first reset of every sub-env
 
     @property
     def episodes(self):
@@ -131,6 +132,7 @@ class ManeuverVectorEnv(VectorEnv):
             raise
         self._obs[:] = obs
         self._options = options
+        self._started = all(ep is not None for ep in self._batch.episodes)
         self._pending[rows] = False
         return self._obs.copy(), self._info(out)
 
@@ -149,6 +151,8 @@ class ManeuverVectorEnv(VectorEnv):
         self._batch.episodes[:] = episodes
 
     def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
         A = check_action(actions, (self.num_envs, 3))
         if not A.flags.c_contiguous:
             A = np.ascontiguousarray(A)
