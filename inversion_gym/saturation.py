@@ -50,11 +50,13 @@ class Saturation:
     def __post_init__(self) -> None:
         object.__setattr__(self, "anti_windup", flag("Saturation.anti_windup", self.anti_windup))
         object.__setattr__(self, "governor", flag("Saturation.governor", self.governor))
-        limits = numbers("Saturation.limits_deg", self.limits_deg, 3, "aileron, rudder, elevator", low=0.0,
-                         low_open=True)  # fmt: skip
+        limits = numbers(
+            "Saturation.limits_deg", self.limits_deg, 3, "aileron, rudder, elevator", low=0.0, low_open=True
+        )
         object.__setattr__(self, "limits_deg", limits)
-        object.__setattr__(self, "governor_gain", number("Saturation.governor_gain", self.governor_gain, low=0.0,
-                                                         low_open=True))  # fmt: skip
+        object.__setattr__(
+            self, "governor_gain", number("Saturation.governor_gain", self.governor_gain, low=0.0, low_open=True)
+        )
         tc = number("Saturation.governor_time_constant", self.governor_time_constant, low=0.0, low_open=True)
         object.__setattr__(self, "governor_time_constant", tc)
 
@@ -70,8 +72,15 @@ class Saturation:
     @property
     def packed(self) -> np.ndarray:
         """The vector the kernels read."""
-        return np.array([float(self.anti_windup), float(self.governor), *np.radians(self.limits_deg),
-                         self.governor_gain, self.governor_time_constant])  # fmt: skip
+        return np.array(
+            [
+                float(self.anti_windup),
+                float(self.governor),
+                *np.radians(self.limits_deg),
+                self.governor_gain,
+                self.governor_time_constant,
+            ]
+        )
 
     @classmethod
     def parse(cls, spec, limits_deg=(21.5, 30.0, 25.0)) -> Saturation:
@@ -88,11 +97,13 @@ class Saturation:
         if isinstance(spec, Mapping):
             unknown = sorted(set(spec) - {f.name for f in dataclasses.fields(cls)})
             if unknown:
-                raise ValueError(f"unknown saturation key(s) {unknown}; valid keys are "
-                                 f"{[f.name for f in dataclasses.fields(cls)]}")  # fmt: skip
+                raise ValueError(
+                    f"unknown saturation key(s) {unknown}; valid keys are {[f.name for f in dataclasses.fields(cls)]}"
+                )
             return cls(**{"limits_deg": limits_deg, **spec})
-        raise ValueError(f"saturation must be None, one of {list(SATURATION_MODES)}, a mapping or a Saturation, "
-                         f"got {spec!r}")  # fmt: skip
+        raise ValueError(
+            f"saturation must be None, one of {list(SATURATION_MODES)}, a mapping or a Saturation, got {spec!r}"
+        )
 
 
 @kernel

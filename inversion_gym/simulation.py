@@ -170,8 +170,9 @@ def simulate(
     """
     sat = Saturation.parse(saturation)
     if sat.active:
-        return _simulate_saturation(plant, design, task, reference, duration, sample_dt, x0, xi0, gains,
-                                    singular_tol, rtol, atol, sat)  # fmt: skip
+        return _simulate_saturation(
+            plant, design, task, reference, duration, sample_dt, x0, xi0, gains, singular_tol, rtol, atol, sat
+        )
     tid = task_index(task)
     gains = Gains.paper(task) if gains is None else gains
     g = np.append(gains.array, singular_tol)
@@ -205,8 +206,9 @@ def simulate(
     return SimResult(task, ts, S[:, :7], S[:, 7:], U, YC, YCD, REF.reshape(m, 3, 3))
 
 
-def _simulate_saturation(plant, design, task, reference, duration, sample_dt, x0, xi0, gains, singular_tol, rtol,
-                         atol, sat: Saturation) -> SimResult:  # fmt: skip
+def _simulate_saturation(
+    plant, design, task, reference, duration, sample_dt, x0, xi0, gains, singular_tol, rtol, atol, sat: Saturation
+) -> SimResult:
     tid = task_index(task)
     gains = Gains.paper(task) if gains is None else gains
     g = np.append(gains.array, singular_tol)

@@ -44,8 +44,15 @@ def test_readme_is_a_short_front_door():
     text = readme.decode()
     for phrase in ("issue", "previous stop", "this stop", "MODEL.md"):
         assert phrase not in text.lower() if phrase != "MODEL.md" else phrase not in text
-    for link in ("docs/model.md", "docs/env.md", "docs/results.md", "docs/paper.md", "docs/robustness.md",
-                 "docs/speed.md", "docs/saturation.md"):  # fmt: skip
+    for link in (
+        "docs/model.md",
+        "docs/env.md",
+        "docs/results.md",
+        "docs/paper.md",
+        "docs/robustness.md",
+        "docs/speed.md",
+        "docs/saturation.md",
+    ):
         assert link in text and (ROOT / link).is_file()
 
 

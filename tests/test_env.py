@@ -466,8 +466,15 @@ def test_env_card_has_every_section_and_the_observation_layout():
     from inversion_gym.envs.layout import OBS
 
     card = inspect.cleandoc(ManeuverEnv.__doc__)
-    for section in ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",
-                    "Episode End", "Arguments"):  # fmt: skip
+    for section in (
+        "Description",
+        "Action Space",
+        "Observation Space",
+        "Rewards",
+        "Starting State",
+        "Episode End",
+        "Arguments",
+    ):
         assert f"## {section}" in card
     for span, _, doc in OBS.table():  # the observation table is the layout the kernel writes
         assert f"| {span} | {doc} |" in card

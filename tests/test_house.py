@@ -55,8 +55,11 @@ def _package_imports(path: Path, package: str) -> set[str]:
 
 
 def test_lower_layers_never_import_higher_ones():
-    files = [(p, "inversion_gym." + p.stem if p.parent.name == "inversion_gym" else "inversion_gym.envs." + p.stem)
-             for p in (ROOT / "inversion_gym").rglob("*.py") if p.stem != "__init__"]  # fmt: skip
+    files = [
+        (p, "inversion_gym." + p.stem if p.parent.name == "inversion_gym" else "inversion_gym.envs." + p.stem)
+        for p in (ROOT / "inversion_gym").rglob("*.py")
+        if p.stem != "__init__"
+    ]
     files += [(p, "inversion_gym.agents." + p.stem) for p in (ROOT / "agents").glob("*.py") if p.stem != "__init__"]
     checked = 0
     for path, module in files:

@@ -17,8 +17,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 BENCH = ROOT / "bench" / "results"
-FILES = ["README.md", "docs/env.md", "docs/results.md", "docs/robustness.md", "docs/paper.md", "docs/speed.md",
-         "docs/saturation.md"]  # fmt: skip
+FILES = [
+    "README.md",
+    "docs/env.md",
+    "docs/results.md",
+    "docs/robustness.md",
+    "docs/paper.md",
+    "docs/speed.md",
+    "docs/saturation.md",
+]
 BLOCK = re.compile(
     r"(<!-- generated: (?P<name>[\w-]+) \(tools/sync_docs.py\) -->\n)(?P<body>.*?)(<!-- end: (?P=name) -->)", re.S
 )
@@ -104,19 +111,32 @@ def _fmt(values, nd=3) -> str:
 def paper_table() -> str:
     from inversion_gym.scenarios import PAPER_REPORTED
 
-    head = ["task", "case", "fig", "max abs err deg", "paper err deg", "max abs u deg (da, dr, de)", "paper u deg",
-            "max abs y - yc deg/s (p, q, r)", "paper notes"]  # fmt: skip
+    head = [
+        "task",
+        "case",
+        "fig",
+        "max abs err deg",
+        "paper err deg",
+        "max abs u deg (da, dr, de)",
+        "paper u deg",
+        "max abs y - yc deg/s (p, q, r)",
+        "paper notes",
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for rec in _load(RESULTS / "paper.json"):
         rep = PAPER_REPORTED[(rec["task"], rec["case"])]
         paper_u = rep.get("u_deg")
         cells = [
-            rec["task"], rec["case"], str(rec["figure"]),
-            _fmt([round(v, 4) for v in rec["max_abs_error_deg"]]), _fmt(rep.get("error_deg")),
+            rec["task"],
+            rec["case"],
+            str(rec["figure"]),
+            _fmt([round(v, 4) for v in rec["max_abs_error_deg"]]),
+            _fmt(rep.get("error_deg")),
             _fmt([round(v, 1) for v in rec["max_abs_u_deg"]]),
             ("" if paper_u is None else rep["u_kind"] + " ") + _fmt(paper_u),
-            _fmt([round(v, 3) for v in rec["max_abs_rate_error_deg_s"]]), rep.get("text", ""),
-        ]  # fmt: skip
+            _fmt([round(v, 3) for v in rec["max_abs_rate_error_deg_s"]]),
+            rep.get("text", ""),
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -148,7 +168,7 @@ def speed_table() -> str:
         f"| plant only, the env's own RK4 kernel (no reference counting), one thread | "
         f"{b['plant_only_steps_per_s_median']:,.0f} steps/s | |",
         f"| ratio | {b['ratio_median']:.3f} | |",
-    ]  # fmt: skip
+    ]
     for n, v in r["batched_env_steps_per_s"].items():
         if n != "4096":
             lines.append(f"| batched env, N = {n} | {v['median']:,.0f} env-steps/s | |")

@@ -184,8 +184,14 @@ class ManeuverEnv(gym.Env):
 
     def _snapshot(self):
         rng = self._np_random
-        return (rng, None if rng is None else rng.bit_generator.state, self._np_random_seed,
-                self._batch.S.copy(), self._batch.C.copy(), list(self._batch.episodes))  # fmt: skip
+        return (
+            rng,
+            None if rng is None else rng.bit_generator.state,
+            self._np_random_seed,
+            self._batch.S.copy(),
+            self._batch.C.copy(),
+            list(self._batch.episodes),
+        )
 
     def _restore(self, saved) -> None:
         rng, rng_state, seed, S, C, episodes = saved
