@@ -9,14 +9,15 @@ overridden by ``--hyperparams k:v``. A run is saved under ``{log-folder}/{algo}/
 with "/" written "-"): the final model ``{env}.zip``, ``best_model.zip`` (on held-out evaluation draws),
 checkpoints ``rl_model_{steps}_steps.zip`` (and replay buffers for SAC/TD3), ``pretrained.zip`` (the
 actor behaviour-cloned from an expert before RL, with the ``pretrain`` hyperparameter), ``config.yml``,
-``args.yml``, ``evaluations.npz``; TensorBoard logs go to ``-tb``. Ctrl-C saves the model and a
-checkpoint; ``--resume PATH`` continues from a saved zip with its timestep count (and replay buffer).
+``args.yml``, ``evaluations.npz``; TensorBoard logs go to ``-tb``. Ctrl-C or SIGTERM saves the model and
+a checkpoint (exit code 130 or 143); ``--resume PATH`` continues from a saved zip with its timestep count (and replay buffer).
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+import signal
 import sys
 from pathlib import Path
 
@@ -313,8 +314,8 @@ def create_callbacks(args, hyper, model, eval_env, run_dir: Path, expert) -> lis
 
 
 def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resumed: bool) -> bool:
-    """Train to ``n_timesteps`` and save the model (and replay buffer); Ctrl-C also saves a checkpoint.
-    Returns whether the run was interrupted."""
+    """Train to ``n_timesteps`` and save the model (and replay buffer); Ctrl-C or SIGTERM also saves a
+    checkpoint. Returns the exit code: 0, or 128 + the signal's number if the run was interrupted."""
     from stable_baselines3.common.callbacks import CallbackList
 
     progress = sys.stdout.isatty() if args.progress is None else args.progress
@@ -324,6 +325,13 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
     interrupted = False
     if args.verbose:
         print(f"training {args.algo} on {args.env} for {remaining} steps -> {run_dir}", flush=True)
+    received = []
+
+    def stop(signum, frame):  # SIGTERM (timeout, schedulers, cluster managers) is handled as Ctrl-C
+        received.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)
     try:
         if remaining > 0:
             model.learn(
@@ -335,6 +343,8 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
             )
     except KeyboardInterrupt:
         interrupted = True
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     model.save(run_dir / f"{name}.zip")
     if off_policy:
         model.save_replay_buffer(run_dir / "replay_buffer.pkl")
@@ -346,7 +356,7 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
         print(f"interrupted at {model.num_timesteps} steps; saved {run_dir / (name + '.zip')} and {ckpt}", flush=True)
     elif args.verbose:
         print(f"saved {run_dir / (name + '.zip')} after {model.num_timesteps} steps", flush=True)
-    return interrupted
+    return (128 + (received[0] if received else signal.SIGINT)) if interrupted else 0
 
 
 def train(args) -> int:
@@ -363,10 +373,10 @@ def train(args) -> int:
     model = create_model(args, hyper, env, run_dir, resume, expert)
     (run_dir / "args.yml").write_text(yaml.safe_dump({k: v for k, v in vars(args).items() if k != "func"}))
     callbacks = create_callbacks(args, hyper, model, eval_env, run_dir, expert)
-    interrupted = learn_and_save(args, model, callbacks, run_dir, hyper["n_timesteps"], resume is not None)
+    code = learn_and_save(args, model, callbacks, run_dir, hyper["n_timesteps"], resume is not None)
     env.close()
     eval_env.close()
-    return 130 if interrupted else 0
+    return code
 
 
 def main(argv=None) -> int:

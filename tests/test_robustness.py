@@ -210,7 +210,8 @@ def test_fuzz_batched_env(seed, spread, task):
 
 # ---- interrupted training --------------------------------------------------------------------------------
 @pytest.mark.slow
-def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, sig, code):
     args = [
         sys.executable,
         str(ROOT / "train.py"),
@@ -242,9 +243,9 @@ def test_sigint_saves_a_checkpoint_and_resume_continues(tmp_path):
     deadline = time.time() + 300
     while time.time() < deadline and len(list(run.glob("rl_model_*_steps.zip"))) < 2:
         time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     assert "interrupted at" in out
     final = run / "InversionGym-PhiAlphaBeta-v0.zip"
     from inversion_gym.agents.io import load_agent
