@@ -10,7 +10,8 @@ with "/" written "-"): the final model ``{env}.zip``, ``best_model.zip`` (on hel
 checkpoints ``rl_model_{steps}_steps.zip`` (and replay buffers for SAC/TD3), ``pretrained.zip`` (the
 actor behaviour-cloned from an expert before RL, with the ``pretrain`` hyperparameter), ``config.yml``,
 ``args.yml``, ``evaluations.npz``; TensorBoard logs go to ``-tb``. Ctrl-C or SIGTERM saves the model and
-a checkpoint (exit code 130 or 143); ``--resume PATH`` continues from a saved zip with its timestep count (and replay buffer).
+a checkpoint (exit code 130 or 143); ``--resume PATH`` continues from a saved zip with its timestep count
+(and replay buffer).
 """
 
 from __future__ import annotations
