@@ -66,7 +66,7 @@ __all__ = [
     "SingularSetError",
     "InversionController",
     "ControlOutput",
-    "control_kernel",
+    "control_given_ref",
     "task_index",
     "tracked_slots",
 ]
@@ -284,19 +284,10 @@ def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
 
 
 @kernel
-def control_kernel(task, x, xi, t, refp, P, gains, u, yc, ycd, xid, work):
-    """Outer then inner loop. ``gains`` = (lambda1, lambda2, lambda3, lambda0, mu1, mu0, singular_tol);
-    ``work`` (>= 16,) receives the design drift f(x) in [0:7] and the reference at t in [7:16].
-
-    Returns (status, nearness of D1, nearness of G). On a singular status u is zero.
-    """
-    reference_kernel(refp, t, work[7:16])
-    return control_given_ref(task, x, xi, work[7:16], P, gains, u, yc, ycd, xid, work[0:7])
-
-
-@kernel
 def control_given_ref(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd):
-    """``control_kernel`` with the reference already evaluated into ``ref`` (9,); ``fd`` (7,) is work."""
+    """Outer then inner loop with the reference evaluated into ``ref`` (9,: values, first, second derivatives);
+    ``gains`` = (lambda1, lambda2, lambda3, lambda0, mu1, mu0, singular_tol); ``fd`` (7,) is work (receives the
+    design drift). Returns (status, nearness of D1, nearness of G); on a singular status u is zero."""
     sphi, cphi, sth, cth = math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6])
     return control_given_trig(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd, sphi, cphi, sth, cth)
 

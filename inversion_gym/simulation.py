@@ -21,7 +21,6 @@ from .inversion import (
     Gains,
     SingularSetError,
     control_given_ref,
-    control_kernel,
     task_index,
     tracked_slots,
 )
@@ -44,62 +43,43 @@ __all__ = ["SimResult", "simulate", "simulate_scenario"]
 # Continuous-time closed loop
 # ---------------------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
-def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, out):
-    u, yc, ycd, xid, work = np.empty(3), np.empty(3), np.empty(3), np.empty(4), np.empty(16)
-    x = s[:7]
-    status, near_d, near_g = control_kernel(task, x, s[7:], t, refp, Pdesign, gains, u, yc, ycd, xid, work)
-    xd = np.empty(7)
-    xdot_kernel(x, u, Pplant, xd)
-    out[:7] = xd
-    out[7:] = xid
-    return status, near_d if status == 1 else near_g
-
-
-@njit(cache=True, error_model="numpy")
-def _rhs_saturation_kernel(task, t, s, refp, Pplant, Pdesign, gains, sat, out):
-    """``_rhs_kernel`` with the saturation-aware options: s = (x, xi[, tau, kappa])."""
-    u, yc, ycd, xid, ref, fd = np.empty(3), np.empty(3), np.empty(3), np.empty(4), np.empty(9), np.empty(7)
-    x = s[:7]
-    governed = sat[SAT_GOVERNOR] > 0.0
-    if governed:
+def _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid):
+    """The law at the closed-loop state s = (x, xi[, tau, kappa]): the commanded reference at t, or the
+    governed one at (tau, kappa); the integrators held by the anti-windup. Returns (status, nearness,
+    command excess)."""
+    ref, fd = np.empty(9), np.empty(7)
+    if sat[SAT_GOVERNOR] > 0.0:
         governed_reference(refp, s[11], s[12], ref)
     else:
         reference_kernel(refp, t, ref)
-    status, near_d, near_g = control_given_ref(task, x, s[7:11], ref, Pdesign, gains, u, yc, ycd, xid, fd)
+    status, near_d, near_g = control_given_ref(task, s[:7], s[7:11], ref, Pdesign, gains, u, yc, ycd, xid, fd)
     excess = command_excess(u, sat)
     if sat[SAT_ANTI_WINDUP] > 0.0 and excess > 1.0:
         xid[:] = 0.0
+    return status, near_d if status == 1 else near_g, excess
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, sat, out):
+    """s' of the closed loop: Eq. (1) under the law, the integrators and, with the governor, (tau, kappa)."""
+    u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
+    status, nearness, excess = _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid)
     xd = np.empty(7)
-    xdot_kernel(x, u, Pplant, xd)
+    xdot_kernel(s[:7], u, Pplant, xd)
     out[:7] = xd
     out[7:11] = xid
-    if governed:
+    if sat[SAT_GOVERNOR] > 0.0:
         out[11] = s[12]
         out[12] = (governor_target(excess, sat) - s[12]) / sat[SAT_TIME_CONSTANT]
-    return status, near_d if status == 1 else near_g
+    return status, nearness
 
 
 @njit(cache=True, error_model="numpy")
-def _saturation_samples_kernel(task, ts, S, refp, Pdesign, gains, sat, U, YC, YCD, REF):
-    """The law's command at the samples of a saturation-aware run; REF the commanded reference."""
-    xid, ref, fd = np.empty(4), np.empty(9), np.empty(7)
+def _samples_kernel(task, ts, S, refp, Pdesign, gains, sat, U, YC, YCD, REF):
+    """The law's command at the samples; REF the commanded reference."""
+    xid = np.empty(4)
     for k in range(ts.shape[0]):
-        if sat[SAT_GOVERNOR] > 0.0:
-            governed_reference(refp, S[k, 11], S[k, 12], ref)
-        else:
-            reference_kernel(refp, ts[k], ref)
-        control_given_ref(task, S[k, :7], S[k, 7:11], ref, Pdesign, gains, U[k], YC[k], YCD[k], xid, fd)
-        reference_kernel(refp, ts[k], REF[k])
-
-
-@njit(cache=True, error_model="numpy")
-def _samples_kernel(task, ts, S, refp, Pdesign, gains, U, YC, YCD, REF, STATUS):
-    xid, work = np.empty(4), np.empty(16)
-    for k in range(ts.shape[0]):
-        st, nd, ng = control_kernel(
-            task, S[k, :7], S[k, 7:], ts[k], refp, Pdesign, gains, U[k], YC[k], YCD[k], xid, work
-        )
-        STATUS[k] = st
+        _law_at(task, ts[k], S[k], refp, Pdesign, gains, sat, U[k], YC[k], YCD[k], xid)
         reference_kernel(refp, ts[k], REF[k])
 
 
@@ -169,52 +149,14 @@ def simulate(
     commanded maneuver. Raises ``SingularSetError`` if the trajectory reaches a singular set of the law.
     """
     sat = Saturation.parse(saturation)
-    if sat.active:
-        return _simulate_saturation(
-            plant, design, task, reference, duration, sample_dt, x0, xi0, gains, singular_tol, rtol, atol, sat
-        )
-    tid = task_index(task)
-    gains = Gains.paper(task) if gains is None else gains
-    g = np.append(gains.array, singular_tol)
-    refp = reference.packed
-    s0 = np.concatenate(
-        [
-            initial_state(plant.alpha0) if x0 is None else np.asarray(x0, float),
-            np.zeros(4) if xi0 is None else np.asarray(xi0, float),
-        ]
-    )
-    Pp, Pd = plant.array, design.array
-    t0 = reference.t0
-
-    def rhs(t, s):
-        out = np.empty(11)
-        status, nearness = _rhs_kernel(tid, t, s, refp, Pp, Pd, g, out)
-        if status:
-            raise SingularSetError(SINGULAR_SETS[status], nearness, t)
-        return out
-
-    n = int(round(duration / sample_dt))
-    ts = t0 + np.arange(n + 1) * sample_dt
-    sol = solve_ivp(rhs, (t0, ts[-1]), s0, method="DOP853", t_eval=ts, rtol=rtol, atol=atol)
-    if not sol.success:
-        raise RuntimeError(f"closed-loop integration failed: {sol.message}")
-    S = np.ascontiguousarray(sol.y.T)
-    m = len(ts)
-    U, YC, YCD = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
-    REF, STATUS = np.empty((m, 9)), np.empty(m, dtype=np.int64)
-    _samples_kernel(tid, ts, S, refp, Pd, g, U, YC, YCD, REF, STATUS)
-    return SimResult(task, ts, S[:, :7], S[:, 7:], U, YC, YCD, REF.reshape(m, 3, 3))
-
-
-def _simulate_saturation(
-    plant, design, task, reference, duration, sample_dt, x0, xi0, gains, singular_tol, rtol, atol, sat: Saturation
-) -> SimResult:
     tid = task_index(task)
     gains = Gains.paper(task) if gains is None else gains
     g = np.append(gains.array, singular_tol)
     refp, satp = reference.packed, sat.packed
-    x_start = initial_state(plant.alpha0) if x0 is None else np.asarray(x0, float)
-    parts = [x_start, np.zeros(4) if xi0 is None else np.asarray(xi0, float)]
+    parts = [
+        initial_state(plant.alpha0) if x0 is None else np.asarray(x0, float),
+        np.zeros(4) if xi0 is None else np.asarray(xi0, float),
+    ]
     if sat.governor:
         parts.append(np.array([reference.t0, 1.0]))  # tau, kappa
     s0 = np.concatenate(parts)
@@ -222,7 +164,7 @@ def _simulate_saturation(
 
     def rhs(t, s):
         out = np.empty(len(s0))
-        status, nearness = _rhs_saturation_kernel(tid, t, s, refp, Pp, Pd, g, satp, out)
+        status, nearness = _rhs_kernel(tid, t, s, refp, Pp, Pd, g, satp, out)
         if status:
             raise SingularSetError(SINGULAR_SETS[status], nearness, t)
         return out
@@ -234,8 +176,8 @@ def _simulate_saturation(
     S = np.ascontiguousarray(sol.y.T)
     m = len(ts)
     U, YC, YCD, REF = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 9))
-    _saturation_samples_kernel(tid, ts, S, refp, Pd, g, satp, U, YC, YCD, REF)
-    tau = S[:, 11].copy() if sat.governor else ts.copy()
+    _samples_kernel(tid, ts, S, refp, Pd, g, satp, U, YC, YCD, REF)
+    tau = S[:, 11].copy() if sat.governor else None
     return SimResult(task, ts, S[:, :7], S[:, 7:11], U, YC, YCD, REF.reshape(m, 3, 3), tau)
 
 
