@@ -28,11 +28,46 @@ def _fmt(values, nd=3) -> str:
     return "(" + ", ".join(f"{v:.{nd}g}" if isinstance(v, float) else str(v) for v in values) + ")"
 
 
+def paper_table(records: list[dict]) -> str:
+    """The markdown table of the nine scenarios (``evaluate.py paper --json`` records) beside what the paper
+    reports."""
+    from inversion_gym.scenarios import PAPER_REPORTED
+
+    header = [
+        "task",
+        "case",
+        "fig",
+        "max abs err deg",
+        "paper err deg",
+        "max abs u deg (da, dr, de)",
+        "paper u deg",
+        "max abs y - yc deg/s (p, q, r)",
+        "paper notes",
+    ]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for rec in records:
+        rep = PAPER_REPORTED[(rec["task"], rec["case"])]
+        paper_u = rep.get("u_deg")
+        cells = [
+            rec["task"],
+            rec["case"],
+            str(rec["figure"]),
+            _fmt([round(v, 4) for v in rec["max_abs_error_deg"]]),
+            _fmt(rep.get("error_deg")),
+            _fmt([round(v, 1) for v in rec["max_abs_u_deg"]]),
+            ("" if paper_u is None else rep["u_kind"] + " ") + _fmt(paper_u),
+            _fmt([round(v, 3) for v in rec["max_abs_rate_error_deg_s"]]),
+            rep.get("text", ""),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def run_paper(args) -> int:
-    from inversion_gym.scenarios import CASE_CONDITIONS, PAPER_REPORTED, paper_scenarios
+    from inversion_gym.scenarios import CASE_CONDITIONS, paper_scenarios
     from inversion_gym.simulation import simulate_scenario
 
-    records, rows = [], []
+    records = []
     out_dir = Path(args.out)
     if not args.no_figures:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -43,23 +78,7 @@ def run_paper(args) -> int:
         results.append((sc, res))
     elapsed = time.perf_counter() - start
     for sc, res in results:
-        summary = res.summary()
-        records.append({"task": sc.task, "case": sc.case, "figure": sc.figure, **summary})
-        rep = PAPER_REPORTED[(sc.task, sc.case)]
-        paper_u = rep.get("u_deg")
-        rows.append(
-            [
-                sc.task,
-                sc.case,
-                str(sc.figure),
-                _fmt([round(v, 4) for v in summary["max_abs_error_deg"]]),
-                _fmt(rep.get("error_deg")),
-                _fmt([round(v, 1) for v in summary["max_abs_u_deg"]]),
-                ("" if paper_u is None else rep["u_kind"] + " ") + _fmt(paper_u),
-                _fmt([round(v, 3) for v in summary["max_abs_rate_error_deg_s"]]),
-                rep.get("text", ""),
-            ]
-        )
+        records.append({"task": sc.task, "case": sc.case, "figure": sc.figure, **res.summary()})
         if not args.no_figures:
             from inversion_gym.plotting import time_history_figure
 
@@ -69,21 +88,7 @@ def run_paper(args) -> int:
             )
             fig = time_history_figure(res.t, res.x, res.u, res.yc, res.tracking_error, sc.task, title=title)
             fig.savefig(out_dir / f"fig{sc.figure:02d}_{sc.task}_{sc.case}.png")
-    header = [
-        "task",
-        "case",
-        "fig",
-        "max |err| deg",
-        "paper err deg",
-        "max |u| deg (da, dr, de)",
-        "paper u deg",
-        "max |y-yc| deg/s (p, q, r)",
-        "paper notes",
-    ]
-    print("| " + " | ".join(header) + " |")
-    print("|" + "---|" * len(header))
-    for row in rows:
-        print("| " + " | ".join(row) + " |")
+    print(paper_table(records))
     print(f"\nnine scenarios simulated in {elapsed:.2f} s (DOP853, rtol 1e-11, sampled every 1 ms)")
     if not args.no_figures:
         print(f"figures written to {out_dir}/")

@@ -102,43 +102,11 @@ def fault_table() -> str:
     return "\n".join(lines)
 
 
-def _fmt(values, nd=3) -> str:
-    if values is None:
-        return "-"
-    return "(" + ", ".join(f"{v:.{nd}g}" if isinstance(v, float) else str(v) for v in values) + ")"
-
-
 def paper_table() -> str:
-    from inversion_gym.scenarios import PAPER_REPORTED
+    sys.path.insert(0, str(ROOT))
+    import evaluate
 
-    head = [
-        "task",
-        "case",
-        "fig",
-        "max abs err deg",
-        "paper err deg",
-        "max abs u deg (da, dr, de)",
-        "paper u deg",
-        "max abs y - yc deg/s (p, q, r)",
-        "paper notes",
-    ]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for rec in _load(RESULTS / "paper.json"):
-        rep = PAPER_REPORTED[(rec["task"], rec["case"])]
-        paper_u = rep.get("u_deg")
-        cells = [
-            rec["task"],
-            rec["case"],
-            str(rec["figure"]),
-            _fmt([round(v, 4) for v in rec["max_abs_error_deg"]]),
-            _fmt(rep.get("error_deg")),
-            _fmt([round(v, 1) for v in rec["max_abs_u_deg"]]),
-            ("" if paper_u is None else rep["u_kind"] + " ") + _fmt(paper_u),
-            _fmt([round(v, 3) for v in rec["max_abs_rate_error_deg_s"]]),
-            rep.get("text", ""),
-        ]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return evaluate.paper_table(_load(RESULTS / "paper.json"))
 
 
 def sampled_table() -> str:
