@@ -313,8 +313,9 @@ def integrate_governed(s, c, g, stages, h, xi, w, first):
     refp, sat = c[C_REF : C_REF + R_SIZE], g[G_SAT : G_SAT + SAT_SIZE]
     start, mid, end = w[W_LREF0 : W_LREF0 + 9], w[W_LREF_MID : W_LREF_MID + 9], w[W_LREF_END : W_LREF_END + 9]
     tau, kappa, target = s[S_TAU], s[S_KAPPA], s[S_KT]
-    if first:
-        reference_kernel(refp, tau, start)
+    if first:  # the law's reference at this sample: its values are z_c(tau) (the derivatives are not read)
+        for i in range(9):
+            start[i] = s[S_LREF + i]
     tau_mid, _ = advance_governor(tau, kappa, target, 0.5 * h, sat)
     tau_end, kappa_end = advance_governor(tau, kappa, target, h, sat)
     reference_kernel(refp, tau_mid, mid)
