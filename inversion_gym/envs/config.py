@@ -49,10 +49,6 @@ DEFAULT_ENVELOPES: dict[str, dict[str, tuple[float, float]]] = {
 }
 
 
-def _choice(name: str, value, valid) -> None:
-    choice(name, value, valid)
-
-
 def _positive(name: str, value, allow_zero: bool = False) -> float:
     return number(name, value, low=0.0, low_open=not allow_zero)
 
@@ -86,8 +82,8 @@ class Fault:
     value: float | None = None
 
     def __post_init__(self) -> None:
-        _choice("fault type", self.type, FAULT_TYPES)
-        _choice("fault surface", self.surface, SURFACES)
+        choice("fault type", self.type, FAULT_TYPES)
+        choice("fault surface", self.surface, SURFACES)
         _positive("fault time", self.time, allow_zero=True)
         if self.value is not None:
             number("fault value", self.value)
@@ -154,11 +150,11 @@ class EnvConfig:
     saturation: Saturation | str | Mapping | None = _agent(None)
 
     def __post_init__(self) -> None:
-        _choice("task", self.task, TASKS)
-        _choice("uncertainty", self.uncertainty, UNCERTAINTIES)
-        _choice("action_mode", self.action_mode, ACTION_MODES)
-        _choice("actuators", self.actuators, ACTUATORS)
-        _choice("design_condition", self.design_condition, CONDITIONS)
+        choice("task", self.task, TASKS)
+        choice("uncertainty", self.uncertainty, UNCERTAINTIES)
+        choice("action_mode", self.action_mode, ACTION_MODES)
+        choice("actuators", self.actuators, ACTUATORS)
+        choice("design_condition", self.design_condition, CONDITIONS)
         object.__setattr__(self, "spread", number("spread", self.spread, low=0.0, high=1.0, high_open=True))
         object.__setattr__(
             self, "nominal_fraction", number("nominal_fraction", self.nominal_fraction, low=0.0, high=1.0)
@@ -311,7 +307,7 @@ def draw_episode(cfg: EnvConfig, rng: np.random.Generator, options: Mapping | No
         raise ValueError(f"unknown reset option(s) {unknown}; valid options are {list(RESET_OPTIONS)}")
     scenario = options.get("scenario")
     if scenario is not None:
-        _choice("scenario", scenario, CASES)
+        choice("scenario", scenario, CASES)
         plant_name, design_name = CASE_CONDITIONS[scenario]
         plant = load_condition(plant_name)
         design = load_condition(design_name).design_model()
