@@ -51,7 +51,7 @@ from .dynamics import (
 )
 from .jit import kernel
 from .reference import Reference, reference_kernel
-from .saturation import Saturation, command_excess, governed_reference, governor_target
+from .saturation import Saturation, governed_reference, governor_rate, saturation_response
 from .validation import number
 
 __all__ = [
@@ -406,15 +406,13 @@ class InversionController:
             self.task_id, x, xi, ref, self.design_params.array, self._gains, u, yc, ycd, xid, np.empty(7)
         )
         g_name = {0: "M1", 1: "M2", 2: "G3"}[self.task_id]
-        excess, governor_dot = command_excess(u, self._sat), None
-        if self.saturation.anti_windup and excess > 1.0:
+        excess, held, target = saturation_response(u, self._sat)
+        if held:
             xid[:] = 0.0
+        governor_dot = None
         if self.saturation.governor:
             kappa = self._governor[1]
-            governor_dot = (
-                kappa,
-                (governor_target(excess, self._sat) - kappa) / self.saturation.governor_time_constant,
-            )
+            governor_dot = (kappa, governor_rate(kappa, target, self._sat))
         return status, ControlOutput(u, yc, ycd, xid, {"M": near_d, g_name: near_g}, excess, governor_dot)
 
     def _reference_at(self, t: float) -> np.ndarray:

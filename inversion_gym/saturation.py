@@ -29,7 +29,15 @@ from .jit import kernel
 from .reference import reference_kernel
 from .validation import flag, number, numbers
 
-__all__ = ["Saturation", "SATURATION_MODES", "command_excess", "governor_target", "governed_reference"]
+__all__ = [
+    "Saturation",
+    "SATURATION_MODES",
+    "command_excess",
+    "governor_target",
+    "governor_rate",
+    "governed_reference",
+    "saturation_response",
+]
 
 #: The named modes (``Saturation.parse``).
 SATURATION_MODES = ("none", "anti_windup", "governor", "anti_windup+governor")
@@ -121,6 +129,20 @@ def governor_target(excess, sat):
     if not excess > 1.0:
         return 1.0
     return max(1.0 - sat[SAT_GAIN] * (excess - 1.0), 0.0)
+
+
+@kernel
+def saturation_response(u, sat):
+    """What the options make of the law's command u: (e, hold the integrators?, kappa*). The hold is the
+    anti-windup's (e > 1); kappa* is the governor's target (``governor_target``)."""
+    e = command_excess(u, sat)
+    return e, sat[SAT_ANTI_WINDUP] > 0.0 and e > 1.0, governor_target(e, sat)
+
+
+@kernel
+def governor_rate(kappa, target, sat):
+    """kappa' = (kappa* - kappa) / T."""
+    return (target - kappa) / sat[SAT_TIME_CONSTANT]
 
 
 @kernel

@@ -25,15 +25,7 @@ from .inversion import (
     tracked_slots,
 )
 from .reference import Reference, reference_kernel
-from .saturation import (
-    SAT_ANTI_WINDUP,
-    SAT_GOVERNOR,
-    SAT_TIME_CONSTANT,
-    Saturation,
-    command_excess,
-    governed_reference,
-    governor_target,
-)
+from .saturation import SAT_GOVERNOR, Saturation, governed_reference, governor_rate, saturation_response
 from .scenarios import Scenario, initial_state
 
 __all__ = ["SimResult", "simulate", "simulate_scenario"]
@@ -53,24 +45,24 @@ def _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid):
     else:
         reference_kernel(refp, t, ref)
     status, near_d, near_g = control_given_ref(task, s[:7], s[7:11], ref, Pdesign, gains, u, yc, ycd, xid, fd)
-    excess = command_excess(u, sat)
-    if sat[SAT_ANTI_WINDUP] > 0.0 and excess > 1.0:
+    _, held, target = saturation_response(u, sat)
+    if held:
         xid[:] = 0.0
-    return status, near_d if status == 1 else near_g, excess
+    return status, near_d if status == 1 else near_g, target
 
 
 @njit(cache=True, error_model="numpy")
 def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, sat, out):
     """s' of the closed loop: Eq. (1) under the law, the integrators and, with the governor, (tau, kappa)."""
     u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
-    status, nearness, excess = _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid)
+    status, nearness, target = _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid)
     xd = np.empty(7)
     xdot_kernel(s[:7], u, Pplant, xd)
     out[:7] = xd
     out[7:11] = xid
     if sat[SAT_GOVERNOR] > 0.0:
         out[11] = s[12]
-        out[12] = (governor_target(excess, sat) - s[12]) / sat[SAT_TIME_CONSTANT]
+        out[12] = governor_rate(s[12], target, sat)
     return status, nearness
 
 

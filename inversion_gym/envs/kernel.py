@@ -45,9 +45,8 @@ from ..saturation import (
     SAT_GOVERNOR,
     SAT_SIZE,
     advance_governor,
-    command_excess,
     governed_reference,
-    governor_target,
+    saturation_response,
 )
 from .layout import NU, NX, NXI, OBS, OBS_CLIP, OBS_DIM, OUT, TERMINATION_REASONS, C, G, S, W
 
@@ -401,9 +400,8 @@ def evaluate_law(s, c, g, w):
         s[S_UINV + i] = u[i]
         s[S_YC + i] = yc[i]
     if governed or sat[SAT_ANTI_WINDUP] > 0.0:
-        excess = command_excess(u, sat)
-        s[S_HELD] = 1.0 if sat[SAT_ANTI_WINDUP] > 0.0 and excess > 1.0 else 0.0
-        s[S_KT] = governor_target(excess, sat)
+        _, held, s[S_KT] = saturation_response(u, sat)
+        s[S_HELD] = 1.0 if held else 0.0
     if status == 0 and not _finite(u, NU):
         for i in range(NU):
             s[S_UINV + i] = 0.0
