@@ -794,7 +794,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         metavar="NAME",
         help="also fly these laws with a zero residual beside the paper's (inversion): anti_windup, governor, "
-        "anti_windup+governor",
+        "allocation, or options joined by '+' (anti_windup+governor, anti_windup+allocation, ...)",
     )
     suite.add_argument(
         "--incremental",

@@ -51,7 +51,7 @@ from .dynamics import (
 )
 from .jit import kernel
 from .reference import Reference, reference_kernel
-from .saturation import Saturation, governed_reference, governor_rate, saturation_response
+from .saturation import Saturation, governed_reference, governor_rate, prioritized_allocation, saturation_response
 from .validation import number
 
 __all__ = [
@@ -407,6 +407,7 @@ class InversionController:
         )
         g_name = {0: "M1", 1: "M2", 2: "G3"}[self.task_id]
         excess, held, target = saturation_response(u, self._sat)
+        prioritized_allocation(u, x, self.design_params.array, self._sat)
         if held:
             xid[:] = 0.0
         governor_dot = None

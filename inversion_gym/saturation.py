@@ -1,8 +1,9 @@
 """Saturation-aware options of the inversion law: where the paper's law breaks.
 
 The paper's law assumes the surfaces deliver what it commands. Where a roll asks for more aileron than
-there is, the outer integrators wind up and the law's commands run away. Two options, each off by default
-(then the law is the paper's, bit for bit), know the surfaces' position limits and nothing of the aircraft:
+there is, the outer integrators wind up and the law's commands run away. Three options, each off by default
+(then the law is the paper's, bit for bit), know the surfaces' position limits and nothing more of the
+aircraft than the law's own design model:
 
 * **anti-windup** by conditional integration (Astrom & Hagglund, *Advanced PID Control*, 2006, Sec. 3.5):
   the integrators xi hold while the law commands any surface beyond its limit,
@@ -11,7 +12,16 @@ there is, the outer integrators wind up and the law's commands run away. Two opt
   on their own time tau, ``tau' = kappa``, and kappa follows ``kappa* = clip(1 - gain (e - 1), 0, 1)``
   with time constant ``T``, ``kappa' = (kappa* - kappa) / T``. The law flies ``z_c(tau)`` with the
   derivatives ``kappa z_c'(tau)`` and ``kappa^2 z_c''(tau)``. Without saturation kappa stays 1, tau = t
-  and the law is the paper's. The maneuver is still scored against the commanded ``z_c(t)``.
+  and the law is the paper's. The maneuver is still scored against the commanded ``z_c(t)``;
+* **prioritized allocation** of the lateral surfaces: Eq. (6) solves the (p, r) rows of D1 for
+  (aileron, rudder) together, so the rudder it commands assumes the aileron's yawing moment at the
+  commanded aileron. Where that aileron is beyond its limit the aircraft gets the limit instead, and the
+  rudder's coordination is wrong by ``B_r,da (da - da_lim)``. With the option the aileron is set to its
+  limit and the rudder re-solved from the yaw row alone, ``dr = (w_r - B_r,da da_lim) / B_r,dr``: the yaw
+  acceleration, and with it the sideslip, keeps what the law asks, and only the roll loses what the
+  aileron cannot give (the daisy-chain idea of Buffington & Enns, "Lyapunov stability analysis of daisy
+  chain control allocation", J. Guid. Control Dyn. 19(6), 1996, with roll ranked below yaw). The
+  anti-windup and the governor still see the law's command before this step.
 
 The kernels below are the one implementation that ``InversionController``, the continuous simulation and
 the env kernel share.
@@ -25,6 +35,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .dynamics import control_derivatives
 from .jit import kernel
 from .reference import reference_kernel
 from .validation import flag, number, numbers
@@ -32,6 +43,8 @@ from .validation import flag, number, numbers
 __all__ = [
     "Saturation",
     "SATURATION_MODES",
+    "SATURATION_OPTIONS",
+    "prioritized_allocation",
     "command_excess",
     "governor_target",
     "governor_rate",
@@ -39,10 +52,20 @@ __all__ = [
     "saturation_response",
 ]
 
-#: The named modes (``Saturation.parse``).
-SATURATION_MODES = ("none", "anti_windup", "governor", "anti_windup+governor")
+#: The options a mode name joins with "+", in this order.
+SATURATION_OPTIONS = ("anti_windup", "governor", "allocation")
+#: The named modes (``Saturation.parse`` takes any "+"-joined subset of ``SATURATION_OPTIONS`` in order).
+SATURATION_MODES = (
+    "none",
+    "anti_windup",
+    "governor",
+    "anti_windup+governor",
+    "allocation",
+    "anti_windup+allocation",
+    "anti_windup+governor+allocation",
+)
 #: Layout of ``Saturation.packed``.
-SAT_ANTI_WINDUP, SAT_GOVERNOR, SAT_LIMITS, SAT_GAIN, SAT_TIME_CONSTANT, SAT_SIZE = 0, 1, 2, 5, 6, 7
+SAT_ANTI_WINDUP, SAT_GOVERNOR, SAT_LIMITS, SAT_GAIN, SAT_TIME_CONSTANT, SAT_ALLOCATION, SAT_SIZE = 0, 1, 2, 5, 6, 7, 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,10 +77,12 @@ class Saturation:
     limits_deg: tuple[float, float, float] = (21.5, 30.0, 25.0)
     governor_gain: float = 1.0
     governor_time_constant: float = 0.05
+    allocation: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "anti_windup", flag("Saturation.anti_windup", self.anti_windup))
         object.__setattr__(self, "governor", flag("Saturation.governor", self.governor))
+        object.__setattr__(self, "allocation", flag("Saturation.allocation", self.allocation))
         limits = numbers(
             "Saturation.limits_deg", self.limits_deg, 3, "aileron, rudder, elevator", low=0.0, low_open=True, high=90.0
         )
@@ -72,12 +97,11 @@ class Saturation:
 
     @property
     def active(self) -> bool:
-        return self.anti_windup or self.governor
+        return self.anti_windup or self.governor or self.allocation
 
     @property
     def name(self) -> str:
-        parts = [n for n, on in (("anti_windup", self.anti_windup), ("governor", self.governor)) if on]
-        return "+".join(parts) or "none"
+        return "+".join(n for n in SATURATION_OPTIONS if getattr(self, n)) or "none"
 
     @property
     def packed(self) -> np.ndarray:
@@ -89,21 +113,26 @@ class Saturation:
                 *np.radians(self.limits_deg),
                 self.governor_gain,
                 self.governor_time_constant,
+                float(self.allocation),
             ]
         )
 
     @classmethod
     def parse(cls, spec, limits_deg=(21.5, 30.0, 25.0)) -> Saturation:
-        """From a Saturation, None or a mode name of ``SATURATION_MODES`` (with these limits), or a mapping of
-        the fields."""
+        """From a Saturation, None, a mode name (``"none"`` or a "+"-joined subset of ``SATURATION_OPTIONS`` in
+        that order, as in ``SATURATION_MODES``; with these limits), or a mapping of the fields."""
         if isinstance(spec, Saturation):
             return spec
         if spec is None:
             return cls(limits_deg=limits_deg)
         if isinstance(spec, str):
-            if spec not in SATURATION_MODES:
-                raise ValueError(f"unknown saturation {spec!r}; valid choices are {list(SATURATION_MODES)}")
-            return cls("anti_windup" in spec, "governor" in spec, limits_deg)
+            parts = [] if spec == "none" else spec.split("+")
+            if parts != [n for n in SATURATION_OPTIONS if n in parts]:
+                raise ValueError(
+                    f"unknown saturation {spec!r}; valid choices are 'none' or options of {list(SATURATION_OPTIONS)} "
+                    f"joined by '+' in that order, e.g. {list(SATURATION_MODES[1:])}"
+                )
+            return cls(limits_deg=limits_deg, **{n: True for n in parts})
         if isinstance(spec, Mapping):
             unknown = sorted(set(spec) - {f.name for f in dataclasses.fields(cls)})
             if unknown:
@@ -139,6 +168,21 @@ def saturation_response(u, sat):
     anti-windup's (e > 1); kappa* is the governor's target (``governor_target``)."""
     e = command_excess(u, sat)
     return e, sat[SAT_ANTI_WINDUP] > 0.0 and e > 1.0, governor_target(e, sat)
+
+
+@kernel
+def prioritized_allocation(u, x, P, sat):
+    """The allocation option on the law's surfaces ``u`` at state x, in place: an aileron beyond its limit
+    is set to it and the rudder re-solved from the yaw row of D1 (Eq. 4 of the design model ``P``),
+    ``dr += B_r,da (da - da_lim) / B_r,dr``, so that B_r,da da + B_r,dr dr is unchanged. A no-op without
+    the option or within the limit."""
+    limit = sat[SAT_LIMITS]
+    if not (sat[SAT_ALLOCATION] > 0.0 and abs(u[0]) > limit):
+        return
+    _, _, _, b_ra, b_rr, _, _, _ = control_derivatives(x, P)
+    da = math.copysign(limit, u[0])
+    u[1] += b_ra * (u[0] - da) / b_rr
+    u[0] = da
 
 
 @kernel

@@ -5,8 +5,12 @@ drawn per sample (both Gaussian), the noise from the same counter-based generato
 ``"typical"``: the noise standard deviations of the sensor set of Table 3 of "Designing Stipulated Gains of
 Aircraft Stability and Control Augmentation Systems for Semiglobal Trajectories Tracking" (ISRN Aerospace
 Engineering, Hindawi, 2014, article 409408): rate gyros 0.14 deg/s, attitude gyros 0.573 deg, angle of
-attack and sideslip 0.1 deg. That table gives noise only; the biases' standard deviations are set equal
-to the noise's, an assumption of this project.
+attack and sideslip 0.1 deg. That table gives noise only. The biases' standard deviations are the
+magnitudes of the biases that NASA estimated by data compatibility analysis from flight 3 of its T-2
+Generic Transport Model, for the aircraft's MIDG inertial unit and its vanes (``NoiseParams_T2.m`` of
+NASA's open GTM_DesignSim): p 0.0057, q 0.0115, r 0.0286 deg/s, theta 0.09 deg, and 0 for phi, alpha and
+beta (the vanes' biases were removed by the upwash calibration). A per-episode bias drawn with those
+magnitudes as standard deviations is this project's reading of one flight's estimates.
 
 The angular accelerations that incremental control needs are not measured: they are the measured rates
 differentiated over each control step and low-passed (first order, ``accel_filter_tau_s``), and the design
@@ -22,13 +26,17 @@ from collections.abc import Mapping
 
 from .validation import number
 
-__all__ = ["SensorNoise", "SENSORS", "TYPICAL", "NOISE_CHANNEL", "BIAS_CHANNEL"]
+__all__ = ["SensorNoise", "SENSORS", "TYPICAL", "TYPICAL_BIAS_DEG", "NOISE_CHANNEL", "BIAS_CHANNEL"]
 
 #: Measured quantities, in state order (p, q, r, alpha, beta, phi, theta): the group each belongs to.
 SENSORS = ("rate_gyro", "rate_gyro", "rate_gyro", "air_data", "air_data", "attitude", "attitude")
 GROUPS = ("rate_gyro", "air_data", "attitude")
 #: Noise standard deviation per group (deg/s for the rate gyros, deg otherwise), ISRN 2014 Table 3.
 TYPICAL = {"rate_gyro": 0.14, "air_data": 0.1, "attitude": 0.573}
+#: Bias standard deviation per measured state (p, q, r deg/s; alpha, beta, phi, theta deg): the magnitudes of
+#: NASA's flight-estimated biases of the GTM T-2 (flight 3; MIDG unit for rates and attitude, vanes for alpha
+#: and beta).
+TYPICAL_BIAS_DEG = (0.0057, 0.0115, 0.0286, 0.0, 0.0, 0.0, 0.09)
 #: Channels of turbulence.gaussian: the per-sample noise of state i is NOISE_CHANNEL + i at the sample's
 #: counter, its bias BIAS_CHANNEL + i at counter 0 (the gusts use channels 0 to 15).
 NOISE_CHANNEL, BIAS_CHANNEL = 16, 24
@@ -86,7 +94,7 @@ class SensorNoise:
             if spec == "none":
                 return None
             if spec == "typical":
-                return cls.groups(TYPICAL, "typical")
+                return cls(tuple(TYPICAL[g] for g in SENSORS), TYPICAL_BIAS_DEG, label="typical")
             raise ValueError(f"sensor_noise must be 'none', 'typical' or a mapping of {list(GROUPS)}, got {spec!r}")
         if isinstance(spec, Mapping):
             return cls.groups(spec)

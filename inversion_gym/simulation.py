@@ -25,7 +25,14 @@ from .inversion import (
     tracked_slots,
 )
 from .reference import Reference, reference_kernel
-from .saturation import SAT_GOVERNOR, Saturation, governed_reference, governor_rate, saturation_response
+from .saturation import (
+    SAT_GOVERNOR,
+    Saturation,
+    governed_reference,
+    governor_rate,
+    prioritized_allocation,
+    saturation_response,
+)
 from .scenarios import Scenario, initial_state
 
 __all__ = ["SimResult", "simulate", "simulate_scenario"]
@@ -46,6 +53,7 @@ def _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid):
         reference_kernel(refp, t, ref)
     status, near_d, near_g = control_given_ref(task, s[:7], s[7:11], ref, Pdesign, gains, u, yc, ycd, xid, fd)
     _, held, target = saturation_response(u, sat)
+    prioritized_allocation(u, s[:7], Pdesign, sat)
     if held:
         xid[:] = 0.0
     return status, near_d if status == 1 else near_g, target

@@ -1,6 +1,7 @@
 """The saturation-aware options of the law (inversion_gym.saturation)."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -132,3 +133,72 @@ def test_the_suite_flies_the_saturation_aware_laws_as_baselines():
     assert set(BASELINES) == {"inversion", *MODES}
     with pytest.raises(ValueError, match="unknown baseline 'pid'"):
         baseline_method("pid")
+
+
+def _rate_derivatives(x, u, params):
+    """d(p, q, r)/dt of Eq. (1) at (x, u): ``dynamics.state_derivative`` (its B(x) is checked against finite
+    differences in test_dynamics), not the allocation's own formula."""
+    from inversion_gym.dynamics import state_derivative
+
+    return np.asarray(state_derivative(x, u, params))[:3]
+
+
+def test_allocation_keeps_the_yaw_row_and_gives_up_only_roll():
+    """At a state where the paper's law asks for more aileron than there is, the allocation sets the aileron
+    to its limit and changes the rudder so that the design model's yaw and pitch accelerations (Eq. 1 with
+    the design parameters) equal the paper's law's, while the roll acceleration falls short."""
+    design = load_condition("I").design_model()
+    ref = Reference((0.0, D * 1.5, 0.0), (D * 250, D * 5, 0.0), 3.0, roll_rate=3.0)
+    x = np.array([D * 20, 0.0, 0.0, D * 1.5, D * 0.5, 0.0, 0.0])
+    paper = InversionController(design, "p_alpha_beta", ref).command(x, 0.5)
+    alloc = InversionController(design, "p_alpha_beta", ref, saturation="allocation").command(x, 0.5)
+    assert abs(paper.u[0]) > D * 21.5  # the law's aileron is beyond its limit ...
+    assert alloc.u[0] == pytest.approx(math.copysign(D * 21.5, paper.u[0]), abs=1e-15)  # ... the allocation's at it
+    assert alloc.u[1] != paper.u[1] and alloc.u[2] == paper.u[2]
+    np.testing.assert_array_equal(alloc.yc, paper.yc)
+    np.testing.assert_array_equal(alloc.xi_dot, paper.xi_dot)  # no anti-windup: the integrators are the law's
+    assert alloc.excess == paper.excess > 1.0  # the other options see the law's command
+    xd_paper = _rate_derivatives(x, paper.u, design)
+    xd_alloc = _rate_derivatives(x, alloc.u, design)
+    np.testing.assert_allclose(xd_alloc[1:], xd_paper[1:], rtol=1e-12, atol=1e-12)
+    assert abs(xd_alloc[0]) < abs(xd_paper[0]) - 1.0  # rad/s^2: the roll loses what the aileron cannot give
+    # within the limit the allocation is the law
+    calm = Reference((0.0, D * 1.5, 0.0), (D * 30, D * 1.5, 0.0), 3.0, roll_rate=3.0)
+    x_calm = np.array([0.0, 0.0, 0.0, D * 1.5, 0.0, 0.0, 0.0])
+    a = InversionController(design, "p_alpha_beta", calm).command(x_calm, 0.0)
+    b = InversionController(design, "p_alpha_beta", calm, saturation="allocation").command(x_calm, 0.0)
+    assert 0.0 < abs(a.u[0]) < D * 21.5
+    np.testing.assert_array_equal(a.u, b.u)
+
+
+@pytest.mark.parametrize("p_star_deg, saturates", [(150.0, False), (250.0, True)])
+def test_allocation_cuts_the_sideslip_of_a_roll_the_ailerons_cannot_follow(p_star_deg, saturates):
+    """A roll-rate hold on the nominal aircraft with realistic actuators. At 150 deg/s the aileron stays
+    within its limit (max 16.8 deg) and the allocation flies the paper's law bit for bit; at 250 deg/s the
+    aileron sits at its limit and the allocation cuts the sideslip error (paper's law 0.074 deg RMS, with
+    the allocation 0.025 when this was written), the p error no worse."""
+    ref = Reference((0.0, D * 1.5, 0.0), (D * p_star_deg, D * 10, 0.0), 2.5, roll_rate=3.0)
+    kw = {"task": "p_alpha_beta", "actuators": "realistic"}
+    paper = fly(ManeuverEnv(**kw), 2000, {"reference": ref})
+    alloc = fly(ManeuverEnv(saturation="allocation", **kw), 2000, {"reference": ref})
+    assert len(paper) == len(alloc) == 1601 and alloc[-1][1]["termination"] == "time_limit"
+    err_paper = np.array([r[1]["tracking_error_deg"] for r in paper[1:]])
+    err_alloc = np.array([r[1]["tracking_error_deg"] for r in alloc[1:]])
+    u_max = max(abs(r[1]["u_applied"][0]) for r in paper[1:])
+    rms_paper, rms_alloc = np.sqrt(np.mean(err_paper**2, 0)), np.sqrt(np.mean(err_alloc**2, 0))
+    if not saturates:
+        assert u_max < D * 21.5
+        np.testing.assert_array_equal(err_alloc, err_paper)
+        return
+    assert u_max == pytest.approx(D * 21.5)
+    assert rms_alloc[2] < 0.5 * rms_paper[2]  # sideslip
+    assert rms_alloc[0] <= rms_paper[0] and rms_alloc[1] <= 1.05 * rms_paper[1]
+
+
+def test_saturation_modes_parse_as_ordered_option_sets():
+    assert Saturation.parse("anti_windup+allocation") == Saturation(anti_windup=True, allocation=True)
+    assert Saturation.parse("anti_windup+governor+allocation").name == "anti_windup+governor+allocation"
+    assert Saturation.parse("none") == Saturation()
+    for bad in ("allocation+anti_windup", "anti_windup+anti_windup", "hedge", ""):
+        with pytest.raises(ValueError, match=re.escape(f"unknown saturation {bad!r}")):
+            Saturation.parse(bad)

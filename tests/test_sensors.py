@@ -16,6 +16,9 @@ def test_typical_is_the_cited_table():
     # ISRN Aerospace Engineering 2014, 409408, Table 3: rate gyros 0.14 deg/s, attitude 0.573 deg, alpha/beta 0.1
     assert typical.noise_deg == (0.14, 0.14, 0.14, 0.1, 0.1, 0.573, 0.573)
     assert TYPICAL == {"rate_gyro": 0.14, "air_data": 0.1, "attitude": 0.573}
+    # NASA GTM T-2, flight 3 (GTM_DesignSim NoiseParams_T2.m): MIDG rate biases -0.0057, -0.0115, -0.0286 deg/s,
+    # theta -0.09 deg, phi 0; alpha and beta vanes 0
+    assert typical.bias_deg == (0.0057, 0.0115, 0.0286, 0.0, 0.0, 0.0, 0.09)
     assert SensorNoise.parse("none") is None
     only = SensorNoise.parse({"attitude": (0.5, 0.2)})
     assert only.noise_deg == (0, 0, 0, 0, 0, 0.5, 0.5) and only.bias_deg == (0, 0, 0, 0, 0, 0.2, 0.2)
@@ -45,7 +48,8 @@ def _flight(seed=5, steps=600, **kwargs):
 
 
 def test_measurements_are_truth_plus_a_constant_bias_plus_white_noise_of_the_declared_sigma():
-    sigma = np.radians(SensorNoise.parse("typical").noise_deg)
+    typical = SensorNoise.parse("typical")
+    sigma, sigma_bias = np.radians(typical.noise_deg), np.radians(typical.bias_deg)
     env, f = _flight(steps=1599)
     err = f["m"] - f["x"]
     bias = env.unwrapped._s[S["sensor_bias"]]
@@ -53,12 +57,12 @@ def test_measurements_are_truth_plus_a_constant_bias_plus_white_noise_of_the_dec
     np.testing.assert_allclose((err - bias).std(axis=0), sigma, rtol=0.1)
     lag1 = [np.corrcoef(e[1:], e[:-1])[0, 1] for e in (err - bias).T]
     assert np.max(np.abs(lag1)) < 0.1  # white
-    # the biases over episodes have the declared spread (bias sigma = noise sigma in "typical")
+    # the biases over episodes have the declared spread (zero where the source's bias is zero)
     biases = []
     for seed in range(200):
         env.reset(seed=seed)
         biases.append(env.unwrapped._s[S["sensor_bias"]].copy())
-    np.testing.assert_allclose(np.std(biases, axis=0), sigma, rtol=0.15)
+    np.testing.assert_allclose(np.std(biases, axis=0), sigma_bias, rtol=0.15)
 
 
 def test_the_law_sees_the_measured_state_and_the_score_the_true_one():

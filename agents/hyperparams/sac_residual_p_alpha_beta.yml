@@ -28,7 +28,7 @@ InversionGym/PAlphaBeta-v0:
     uncertainty: uniform
     spread: 0.3
     actuators: realistic
-    saturation: anti_windup+governor
+    saturation: allocation
     action_repeat: 4
     clip_command: true
     observe_mismatch: true

@@ -48,6 +48,7 @@ from ..saturation import (
     SAT_SIZE,
     advance_governor,
     governed_reference,
+    prioritized_allocation,
     saturation_response,
 )
 from ..sensors import BIAS_CHANNEL, NOISE_CHANNEL
@@ -507,15 +508,16 @@ def evaluate_law(s, c, g, w):
     design, gains = c[C_DESIGN : C_DESIGN + P_SIZE], g[G_GAINS + 7 * task : G_GAINS + 7 * task + 7]
     ycd, xid, fd = w[W_YCD : W_YCD + 3], w[W_XID : W_XID + NXI], w[W_FD : W_FD + NX]
     status, _, _ = control_given_trig(task, x, xi, ref, design, gains, u, yc, ycd, xid, fd, sphi, cphi, sth, cth)
+    if governed or sat[SAT_ANTI_WINDUP] > 0.0:  # they see the law's command before the allocation
+        _, held, s[S_KT] = saturation_response(u, sat)
+        s[S_HELD] = 1.0 if held else 0.0
+    prioritized_allocation(u, x, design, sat)
     for i in range(3):
         s[S_UINV + i] = u[i]
         s[S_YC + i] = yc[i]
     if g[G_SENS] > 0.0:  # with sensor errors the integrators follow the law's rates (integrate)
         for i in range(NXI):
             s[S_XIRATE + i] = xid[i]
-    if governed or sat[SAT_ANTI_WINDUP] > 0.0:
-        _, held, s[S_KT] = saturation_response(u, sat)
-        s[S_HELD] = 1.0 if held else 0.0
     if status == 0 and not _finite(u, NU):
         for i in range(NU):
             s[S_UINV + i] = 0.0

@@ -211,8 +211,11 @@ class ManeuverEnv(gym.Env):
     * ``saturation`` (None: the paper's law): the law's saturation-aware options (``inversion_gym.saturation``),
       ``"anti_windup"`` (the integrators hold while the law commands a surface beyond its position limit),
       ``"governor"`` (the Eq. (40) references run on their own time tau, slowed while the commands exceed the
-      limits), ``"anti_windup+governor"``, a mapping of ``Saturation``'s fields or a ``Saturation``. The law
-      knows the position limits, never the aircraft. The maneuver is scored against the commanded
+      limits), ``"allocation"`` (an aileron beyond its limit is set to it and the rudder re-solved from the
+      yaw row of the design model's D1, so that the sideslip keeps what the law asks), any of them joined by
+      "+" in that order (``"anti_windup+governor"``, ``"anti_windup+allocation"``, ...), a mapping of
+      ``Saturation``'s fields or a ``Saturation``. The law knows the position limits and its design model,
+      never the aircraft. The maneuver is scored against the commanded
       references z_c(t) in any case: the tracking errors in the reward, the info and observation entries
       0-2 are against them, while entries 17-25 hold the reference the law flies (the governed one).
     * ``turbulence`` (``"none"``): Dryden turbulence of MIL-F-8785C at condition I's airspeed and altitude
@@ -226,7 +229,8 @@ class ManeuverEnv(gym.Env):
       r - r_g (docs/turbulence.md). ``info["gust"]`` holds them at each sample (zeros in still air).
     * ``sensor_noise`` (``"none"``): ``"typical"`` (white noise of sigma 0.14 deg/s on the rate gyros, 0.573
       deg on the attitude, 0.1 deg on alpha and beta, ISRN Aerospace Eng. 2014 Table 3, plus a constant bias
-      per episode of the same sigma), or a mapping ``{"rate_gyro" | "attitude" | "air_data": sigma or (noise,
+      per episode of sigma 0.0057, 0.0115, 0.0286 deg/s on p, q, r and 0.09 deg on theta, the magnitudes of
+      NASA's flight-estimated biases of the GTM T-2; docs/turbulence.md), or a mapping ``{"rate_gyro" | "attitude" | "air_data": sigma or (noise,
       bias)}`` (``inversion_gym.sensors``). The law, its integrators and the observation see the measured
       state; the reward, the info errors and the episode statistics score the true one. The mismatch
       (``observe_mismatch``, the gate) is then the measured rates differentiated over each control step,
