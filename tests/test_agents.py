@@ -500,8 +500,29 @@ def test_the_phi_theta_beta_agent_flies_its_task_and_is_the_law_on_the_nominal_a
     settings = {"task": "phi_theta_beta", "uncertainty": "uniform", "actuators": "realistic"}
     seeds = [1_000_000, 1_000_001, 1_000_002]
     agent, _ = evaluate_method(agent_method("agent", model, meta), settings, seeds)
-    law, _ = evaluate_method(baseline_method("anti_windup+governor"), settings, seeds)
+    law, _ = evaluate_method(baseline_method("anti_windup+allocation"), settings, seeds)
+    assert meta["env_kwargs"]["saturation"] == "anti_windup+allocation"
     assert agent["episodes"] == 3 and np.isfinite(agent["rms_error_deg"])
     # the gate holds the residual at zero where the design model is right: the law's own nominal flight
     assert agent["nominal_rms_error_deg"] == law["nominal_rms_error_deg"]
     assert agent["rms_error_deg"] != law["rms_error_deg"]  # and acts where it is not
+
+
+def test_the_p_alpha_beta_agent_flies_its_task_and_is_the_law_on_the_nominal_aircraft():
+    import yaml
+    from inversion_gym.agents.suite import agent_method, baseline_method, evaluate_method
+
+    model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_p_alpha_beta.zip")
+    recipe = yaml.safe_load((HYPERPARAMS / "sac_residual_p_alpha_beta.yml").read_text())
+    assert meta["env_id"] == "InversionGym/PAlphaBeta-v0"
+    assert meta["env_kwargs"] == recipe["InversionGym/PAlphaBeta-v0"]["env_kwargs"]
+    assert meta["env_kwargs"]["saturation"] == "allocation"
+    settings = {"task": "p_alpha_beta", "uncertainty": "uniform", "actuators": "realistic"}
+    # three held-out draws whose aircraft cannot reach the commanded roll rate with full aileron
+    seeds = [1_000_026, 1_000_067, 1_000_080]
+    agent, _ = evaluate_method(agent_method("agent", model, meta), settings, seeds)
+    paper, _ = evaluate_method(baseline_method("inversion"), settings, seeds)
+    assert agent["episodes"] == 3 and agent["departures"] == paper["departures"] == 0
+    assert agent["nominal_rms_error_deg"] == paper["nominal_rms_error_deg"]  # the gate: the law where it is right
+    assert agent["rms_error_deg"] < 0.6 * paper["rms_error_deg"]  # the sideslip the paper's rudder lets go
+    assert agent["rms_error_deg_per_output"][0] <= paper["rms_error_deg_per_output"][0]  # p error no worse

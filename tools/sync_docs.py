@@ -48,8 +48,10 @@ LABELS = {
     "sac_residual_phi_alpha_beta_fullroll": "SAC residual, fullroll",
     "sac_direct_phi_alpha_beta_fullroll": "SAC direct, fullroll",
     "sac_residual_phi_alpha_beta_full_envelope": "SAC residual, full envelope (on the combined law)",
-    "sac_residual_phi_theta_beta": "SAC residual, phi_theta_beta (shipped, on the combined law)",
-    "sac_residual_p_alpha_beta": "SAC residual, p_alpha_beta (tried, on the combined law; not shipped)",
+    "sac_residual_phi_theta_beta": "SAC residual, phi_theta_beta (shipped, on anti-windup + allocation)",
+    "sac_residual_phi_theta_beta_combined_law": "SAC residual, phi_theta_beta (tried, on the combined law)",
+    "sac_residual_p_alpha_beta": "SAC residual, p_alpha_beta (shipped, on the allocation law)",
+    "sac_residual_p_alpha_beta_combined_law": "SAC residual, p_alpha_beta (tried, on the combined law; not shipped)",
     "sac_residual_p_alpha_beta_paper_law": "cloned actor, p_alpha_beta (tried, on the paper's law; not shipped)",
     "sac-residual-recipe": "SAC residual recipe (the shipped agent's), every seed",
 }
@@ -358,14 +360,20 @@ RENDER = {
     "quickstart": quickstart,
     "turbulence": turbulence_table,
     "turbulence-phi-theta-beta": lambda: turbulence_table("turbulence_phi_theta_beta"),
+    "turbulence-p-alpha-beta": lambda: turbulence_table("turbulence_p_alpha_beta"),
     "turbulence-speed": turbulence_speed,
     "seeds": seeds_table,
     "optuna-study": optuna_study,
     "suite-sequence": lambda: suite_table("suite_sequence.json"),
     "suite-phi-theta-beta": lambda: suite_table("suite_phi_theta_beta.json"),
+    "tried-phi-theta-beta-combined-law": lambda: suite_table("tried_phi_theta_beta_combined_law.json"),
+    "suite-p-alpha-beta": lambda: suite_table("suite_p_alpha_beta.json"),
     "tried-p-alpha-beta": lambda: suite_table("tried_p_alpha_beta.json"),
     "tried-p-alpha-beta-paper-law": lambda: suite_table("tried_p_alpha_beta_paper_law.json"),
     "video-timing": video_timing,
+    "allocation-p-alpha-beta": lambda: suite_table("allocation_p_alpha_beta.json"),
+    "allocation-phi-theta-beta": lambda: suite_table("allocation_phi_theta_beta.json"),
+    "allocation-phi-alpha-beta": lambda: suite_table("allocation_phi_alpha_beta.json"),
 }
 
 

@@ -1,10 +1,10 @@
-# Tried, not shipped (its pooled error on held-out draws is above the paper's law's; docs/tasks.md).
 # SAC residual agent for the (p, alpha, beta) task on its default envelope (p -150 to 150 deg/s, alpha 0 to
 # 15 deg, beta -3 to 3 deg, lambda_c 1.5 to 3), derivatives uncertain by +-30 %, realistic actuators, on top
-# of the saturation-aware law (anti-windup and the reference governor): the recipe of the (phi, alpha, beta)
-# agent (behaviour cloning from agents.IncrementalExpert, then SAC with an ExpertAnchor and a low learning
-# rate), residual engaged by the model mismatch.
-#   python train.py --algo sac --env InversionGym/PAlphaBeta-v0 --seed 61 --conf-file agents/hyperparams/sac_residual_p_alpha_beta.yml
+# of the law with the prioritized allocation (inversion_gym.saturation: an aileron beyond its limit is set to
+# it and the rudder re-solved from the yaw row). The recipe of the (phi, alpha, beta) agent: behaviour
+# cloning from agents.IncrementalExpert, then SAC with an ExpertAnchor and a low learning rate; residual
+# engaged by the model mismatch. Shipped: seed 71, the 50k checkpoint, chosen on 100 validation draws.
+#   python train.py --algo sac --env InversionGym/PAlphaBeta-v0 --seed 71 --conf-file agents/hyperparams/sac_residual_p_alpha_beta.yml --save-freq 25000
 InversionGym/PAlphaBeta-v0:
   n_timesteps: 200000
   policy: MlpPolicy

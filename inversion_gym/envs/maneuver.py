@@ -230,12 +230,12 @@ class ManeuverEnv(gym.Env):
     * ``sensor_noise`` (``"none"``): ``"typical"`` (white noise of sigma 0.14 deg/s on the rate gyros, 0.573
       deg on the attitude, 0.1 deg on alpha and beta, ISRN Aerospace Eng. 2014 Table 3, plus a constant bias
       per episode of sigma 0.0057, 0.0115, 0.0286 deg/s on p, q, r and 0.09 deg on theta, the magnitudes of
-      NASA's flight-estimated biases of the GTM T-2; docs/turbulence.md), or a mapping ``{"rate_gyro" | "attitude" | "air_data": sigma or (noise,
-      bias)}`` (``inversion_gym.sensors``). The law, its integrators and the observation see the measured
-      state; the reward, the info errors and the episode statistics score the true one. The mismatch
-      (``observe_mismatch``, the gate) is then the measured rates differentiated over each control step,
-      low-passed with 0.02 s, minus the design model's accelerations at the measured state through the
-      same low-pass.
+      NASA's flight-estimated biases of the GTM T-2; docs/turbulence.md), or a mapping ``{"rate_gyro" |
+      "attitude" | "air_data": sigma or (noise, bias)}`` (``inversion_gym.sensors``). The law, its integrators
+      and the observation see the measured state; the reward, the info errors and the episode statistics score
+      the true one. The mismatch (``observe_mismatch``, the gate) is then the measured rates differentiated
+      over each control step, low-passed with 0.02 s, minus the design model's accelerations at the measured
+      state through the same low-pass.
     * ``sequence`` (None: one task per episode): ``"random"`` (three phases drawn per episode), a phase
       count, a list of phases (``Phase`` or mappings ``{"task", "terminal", "lambda_c", "start",
       "rolls"}``; the first starting at 0, each start on the agent's step grid and before ``duration``), or
