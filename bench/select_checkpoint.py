@@ -2,10 +2,13 @@
 """Pick a run's checkpoint on validation draws (seeds apart from training and from the reported suite):
 the lowest ``--metric`` (pooled RMS error, or the mean episode RMS) among those with no more departures
 than the ``--baseline`` law and a nominal RMS within 5 % of its (else the lowest overall, flagged), on the
-run's own envelope. Writes a JSON table beside.
+run's own envelope. A checkpoint that flies the baseline exactly (saved while the actor was held at zero)
+is not an agent and is left out. With ``--disturbed`` every checkpoint also flies the same draws under
+moderate turbulence with typical sensors, and is kept only if there it has no more departures than the
+paper's law and a lower pooled error. Writes a JSON table beside.
 
     python bench/select_checkpoint.py RUN_DIR [--episodes 50] [--seed 950000] [--baseline NAME]
-        [--metric {rms,mean_episode_rms}] [--copy-to PATH]
+        [--metric {rms,mean_episode_rms}] [--disturbed] [--copy-to PATH]
 """
 
 from __future__ import annotations
@@ -42,6 +45,12 @@ def main() -> None:
     p.add_argument("--copy-to", default=None)
     p.add_argument("--baseline", default="inversion", help="the law whose departures and nominal error bound the pick")
     p.add_argument("--metric", default="rms", choices=("rms", "mean_episode_rms"), help="what the pick minimises")
+    p.add_argument(
+        "--disturbed",
+        action="store_true",
+        help="also require, under moderate turbulence with typical sensors, no more departures than the paper's "
+        "law and a lower pooled error",
+    )
     args = p.parse_args()
     run = Path(args.run_dir)
     ckpts = [q for q in (run / "pretrained.zip",) if q.is_file()]
@@ -60,23 +69,39 @@ def main() -> None:
         "envelope": trained_on.get("envelope"),
     }
     kwargs = {k: v for k, v in kwargs.items() if v is not None}
+    disturbed = {**kwargs, "turbulence": "moderate", "sensor_noise": "typical"}
     base = evaluate(baseline_method(args.baseline), kwargs, seeds)
     rows = {"inversion": base}
+    paper_disturbed = evaluate(baseline_method("inversion"), disturbed, seeds) if args.disturbed else None
+    rows_disturbed = {"inversion (the paper's law)": paper_disturbed} if args.disturbed else {}
     for ck in ckpts:
         model, meta = load_agent(ck)
         rows[ck.name] = evaluate(agent_method(ck.stem, model, meta), kwargs, seeds)
         r = rows[ck.name]
-        print(
+        line = (
             f"{ck.name:32s} rms {r['rms']:.4g} (base {base['rms']:.4g})  mean episode {r['mean_episode_rms']:.4g} "
             f"(base {base['mean_episode_rms']:.4g})  departures {r['departures']} "
-            f"(base {base['departures']})  nominal {r['nominal_rms']:.4f} (base {base['nominal_rms']:.4f})",
-            flush=True,
+            f"(base {base['departures']})  nominal {r['nominal_rms']:.4f} (base {base['nominal_rms']:.4f})"
         )
-    ok = [
-        k
-        for k, r in rows.items()
-        if k != "inversion" and r["departures"] <= base["departures"] and r["nominal_rms"] <= 1.05 * base["nominal_rms"]
-    ]
+        if args.disturbed:
+            d = rows_disturbed[ck.name] = evaluate(agent_method(ck.stem, model, meta), disturbed, seeds)
+            line += (
+                f"  disturbed: rms {d['rms']:.4g} departures {d['departures']} (paper's law "
+                f"{paper_disturbed['rms']:.4g}, {paper_disturbed['departures']})"
+            )
+        print(line, flush=True)
+
+    def kept(k: str) -> bool:
+        r = rows[k]
+        if r == base:  # the baseline itself: the actor was still at zero
+            return False
+        if args.disturbed:
+            d = rows_disturbed[k]
+            if d["departures"] > paper_disturbed["departures"] or not d["rms"] < paper_disturbed["rms"]:
+                return False
+        return r["departures"] <= base["departures"] and r["nominal_rms"] <= 1.05 * base["nominal_rms"]
+
+    ok = [k for k in rows if k != "inversion" and kept(k)]
     pool = ok or [k for k in rows if k != "inversion"]
     best = min(pool, key=lambda k: rows[k][args.metric])
     out = {
@@ -86,11 +111,12 @@ def main() -> None:
         "episodes": args.episodes,
         "settings": kwargs,
         "rows": rows,
+        "disturbed": {"settings": disturbed, "rows": rows_disturbed} if args.disturbed else None,
         "selected": best,
         "selected_meets_constraints": bool(ok),
     }
     (run / "selection.json").write_text(json.dumps(out, indent=2))
-    print(f"selected {best} (meets the departure and nominal constraints: {bool(ok)})")
+    print(f"selected {best} (meets the constraints: {bool(ok)})")
     if args.copy_to:
         shutil.copy(run / best, args.copy_to)
         print(f"copied to {args.copy_to}")

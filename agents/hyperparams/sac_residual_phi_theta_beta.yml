@@ -1,11 +1,12 @@
 # SAC residual agent for the (phi, theta, beta) task on its default envelope (phi -60 to 60 deg, theta -20
 # to 40 deg, beta -3 to 3 deg, lambda_c 1.5 to 3), derivatives uncertain by +-30 %, realistic actuators, on
-# top of the saturation-aware law with the anti-windup and the prioritized allocation.
+# top of the saturation-aware law with the anti-windup and the prioritized allocation, trained under
+# moderate Dryden turbulence with the typical sensor set (the suite sets its own disturbances).
 # agents.IncrementalExpert flies this task worse than the paper's law, so nothing is cloned: the actor's last
 # layer starts at zero (the law exactly), the critic learns during the warm-up, then SAC fine-tunes at a low
-# learning rate. The residual is engaged by the model mismatch (gate 1 to 5 deg/s^2: never on the nominal
-# aircraft). Shipped: seed 53, best_model.zip (30k steps), checked on 100 validation draws.
-#   python train.py --algo sac --env InversionGym/PhiThetaBeta-v0 --seed 53 --conf-file agents/hyperparams/sac_residual_phi_theta_beta.yml --save-freq 25000
+# learning rate. The residual is engaged by the model mismatch (gate 1 to 5 deg/s^2). Shipped: seed 54, the
+# 50k checkpoint, chosen on 100 validation draws (bench/select_checkpoint.py --disturbed).
+#   python train.py --algo sac --env InversionGym/PhiThetaBeta-v0 --seed 54 --conf-file agents/hyperparams/sac_residual_phi_theta_beta.yml --save-freq 25000
 InversionGym/PhiThetaBeta-v0:
   n_timesteps: 200000
   policy: MlpPolicy
@@ -29,6 +30,8 @@ InversionGym/PhiThetaBeta-v0:
     spread: 0.3
     actuators: realistic
     saturation: anti_windup+allocation
+    turbulence: moderate
+    sensor_noise: typical
     action_repeat: 4
     clip_command: true
     observe_mismatch: true
