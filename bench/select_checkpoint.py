@@ -37,6 +37,18 @@ def evaluate(method, kwargs, seeds) -> dict:
     }
 
 
+def admissible(row: dict, base: dict, disturbed: dict | None = None, paper_disturbed: dict | None = None) -> bool:
+    """May a checkpoint with validation ``row`` be picked against the baseline's ``base``? Not if it flies the
+    baseline exactly (its actor was still at zero), has more departures or a nominal error above 1.05x; with
+    the disturbed rows, not if under them it departs more often than the paper's law or is not below it."""
+    if row == base:
+        return False
+    if paper_disturbed is not None:
+        if disturbed["departures"] > paper_disturbed["departures"] or not disturbed["rms"] < paper_disturbed["rms"]:
+            return False
+    return row["departures"] <= base["departures"] and row["nominal_rms"] <= 1.05 * base["nominal_rms"]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run_dir")
@@ -91,17 +103,7 @@ def main() -> None:
             )
         print(line, flush=True)
 
-    def kept(k: str) -> bool:
-        r = rows[k]
-        if r == base:  # the baseline itself: the actor was still at zero
-            return False
-        if args.disturbed:
-            d = rows_disturbed[k]
-            if d["departures"] > paper_disturbed["departures"] or not d["rms"] < paper_disturbed["rms"]:
-                return False
-        return r["departures"] <= base["departures"] and r["nominal_rms"] <= 1.05 * base["nominal_rms"]
-
-    ok = [k for k in rows if k != "inversion" and kept(k)]
+    ok = [k for k in rows if k != "inversion" and admissible(rows[k], base, rows_disturbed.get(k), paper_disturbed)]
     pool = ok or [k for k in rows if k != "inversion"]
     best = min(pool, key=lambda k: rows[k][args.metric])
     out = {
