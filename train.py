@@ -545,7 +545,7 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
     checkpoint, and further signals wait until the save is complete. Returns the exit code: 0, or 128 +
     the signal's number if the run was interrupted."""
     from inversion_gym.agents.checkpoints import deferred_signals
-    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     progress = sys.stdout.isatty() if args.progress is None else args.progress
     remaining = n_timesteps - model.num_timesteps
@@ -555,21 +555,27 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
         print(f"training {args.algo} on {args.env} for {remaining} steps -> {run_dir}", flush=True)
     received = []
 
-    def stop(signum, frame):  # SIGTERM (timeout, schedulers, cluster managers) is handled as Ctrl-C
+    def stop(signum, frame):  # Ctrl-C and SIGTERM (timeouts, schedulers, cluster managers) are noted here
         received.append(signum)
-        raise KeyboardInterrupt
+
+    class StopOnSignal(BaseCallback):
+        """Ends ``learn`` at the next env step after a signal: raising from the handler could land inside
+        any library code (a logger's lock, a file write) and leave it broken."""
+
+        def _on_step(self) -> bool:
+            return not received
 
     if args.tensorboard_log:  # the run's TensorBoard folder is named as the run: {env}_{N}
         from stable_baselines3.common.logger import configure
 
         formats = ["stdout", "tensorboard"] if args.verbose else ["tensorboard"]
         model.set_logger(configure(str(Path(args.tensorboard_log) / run_dir.name), formats))
-    previous = signal.signal(signal.SIGTERM, stop)
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if remaining > 0:
             model.learn(
                 total_timesteps=remaining,
-                callback=CallbackList(callbacks),
+                callback=CallbackList([StopOnSignal(), *callbacks]),
                 progress_bar=progress,
                 reset_num_timesteps=not resumed,
                 tb_log_name=run_dir.name,
@@ -582,7 +588,9 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
             f"could not write to {run_dir}: {exc.strerror or exc}; the files saved before are intact"
         ) from None
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    interrupted = interrupted or bool(received)
     if interrupted:
         print(f"interrupted at {model.num_timesteps} steps; saving (further interrupts wait)", flush=True)
     with deferred_signals(received):
