@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """How much a residual agent could add to the saturation-aware law on the default (phi, alpha, beta)
-envelope, measured two ways on the validation draws (seed 950,000 on; +-30 %, realistic actuators):
+envelope, measured three ways on the validation draws (seed 950,000 on; +-30 %, realistic actuators):
 
 1. *A perfect mismatch canceller*: the combined law (anti-windup and governor) designed on each draw's
    true aircraft instead of condition I, on the same draws and maneuvers: what removing the model
@@ -13,8 +13,17 @@ envelope, measured two ways on the validation draws (seed 950,000 on; +-30 %, re
    outputs is then at least the roll RMS / sqrt(3) for such a roll-axis controller. It is an estimate of
    what the roll axis allows, not a proof: the coupling terms and the sideslip the rudder makes are left
    out.
+3. *Optimal lateral control*: per draw, the (da, dr) histories that minimise the squared phi and beta
+   errors against phi_c(t), beta_c(t) on the lateral rows of Eq. (1) (phi, p, r, beta), linear at the
+   commanded alpha (dalpha = alpha_c - alpha0 in l_betaalpha, l_ralpha, n_palpha and the aileron
+   entries), with the surfaces' position and rate limits and |beta| within a bound (the env's departure
+   limit, 5 and 2 deg): a sparse QP in the states and inputs of every sample, solved with Clarabel.
+   Alpha's error is taken as zero. Both surfaces roll the aircraft here: the rudder through l_dr and
+   through the sideslip it makes (l_beta + l_betaalpha dalpha). Also an estimate: the q products, the
+   gravity term and the tan(theta) terms of phi' are left out, and alpha is held for free.
 
-Writes bench/results/saturation_headroom.json. Needs ``pip install osqp`` (not a project dependency).
+Writes bench/results/saturation_headroom.json. Needs the ``bench`` extra
+(``pip install -e ".[bench]"``: osqp, clarabel).
 
     python bench/saturation_headroom.py [--episodes 100]
 """
@@ -80,6 +89,92 @@ def _optimal_roll_rms(plant, reference, limits, rates, variant: str, duration: f
     return math.degrees(float(np.sqrt(np.mean((g @ u - phi_c) ** 2))))
 
 
+def _lateral_matrices(plant, dalpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """The lateral rows of Eq. (1) at a given dalpha = alpha - alpha0, linear in s = (phi, p, r, beta) and
+    (da, dr): the q products, the gravity term and the tan(theta) terms of phi' are left out."""
+    a = np.zeros((4, 4))
+    a[0, 1] = 1.0
+    a[1, 1] = plant.l_p
+    a[1, 2] = plant.l_r + plant.l_ralpha * dalpha
+    a[1, 3] = plant.l_beta + plant.l_betaalpha * dalpha
+    a[2, 1] = plant.n_p + plant.n_palpha * dalpha
+    a[2, 2] = plant.n_r
+    a[2, 3] = plant.n_beta
+    a[3, 1] = math.sin(plant.alpha0) + dalpha
+    a[3, 2] = -math.cos(plant.alpha0)
+    a[3, 3] = plant.y_beta
+    b = np.zeros((4, 2))
+    b[1] = plant.l_da + plant.l_alphada * dalpha, plant.l_dr
+    b[2] = plant.n_da + plant.n_alphada * dalpha, plant.n_dr
+    b[3] = plant.y_da, plant.y_dr
+    return a, b
+
+
+def _optimal_lateral_rms(plant, reference, limits, rates, beta_limit: float, duration: float) -> float:
+    """The least episode RMS (deg) of a controller that tracks alpha perfectly and rolls with aileron and
+    rudder on the lateral rows (``_lateral_matrices`` at the commanded alpha): the (da, dr) histories that
+    minimise the squared phi and beta errors against the commanded phi_c(t), beta_c(t), within the
+    surfaces' position and rate limits and |beta| <= ``beta_limit`` (a sparse convex QP in the states and
+    inputs of every sample, with Clarabel at 50 Hz). The episode RMS is over the three outputs, alpha's error
+    zero."""
+    import clarabel
+    import scipy.sparse as sp
+    from scipy.linalg import expm
+
+    n = int(round(duration / DT))
+    t = np.arange(n) * DT
+    ref = reference(t + DT)
+    phi_c, beta_c = ref[:, 0, 0], ref[:, 0, 2]
+    dalpha = reference(t)[:, 0, 1] - plant.alpha0
+    # unknowns z = (s_1 .. s_n, u_0 .. u_n-1), s = (phi, p, r, beta), u = (da, dr); s_0 = 0 (trim)
+    ns, nu = 4 * n, 2 * n
+    rows, cols, vals = [], [], []
+    for k in range(n):
+        a, b = _lateral_matrices(plant, dalpha[k])
+        m = expm(np.block([[a, b], [np.zeros((2, 6))]]) * DT)
+        for i in range(4):  # s_{k+1} - Ad_k s_k - Bd_k u_k = 0
+            r = 4 * k + i
+            rows.append(r), cols.append(r), vals.append(1.0)
+            if k > 0:
+                for j in range(4):
+                    rows.append(r), cols.append(4 * (k - 1) + j), vals.append(-m[i, j])
+            for j in range(2):
+                rows.append(r), cols.append(ns + 2 * k + j), vals.append(-m[i, 4 + j])
+    dynamics = sp.csc_matrix((vals, (rows, cols)), shape=(ns, ns + nu))
+    pick_u = sp.hstack([sp.csc_matrix((nu, ns)), sp.eye(nu)])
+    diff = sp.eye(n) - sp.eye(n, k=-1)
+    rate = sp.hstack([sp.csc_matrix((nu, ns)), sp.kron(diff, sp.eye(2))])
+    pick_beta = sp.csc_matrix((np.ones(n), (np.arange(n), 4 * np.arange(n) + 3)), shape=(n, ns + nu))
+    box = sp.vstack([pick_u, rate, pick_beta])
+    hi = np.concatenate([np.tile(limits[:2], n), np.tile(rates[:2] * DT, n), np.full(n, beta_limit)])
+    weight = np.zeros(ns + nu)
+    weight[0:ns:4] = weight[3:ns:4] = 1.0  # phi and beta of every sample
+    target = np.zeros(ns + nu)
+    target[0:ns:4], target[3:ns:4] = phi_c, beta_c
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(
+        sp.diags(weight).tocsc(),
+        -weight * target,
+        sp.vstack([dynamics, box, -box]).tocsc(),
+        np.concatenate([np.zeros(ns), hi, hi]),
+        [clarabel.ZeroConeT(ns), clarabel.NonnegativeConeT(2 * len(hi))],
+        settings,
+    )
+    solution = solver.solve()
+    if str(solution.status) != "Solved":
+        raise RuntimeError(f"the lateral QP ended {solution.status}")
+    z = np.asarray(solution.x)
+    sq = np.mean((z[0:ns:4] - phi_c) ** 2) + np.mean((z[3:ns:4] - beta_c) ** 2)
+    return math.degrees(math.sqrt(sq / 3.0))
+
+
+def _beta_bounds(cfg) -> tuple[float, ...]:
+    """The sideslip bounds (deg) of the lateral QP: the env's departure limit, and two within the commanded
+    range of beta where the linear rows hold better."""
+    return (cfg.beta_limit_deg, 5.0, 2.0)
+
+
 def main() -> None:
     import gymnasium as gym
     from inversion_gym.agents.seeds import VALIDATION_SEED
@@ -105,6 +200,10 @@ def main() -> None:
             row[f"roll_{variant}"] = _optimal_roll_rms(
                 episode.plant, episode.reference, limits, rates, variant, cfg.duration
             )
+        for bound in _beta_bounds(cfg):
+            row[f"lateral_beta{bound:g}"] = _optimal_lateral_rms(
+                episode.plant, episode.reference, limits, rates, math.radians(bound), cfg.duration
+            )
         rows.append(row)
         print(row, flush=True)
 
@@ -122,6 +221,7 @@ def main() -> None:
         "oracle_departures": int(sum(r["oracle_departed"] for r in rows)),
         **{f"optimal_roll_{v}_mean_roll_rms_deg": mean(f"roll_{v}") for v in variants},
         **{f"optimal_roll_{v}_episode_rms_bound_deg": mean(f"roll_{v}") / math.sqrt(3) for v in variants},
+        **{f"optimal_lateral_beta{b:g}_mean_episode_rms_deg": mean(f"lateral_beta{b:g}") for b in _beta_bounds(cfg)},
         "goal_mean_episode_rms_deg": 0.8 * mean("law"),
         "per_episode": rows,
     }

@@ -180,6 +180,18 @@ def headroom_table() -> str:
         "aileron_rudder": "optimal rolls, as above plus the rudder's roll power, its sideslip ignored (bound)",
     }
     rows += [(label, r[f"optimal_roll_{v}_episode_rms_bound_deg"], "") for v, label in variants.items()]
+    lateral = sorted(
+        (k for k in r if k.startswith("optimal_lateral_beta")), key=lambda k: -float(k.split("beta")[1].split("_")[0])
+    )
+    rows += [
+        (
+            f"optimal lateral control, aileron and rudder, the sideslip within +-"
+            f"{k.split('beta')[1].split('_')[0]} deg (estimate)",
+            r[k],
+            "",
+        )
+        for k in lateral
+    ]
     lines = ["| controller | mean episode RMS deg | departures |", "|---|---|---|"]
     lines += [f"| {label} | {value:.3f} | {dep} |" for label, value, dep in rows]
     lines.append(
@@ -189,7 +201,43 @@ def headroom_table() -> str:
     lines.append(
         f"{r['episodes']} validation draws from seed {r['first_seed']} (`python bench/saturation_headroom.py`, "
         "`bench/results/saturation_headroom.json`). The bounds are the optimal roll RMS / sqrt(3): a "
-        "controller that rolls optimally and tracks alpha and beta perfectly."
+        "controller that rolls optimally and tracks alpha and beta perfectly. The lateral rows score phi and "
+        "beta against the commanded ones and take alpha's error as zero."
+    )
+    return "\n".join(lines)
+
+
+def mpc_table() -> str:
+    """The MPC of bench/oracle_mpc.py against the combined law, per model and set of draws."""
+    from inversion_gym.agents.seeds import VALIDATION_SEED
+
+    lines = [
+        "| draws | controller | mean episode RMS deg | median episode RMS deg | departures | episodes above the "
+        "law's |",
+        "|---|---|---|---|---|---|",
+    ]
+    seen = set()
+    for path in sorted(BENCH.glob("mpc_*_*.json"), key=lambda q: (q.stem.split("_")[2], q.stem.split("_")[1])):
+        r = _load(path)
+        which = "validation" if r["first_seed"] == VALIDATION_SEED else "test"
+        draws = f"{r['episodes']} {which} draws from seed {r['first_seed']:,}"
+        who = "MPC on the true aircraft (oracle)" if r["model"] == "true" else "MPC on the law's design model"
+        above = sum(e["mpc"] > e["law"] for e in r["per_episode"])
+        if draws not in seen:  # the law's row once per set of draws
+            seen.add(draws)
+            lines.append(
+                f"| {draws} | the combined law (anti-windup + governor) | {r['law_mean_episode_rms_deg']:.3f} | "
+                f"{r['law_median_episode_rms_deg']:.4f} | {r['law_departures']} | |"
+            )
+        lines.append(
+            f"| {draws} | {who}, sideslip within +-{r['beta_limit_deg']:g} deg, horizon {r['horizon_s']:g} s | "
+            f"{r['mpc_mean_episode_rms_deg']:.3f} ({r['mpc_vs_law']:.2f}x) | {r['mpc_median_episode_rms_deg']:.4f} | "
+            f"{r['mpc_departures']} | {above} |"
+        )
+    lines.append("")
+    lines.append(
+        "`python bench/oracle_mpc.py --seed SEED [--model design]` (`bench/results/mpc_<model>_<seed>.json`); the "
+        "law's rows are the same draws flown by the law alone."
     )
     return "\n".join(lines)
 
@@ -358,6 +406,7 @@ RENDER = {
     "jumps-gravity": lambda: jumps_table("jumps_gravity.json"),
     "jumps-timing": jumps_timing,
     "saturation-headroom": headroom_table,
+    "saturation-mpc": mpc_table,
     "quickstart": quickstart,
     "turbulence": turbulence_table,
     "turbulence-phi-theta-beta": lambda: turbulence_table("turbulence_phi_theta_beta"),

@@ -1,0 +1,247 @@
+#!/usr/bin/env python
+"""Can anything fly the default (phi, alpha, beta) envelope 20 % better than the combined saturation-aware
+law? A constructive answer: an oracle model-predictive controller that knows each draw's aircraft.
+
+Every 0.02 s (the agents' rate) it linearises Eq. (1) at the measured state and actuator positions (central
+differences of the draw's own model), adds the actuators' first-order lag, and solves a QP over the next
+``--horizon`` seconds: the three surface commands that minimise the squared phi, alpha and beta errors
+against the commanded maneuver ahead (the Eq. (40) filter from the drawn terminal values), within the
+surfaces' position limits, the actuators' rate limits and |beta| <= ``--beta-limit`` (Clarabel). It applies
+the first command, through the env's residual mode with a 90 deg residual on the law's clipped command,
+and flies the full nonlinear aircraft with realistic actuators; the score is against the commanded
+maneuver, as for every method. It knows the true aircraft and the maneuver ahead, which no agent does,
+so it is not a candidate controller: it shows what these aircraft can fly on these draws, rolling with
+every surface.
+
+With ``--model design`` it plans on the law's design model instead (condition I, what the law knows).
+
+Writes bench/results/mpc_<model>_<seed>.json. Needs the ``bench`` extra
+(``pip install -e ".[bench]"``: clarabel).
+
+    python bench/oracle_mpc.py [--episodes 100] [--seed 950000] [--horizon 0.5] [--beta-limit 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from saturation_headroom import DT, KWARGS
+
+ROOT = Path(__file__).resolve().parents[1]
+SCALE_DEG = 90.0  # the residual scale that lets the MPC set every surface anywhere within its limits
+THETA_MARGIN_DEG = 5.0  # the pitch angle's soft bound lies this far inside the env's theta limit
+SLACK_WEIGHT = 100.0  # the weight of the sideslip bound's squared slack (rad^2), against 1 on each output error
+
+
+NX, NU = 7, 3  # Eq. (1): x = (p, q, r, alpha, beta, phi, theta), u = (da, dr, de)
+X_ALPHA, X_BETA, X_PHI, X_THETA = 3, 4, 5, 6
+
+
+def _linearised(plant, x, u):
+    """Eq. (1) linearised at the measured state x and surface positions u (central differences):
+    x' = A x + B u + c."""
+    from inversion_gym.dynamics import state_derivative
+
+    h = 1e-6
+    a, b = np.zeros((NX, NX)), np.zeros((NX, NU))
+    for j in range(NX):
+        e = np.zeros(NX)
+        e[j] = h
+        a[:, j] = (state_derivative(x + e, u, plant) - state_derivative(x - e, u, plant)) / (2 * h)
+    for j in range(NU):
+        e = np.zeros(NU)
+        e[j] = h
+        b[:, j] = (state_derivative(x, u + e, plant) - state_derivative(x, u - e, plant)) / (2 * h)
+    return a, b, state_derivative(x, u, plant) - a @ x - b @ u
+
+
+def discrete_model(plant, x, u_now, tau, dt):
+    """The prediction model over one sample dt, linearised at (x, u_now): the state s = (x, actuator
+    positions), the inputs the surface commands, which the actuators follow with their first-order lag tau;
+    s_next = M[:, :10] s + M[:, 10:13] commands + M[:, 13] (zero-order hold)."""
+    from scipy.linalg import expm
+
+    nx = NX + NU
+    a, b, c = _linearised(plant, x, u_now)
+    block = np.zeros((nx + NU + 1, nx + NU + 1))
+    block[:NX, :NX], block[:NX, NX:nx], block[:NX, -1] = a, b, c
+    block[NX:nx, NX:nx] = -np.eye(NU) / tau
+    block[NX:nx, nx : nx + NU] = np.eye(NU) / tau
+    return expm(block * dt)[:nx]
+
+
+def _mpc_input(plant, reference, t, x, u_now, limits, rates, beta_limit, horizon, tau, theta_limit=1e3):
+    """The first surface commands of the QP from the measured state x and actuator positions u_now at t."""
+    import clarabel
+    import scipy.sparse as sp
+
+    n = int(round(horizon / DT))
+    tk = t + np.arange(n) * DT
+    ref = reference(tk + DT)[:, 0, :]  # commanded (phi, alpha, beta) at the predicted samples
+    nx = NX + NU
+    s0 = np.concatenate([x, u_now])
+    m = discrete_model(plant, x, u_now, tau, DT)
+    ns, nu = nx * n, NU * n
+    rows, cols, vals = [], [], []
+    rhs = np.tile(m[:nx, -1], n)
+    for k in range(n):
+        for i in range(nx):  # s_{k+1} - Ad s_k - Bd u_k = cd (s_0 known: on the right-hand side)
+            r = nx * k + i
+            rows.append(r), cols.append(r), vals.append(1.0)
+            if k > 0:
+                for j in range(nx):
+                    rows.append(r), cols.append(nx * (k - 1) + j), vals.append(-m[i, j])
+            else:
+                rhs[r] += m[i, :nx] @ s0
+            for j in range(NU):
+                rows.append(r), cols.append(ns + NU * k + j), vals.append(-m[i, nx + j])
+    bounds = ((X_BETA, beta_limit), (X_THETA, theta_limit))  # soft bounds on the sideslip and the pitch angle
+    nb = len(bounds) * n
+    nz = ns + nu + nb  # unknowns: the states, the commands and one slack per bound and sample
+    dynamics = sp.csc_matrix((vals, (rows, cols)), shape=(ns, nz))
+    pick_u = sp.hstack([sp.csc_matrix((nu, ns)), sp.eye(nu), sp.csc_matrix((nu, nb))])
+    diff = sp.eye(n) - sp.eye(n, k=-1)
+    act_cols = (nx * np.arange(n)[:, None] + NX + np.arange(NU)).ravel()
+    pick_act = sp.csc_matrix((np.ones(nu), (np.arange(nu), act_cols)), shape=(nu, nz))
+    rate = sp.kron(diff, sp.eye(NU)) @ pick_act  # actuator motion per sample
+    box = sp.vstack([pick_u, rate]).tocsc()
+    hi = np.concatenate([np.tile(limits, n), np.tile(rates * DT, n)])
+    lo = -hi.copy()
+    hi[nu : nu + NU] += u_now  # the first rate row is a_1 - a_0
+    lo[nu : nu + NU] += u_now
+    # |x_k| <= bound + slack_k, slack_k >= 0, the slack's square weighted heavily: soft bounds, so that the QP
+    # stays feasible when a state cannot be brought within its bound in time
+    soft_rows, soft_hi = [], []
+    for i, (slot, bound) in enumerate(bounds):
+        pick = sp.csc_matrix((np.ones(n), (np.arange(n), nx * np.arange(n) + slot)), shape=(n, nz))
+        slack = sp.csc_matrix((np.ones(n), (np.arange(n), ns + nu + i * n + np.arange(n))), shape=(n, nz))
+        soft_rows += [pick - slack, -pick - slack, -slack]
+        soft_hi += [np.full(2 * n, bound), np.zeros(n)]
+    soft = sp.vstack(soft_rows).tocsc()
+    soft_hi = np.concatenate(soft_hi)
+    weight = np.zeros(nz)
+    target = np.zeros(nz)
+    for j, slot in enumerate((X_PHI, X_ALPHA, X_BETA)):  # the scored outputs, equally weighted
+        weight[slot:ns:nx] = 1.0
+        target[slot:ns:nx] = ref[:, j]
+    weight[ns : ns + nu] = 1e-6  # a touch of input cost keeps the solution unique
+    weight[ns + nu :] = SLACK_WEIGHT
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(
+        sp.diags(weight).tocsc(),
+        -weight * target,
+        sp.vstack([dynamics, box, -box, soft]).tocsc(),
+        np.concatenate([rhs, hi, -lo, soft_hi]),
+        [clarabel.ZeroConeT(ns), clarabel.NonnegativeConeT(2 * len(hi) + len(soft_hi))],
+        settings,
+    )
+    solution = solver.solve()
+    if str(solution.status) not in ("Solved", "AlmostSolved"):
+        return None
+    return np.asarray(solution.x)[ns : ns + NU]
+
+
+def fly(env, seed, limits, rates, beta_limit, horizon, model="true"):
+    from inversion_gym.envs.layout import S
+
+    env.reset(seed=seed)
+    episode = env.episode
+    plant = episode.plant if model == "true" else episode.design
+    unwrapped_s = env._s
+    theta = math.radians(env.config.theta_limit_deg - THETA_MARGIN_DEG)
+    failures = 0
+    while True:
+        x = env.state
+        u_now = unwrapped_s[S["actuators"]].copy()
+        law = np.clip(unwrapped_s[S["u_inv"]], -limits, limits)
+        t = float(unwrapped_s[S["t"]][0])
+        u = _mpc_input(
+            plant, episode.reference, t, x, u_now, limits, rates, beta_limit, horizon, env.config.actuator_tau, theta
+        )
+        if u is None:  # no solution: the law's own surfaces this step
+            failures += 1
+            u = law
+        action = ((u - law) / math.radians(SCALE_DEG)).astype(np.float32)
+        _, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return info, failures
+
+
+def main() -> None:
+    import gymnasium as gym
+
+    import inversion_gym  # noqa: F401
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=950_000)
+    parser.add_argument("--horizon", type=float, default=0.5)
+    parser.add_argument("--beta-limit", type=float, default=5.0)
+    parser.add_argument("--out", default=None)
+    parser.add_argument(
+        "--model",
+        default="true",
+        choices=("true", "design"),
+        help="the model the MPC plans on: the draw's true aircraft (the oracle) or the law's design model",
+    )
+    args = parser.parse_args()
+    kwargs = {
+        **KWARGS,
+        "action_repeat": 4,
+        "clip_command": True,
+        "clip_inversion": True,
+        "residual_scale_deg": (SCALE_DEG,) * 3,
+    }
+    env = gym.make("InversionGym/PhiAlphaBeta-v0", **kwargs).unwrapped
+    law_env = gym.make("InversionGym/PhiAlphaBeta-v0", **kwargs).unwrapped
+    cfg = env.config
+    limits, rates = np.radians(cfg.position_limits_deg), np.radians(cfg.rate_limits_deg_s)
+    rows = []
+    for seed in range(args.seed, args.seed + args.episodes):
+        info, failures = fly(env, seed, limits, rates, math.radians(args.beta_limit), args.horizon, args.model)
+        law_env.reset(seed=seed)
+        while True:
+            _, _, term, trunc, law_info = law_env.step(np.zeros(3, np.float32))
+            if term or trunc:
+                break
+        row = {
+            "seed": seed,
+            "law": float(np.sqrt(np.mean(np.square(law_info["rms_error_deg_per_output"])))),
+            "law_termination": str(law_info["termination"]),
+            "mpc": float(np.sqrt(np.mean(np.square(info["rms_error_deg_per_output"])))),
+            "mpc_per_output": [float(v) for v in info["rms_error_deg_per_output"]],
+            "mpc_termination": str(info["termination"]),
+            "qp_failures": failures,
+        }
+        rows.append(row)
+        print(row, flush=True)
+    law = np.array([r["law"] for r in rows])
+    mpc = np.array([r["mpc"] for r in rows])
+    summary = {
+        "episodes": args.episodes,
+        "first_seed": args.seed,
+        "env_kwargs": KWARGS,
+        "horizon_s": args.horizon,
+        "model": args.model,
+        "beta_limit_deg": args.beta_limit,
+        "law_mean_episode_rms_deg": float(law.mean()),
+        "law_median_episode_rms_deg": float(np.median(law)),
+        "law_departures": int(sum(r["law_termination"] != "time_limit" for r in rows)),
+        "mpc_mean_episode_rms_deg": float(mpc.mean()),
+        "mpc_median_episode_rms_deg": float(np.median(mpc)),
+        "mpc_departures": int(sum(r["mpc_termination"] != "time_limit" for r in rows)),
+        "mpc_vs_law": float(mpc.mean() / law.mean()),
+        "per_episode": rows,
+    }
+    out = Path(args.out) if args.out else ROOT / "bench" / "results" / f"mpc_{args.model}_{args.seed}.json"
+    out.write_text(json.dumps(summary, indent=1, allow_nan=False))
+    print({k: v for k, v in summary.items() if k != "per_episode"})
+
+
+if __name__ == "__main__":
+    main()
