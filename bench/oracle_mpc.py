@@ -6,7 +6,8 @@ Every 0.02 s (the agents' rate) it linearises Eq. (1) at the measured state and 
 differences of the draw's own model), adds the actuators' first-order lag, and solves a QP over the next
 ``--horizon`` seconds: the three surface commands that minimise the squared phi, alpha and beta errors
 against the commanded maneuver ahead (the Eq. (40) filter from the drawn terminal values), within the
-surfaces' position limits, the actuators' rate limits and |beta| <= ``--beta-limit`` (Clarabel). It applies
+surfaces' position limits and the actuators' rate limits, with soft bounds (a heavily weighted slack) on
+|beta| <= ``--beta-limit`` and on theta, 5 deg inside the env's limit (Clarabel). It applies
 the first command, through the env's residual mode with a 90 deg residual on the law's clipped command,
 and flies the full nonlinear aircraft with realistic actuators; the score is against the commanded
 maneuver, as for every method. It knows the true aircraft and the maneuver ahead, which no agent does,
@@ -29,12 +30,12 @@ import math
 from pathlib import Path
 
 import numpy as np
-from saturation_headroom import DT, KWARGS
+from saturation_headroom import DT, KWARGS, _fly, dynamics_rows, solve_qp
 
 ROOT = Path(__file__).resolve().parents[1]
 SCALE_DEG = 90.0  # the residual scale that lets the MPC set every surface anywhere within its limits
 THETA_MARGIN_DEG = 5.0  # the pitch angle's soft bound lies this far inside the env's theta limit
-SLACK_WEIGHT = 100.0  # the weight of the sideslip bound's squared slack (rad^2), against 1 on each output error
+SLACK_WEIGHT = 100.0  # the weight of a soft bound's squared slack (rad^2), against 1 on each output error
 
 
 NX, NU = 7, 3  # Eq. (1): x = (p, q, r, alpha, beta, phi, theta), u = (da, dr, de)
@@ -75,34 +76,21 @@ def discrete_model(plant, x, u_now, tau, dt):
 
 
 def _mpc_input(plant, reference, t, x, u_now, limits, rates, beta_limit, horizon, tau, theta_limit=1e3):
-    """The first surface commands of the QP from the measured state x and actuator positions u_now at t."""
-    import clarabel
+    """The first surface commands of the QP from the measured state x and actuator positions u_now at t, or
+    None if the QP was not solved."""
     import scipy.sparse as sp
 
     n = int(round(horizon / DT))
     tk = t + np.arange(n) * DT
     ref = reference(tk + DT)[:, 0, :]  # commanded (phi, alpha, beta) at the predicted samples
     nx = NX + NU
-    s0 = np.concatenate([x, u_now])
     m = discrete_model(plant, x, u_now, tau, DT)
     ns, nu = nx * n, NU * n
-    rows, cols, vals = [], [], []
-    rhs = np.tile(m[:nx, -1], n)
-    for k in range(n):
-        for i in range(nx):  # s_{k+1} - Ad s_k - Bd u_k = cd (s_0 known: on the right-hand side)
-            r = nx * k + i
-            rows.append(r), cols.append(r), vals.append(1.0)
-            if k > 0:
-                for j in range(nx):
-                    rows.append(r), cols.append(nx * (k - 1) + j), vals.append(-m[i, j])
-            else:
-                rhs[r] += m[i, :nx] @ s0
-            for j in range(NU):
-                rows.append(r), cols.append(ns + NU * k + j), vals.append(-m[i, nx + j])
     bounds = ((X_BETA, beta_limit), (X_THETA, theta_limit))  # soft bounds on the sideslip and the pitch angle
     nb = len(bounds) * n
     nz = ns + nu + nb  # unknowns: the states, the commands and one slack per bound and sample
-    dynamics = sp.csc_matrix((vals, (rows, cols)), shape=(ns, nz))
+    step = (m[:, :nx], m[:, nx : nx + NU], m[:, -1])
+    dynamics, rhs = dynamics_rows([step] * n, np.concatenate([x, u_now]), nz)
     pick_u = sp.hstack([sp.csc_matrix((nu, ns)), sp.eye(nu), sp.csc_matrix((nu, nb))])
     diff = sp.eye(n) - sp.eye(n, k=-1)
     act_cols = (nx * np.arange(n)[:, None] + NX + np.arange(NU)).ravel()
@@ -121,8 +109,6 @@ def _mpc_input(plant, reference, t, x, u_now, limits, rates, beta_limit, horizon
         slack = sp.csc_matrix((np.ones(n), (np.arange(n), ns + nu + i * n + np.arange(n))), shape=(n, nz))
         soft_rows += [pick - slack, -pick - slack, -slack]
         soft_hi += [np.full(2 * n, bound), np.zeros(n)]
-    soft = sp.vstack(soft_rows).tocsc()
-    soft_hi = np.concatenate(soft_hi)
     weight = np.zeros(nz)
     target = np.zeros(nz)
     for j, slot in enumerate((X_PHI, X_ALPHA, X_BETA)):  # the scored outputs, equally weighted
@@ -130,20 +116,15 @@ def _mpc_input(plant, reference, t, x, u_now, limits, rates, beta_limit, horizon
         target[slot:ns:nx] = ref[:, j]
     weight[ns : ns + nu] = 1e-6  # a touch of input cost keeps the solution unique
     weight[ns + nu :] = SLACK_WEIGHT
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    solver = clarabel.DefaultSolver(
-        sp.diags(weight).tocsc(),
-        -weight * target,
-        sp.vstack([dynamics, box, -box, soft]).tocsc(),
-        np.concatenate([rhs, hi, -lo, soft_hi]),
-        [clarabel.ZeroConeT(ns), clarabel.NonnegativeConeT(2 * len(hi) + len(soft_hi))],
-        settings,
+    z = solve_qp(
+        weight,
+        target,
+        dynamics,
+        rhs,
+        sp.vstack([box, -box, *soft_rows]),
+        np.concatenate([hi, -lo, *soft_hi]),
     )
-    solution = solver.solve()
-    if str(solution.status) not in ("Solved", "AlmostSolved"):
-        return None
-    return np.asarray(solution.x)[ns : ns + NU]
+    return None if z is None else z[ns : ns + NU]
 
 
 def fly(env, seed, limits, rates, beta_limit, horizon, model="true"):
@@ -204,11 +185,7 @@ def main() -> None:
     rows = []
     for seed in range(args.seed, args.seed + args.episodes):
         info, failures = fly(env, seed, limits, rates, math.radians(args.beta_limit), args.horizon, args.model)
-        law_env.reset(seed=seed)
-        while True:
-            _, _, term, trunc, law_info = law_env.step(np.zeros(3, np.float32))
-            if term or trunc:
-                break
+        _, law_info = _fly(law_env, seed)  # the combined law alone on the same draw
         row = {
             "seed": seed,
             "law": float(np.sqrt(np.mean(np.square(law_info["rms_error_deg_per_output"])))),

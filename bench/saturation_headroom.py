@@ -89,6 +89,48 @@ def _optimal_roll_rms(plant, reference, limits, rates, variant: str, duration: f
     return math.degrees(float(np.sqrt(np.mean((g @ u - phi_c) ** 2))))
 
 
+def dynamics_rows(steps, s0, n_unknowns: int):
+    """The equality constraints of a QP over the states s_1..s_n and the inputs u_0..u_n-1 (the unknowns'
+    first n * nx entries, then n * nu), for s_{k+1} = Ad_k s_k + Bd_k u_k + cd_k with ``steps`` the n
+    triples (Ad_k, Bd_k, cd_k) and s_0 given: the sparse matrix (n * nx, n_unknowns) and its right-hand side."""
+    import scipy.sparse as sp
+
+    n, nx, nu = len(steps), steps[0][0].shape[0], steps[0][1].shape[1]
+    rows, cols, vals = [], [], []
+    rhs = np.concatenate([cd for _, _, cd in steps])
+    rhs[:nx] += steps[0][0] @ s0
+    for k, (ad, bd, _) in enumerate(steps):
+        r = nx * k + np.arange(nx)
+        rows.append(r), cols.append(r), vals.append(np.ones(nx))
+        if k > 0:
+            rows.append(np.repeat(r, nx)), cols.append(np.tile(nx * (k - 1) + np.arange(nx), nx))
+            vals.append(-ad.ravel())
+        rows.append(np.repeat(r, nu)), cols.append(np.tile(nx * n + nu * k + np.arange(nu), nx))
+        vals.append(-bd.ravel())
+    matrix = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), (nx * n, n_unknowns))
+    return matrix, rhs
+
+
+def solve_qp(weight, target, equalities, equality_rhs, inequalities, inequality_hi):
+    """min sum_i weight_i (z_i - target_i)^2 subject to equalities z = rhs and inequalities z <= hi, with
+    Clarabel; the solution, or None if Clarabel did not solve it."""
+    import clarabel
+    import scipy.sparse as sp
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(
+        sp.diags(weight).tocsc(),
+        -weight * target,
+        sp.vstack([equalities, inequalities]).tocsc(),
+        np.concatenate([equality_rhs, inequality_hi]),
+        [clarabel.ZeroConeT(equalities.shape[0]), clarabel.NonnegativeConeT(inequalities.shape[0])],
+        settings,
+    )
+    solution = solver.solve()
+    return np.asarray(solution.x) if str(solution.status) in ("Solved", "AlmostSolved") else None
+
+
 def _lateral_matrices(plant, dalpha: float) -> tuple[np.ndarray, np.ndarray]:
     """The lateral rows of Eq. (1) at a given dalpha = alpha - alpha0, linear in s = (phi, p, r, beta) and
     (da, dr): the q products, the gravity term and the tan(theta) terms of phi' are left out."""
@@ -117,7 +159,6 @@ def _optimal_lateral_rms(plant, reference, limits, rates, beta_limit: float, dur
     surfaces' position and rate limits and |beta| <= ``beta_limit`` (a sparse convex QP in the states and
     inputs of every sample, with Clarabel at 50 Hz). The episode RMS is over the three outputs, alpha's error
     zero."""
-    import clarabel
     import scipy.sparse as sp
     from scipy.linalg import expm
 
@@ -128,19 +169,12 @@ def _optimal_lateral_rms(plant, reference, limits, rates, beta_limit: float, dur
     dalpha = reference(t)[:, 0, 1] - plant.alpha0
     # unknowns z = (s_1 .. s_n, u_0 .. u_n-1), s = (phi, p, r, beta), u = (da, dr); s_0 = 0 (trim)
     ns, nu = 4 * n, 2 * n
-    rows, cols, vals = [], [], []
+    steps = []
     for k in range(n):
         a, b = _lateral_matrices(plant, dalpha[k])
         m = expm(np.block([[a, b], [np.zeros((2, 6))]]) * DT)
-        for i in range(4):  # s_{k+1} - Ad_k s_k - Bd_k u_k = 0
-            r = 4 * k + i
-            rows.append(r), cols.append(r), vals.append(1.0)
-            if k > 0:
-                for j in range(4):
-                    rows.append(r), cols.append(4 * (k - 1) + j), vals.append(-m[i, j])
-            for j in range(2):
-                rows.append(r), cols.append(ns + 2 * k + j), vals.append(-m[i, 4 + j])
-    dynamics = sp.csc_matrix((vals, (rows, cols)), shape=(ns, ns + nu))
+        steps.append((m[:4, :4], m[:4, 4:], np.zeros(4)))
+    dynamics, rhs = dynamics_rows(steps, np.zeros(4), ns + nu)
     pick_u = sp.hstack([sp.csc_matrix((nu, ns)), sp.eye(nu)])
     diff = sp.eye(n) - sp.eye(n, k=-1)
     rate = sp.hstack([sp.csc_matrix((nu, ns)), sp.kron(diff, sp.eye(2))])
@@ -151,20 +185,9 @@ def _optimal_lateral_rms(plant, reference, limits, rates, beta_limit: float, dur
     weight[0:ns:4] = weight[3:ns:4] = 1.0  # phi and beta of every sample
     target = np.zeros(ns + nu)
     target[0:ns:4], target[3:ns:4] = phi_c, beta_c
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    solver = clarabel.DefaultSolver(
-        sp.diags(weight).tocsc(),
-        -weight * target,
-        sp.vstack([dynamics, box, -box]).tocsc(),
-        np.concatenate([np.zeros(ns), hi, hi]),
-        [clarabel.ZeroConeT(ns), clarabel.NonnegativeConeT(2 * len(hi))],
-        settings,
-    )
-    solution = solver.solve()
-    if str(solution.status) != "Solved":
-        raise RuntimeError(f"the lateral QP ended {solution.status}")
-    z = np.asarray(solution.x)
+    z = solve_qp(weight, target, dynamics, rhs, sp.vstack([box, -box]), np.concatenate([hi, hi]))
+    if z is None:
+        raise RuntimeError("the lateral QP was not solved")
     sq = np.mean((z[0:ns:4] - phi_c) ** 2) + np.mean((z[3:ns:4] - beta_c) ** 2)
     return math.degrees(math.sqrt(sq / 3.0))
 
