@@ -628,6 +628,8 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
 
 def describe_run(args, hyper, resume: Path | None) -> str:
     """What the run will do, printed before anything is trained."""
+    from inversion_gym.agents.expert import is_saved_agent
+
     kwargs = hyper["env_kwargs"]
     lines = [
         f"recipe: {getattr(args, 'recipe', None) or (str(resume.parent / 'config.yml') + ' (resumed run)')}",
@@ -638,7 +640,7 @@ def describe_run(args, hyper, resume: Path | None) -> str:
     if spec and resume is None:
         first = (
             f"cloning: the actor starts as a copy of {spec['expert']}'s"
-            if str(spec["expert"]).endswith(".zip")
+            if is_saved_agent(spec["expert"])
             else f"cloning: the actor first imitates the {spec['expert']} expert on {spec.get('samples', 100_000)} "
             f"samples, {spec.get('epochs', 20)} epochs"
         )

@@ -9,7 +9,7 @@ from inversion_gym.dynamics import X_ALPHA, B
 from inversion_gym.envs.config import SEQUENCE_OBS
 from inversion_gym.envs.layout import OBS, OBS_DIM, OBS_DIM_MISMATCH, OBS_SCALE
 
-__all__ = ["InversionExpert", "IncrementalExpert", "AgentExpert", "EXPERTS", "make_expert"]
+__all__ = ["InversionExpert", "IncrementalExpert", "AgentExpert", "EXPERTS", "is_saved_agent", "make_expert"]
 
 _UINV = OBS["u_inv"]  # the inversion command / position limits (see ManeuverEnv's card)
 _ALPHA = OBS.state + X_ALPHA
@@ -114,10 +114,15 @@ class AgentExpert:
 EXPERTS = ("inversion", "incremental")
 
 
+def is_saved_agent(name) -> bool:
+    """Does the expert name ``name`` give a saved agent's zip (``AgentExpert``) rather than one of ``EXPERTS``?"""
+    return str(name).endswith(".zip")
+
+
 def make_expert(name: str, config):
     """The expert ``name`` for an env of ``config`` (an ``EnvConfig``): one of ``EXPERTS``, or the path of a
     saved agent's zip (``AgentExpert``)."""
-    if str(name).endswith(".zip"):
+    if is_saved_agent(name):
         return AgentExpert(name, config.obs_dim)
     if name == "inversion":
         return InversionExpert(config.action_mode)

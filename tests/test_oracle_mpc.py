@@ -79,11 +79,6 @@ def test_the_qp_respects_the_limits_and_beats_the_law_on_a_saturated_roll(seed):
     )
     assert np.all(np.abs(u) <= limits + 1e-9)
     info, failures = mpc.fly(env, seed, limits, rates, math.radians(5.0), 0.5)
-    law = ManeuverEnv(**kwargs)
-    law.reset(seed=seed)
-    while True:
-        *_, term, trunc, law_info = law.step(np.zeros(3, np.float32))
-        if term or trunc:
-            break
+    _, law_info = mpc._fly(ManeuverEnv(**kwargs), seed)  # the combined law alone on the same draw
     assert info["termination"] == "time_limit" and failures == 0
     assert info["rms_error_deg"] < 0.8 * law_info["rms_error_deg"], (info["rms_error_deg"], law_info["rms_error_deg"])

@@ -180,17 +180,10 @@ def headroom_table() -> str:
         "aileron_rudder": "optimal rolls, as above plus the rudder's roll power, its sideslip ignored (bound)",
     }
     rows += [(label, r[f"optimal_roll_{v}_episode_rms_bound_deg"], "") for v, label in variants.items()]
-    lateral = sorted(
-        (k for k in r if k.startswith("optimal_lateral_beta")), key=lambda k: -float(k.split("beta")[1].split("_")[0])
-    )
+    lateral = {k.split("beta")[1].split("_")[0]: r[k] for k in r if k.startswith("optimal_lateral_beta")}
     rows += [
-        (
-            f"optimal lateral control, aileron and rudder, the sideslip within +-"
-            f"{k.split('beta')[1].split('_')[0]} deg (estimate)",
-            r[k],
-            "",
-        )
-        for k in lateral
+        (f"optimal lateral control, aileron and rudder, the sideslip within +-{bound} deg (estimate)", value, "")
+        for bound, value in sorted(lateral.items(), key=lambda item: -float(item[0]))
     ]
     lines = ["| controller | mean episode RMS deg | departures |", "|---|---|---|"]
     lines += [f"| {label} | {value:.3f} | {dep} |" for label, value, dep in rows]
