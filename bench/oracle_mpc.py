@@ -14,12 +14,16 @@ maneuver, as for every method. It knows the true aircraft and the maneuver ahead
 so it is not a candidate controller: it shows what these aircraft can fly on these draws, rolling with
 every surface.
 
-With ``--model design`` it plans on the law's design model instead (condition I, what the law knows).
+With ``--model design`` it plans on the law's design model instead (condition I, what the law knows);
+``--offset-free`` adds to every step of the plan the miss of the last step's prediction (the aircraft
+state reached minus the one predicted for the surfaces flown): a constant-disturbance estimate, so that a
+design-model plan follows the true aircraft without knowing it.
 
-Writes bench/results/mpc_<model>_<seed>.json. Needs the ``bench`` extra
+Writes bench/results/mpc_<model>[_offset_free]_<seed>.json. Needs the ``bench`` extra
 (``pip install -e ".[bench]"``: clarabel).
 
     python bench/oracle_mpc.py [--episodes 100] [--seed 950000] [--horizon 0.5] [--beta-limit 5]
+        [--model true|design] [--offset-free]
 """
 
 from __future__ import annotations
@@ -75,16 +79,23 @@ def discrete_model(plant, x, u_now, tau, dt):
     return expm(block * dt)[:nx]
 
 
-def _mpc_input(plant, reference, t, x, u_now, limits, rates, beta_limit, horizon, tau, theta_limit=1e3):
+def _mpc_input(
+    plant, reference, t, x, u_now, limits, rates, beta_limit, horizon, tau, theta_limit=1e3, m=None, disturbance=None
+):
     """The first surface commands of the QP from the measured state x and actuator positions u_now at t, or
-    None if the QP was not solved."""
+    None if the QP was not solved. ``m`` is the prediction model (``discrete_model`` at (x, u_now) if None);
+    ``disturbance`` (the state's, per sample) is added to every predicted step (offset-free MPC)."""
     import scipy.sparse as sp
 
     n = int(round(horizon / DT))
     tk = t + np.arange(n) * DT
     ref = reference(tk + DT)[:, 0, :]  # commanded (phi, alpha, beta) at the predicted samples
     nx = NX + NU
-    m = discrete_model(plant, x, u_now, tau, DT)
+    if m is None:
+        m = discrete_model(plant, x, u_now, tau, DT)
+    if disturbance is not None:
+        m = m.copy()
+        m[:NX, -1] += disturbance
     ns, nu = nx * n, NU * n
     bounds = ((X_BETA, beta_limit), (X_THETA, theta_limit))  # soft bounds on the sideslip and the pitch angle
     nb = len(bounds) * n
@@ -127,30 +138,83 @@ def _mpc_input(plant, reference, t, x, u_now, limits, rates, beta_limit, horizon
     return None if z is None else z[ns : ns + NU]
 
 
-def fly(env, seed, limits, rates, beta_limit, horizon, model="true"):
-    from inversion_gym.envs.layout import S
+class MPCController:
+    """The MPC as a controller of an env of this package (unwrapped, residual mode on the law's clipped
+    command): ``reset(env)`` after each ``env.reset``, ``command(env)`` the surface commands (rad) for the
+    next step, ``applied(u)`` the commands the env was given (for the offset-free estimate). Plans on the
+    episode's true aircraft (``model="true"``, the oracle) or the law's design model (``"design"``); with
+    ``offset_free`` the model's miss of the last step's aircraft states (measured minus predicted) is added
+    to every step of the next plan."""
 
-    env.reset(seed=seed)
-    episode = env.episode
-    plant = episode.plant if model == "true" else episode.design
-    unwrapped_s = env._s
-    theta = math.radians(env.config.theta_limit_deg - THETA_MARGIN_DEG)
-    failures = 0
-    while True:
+    def __init__(self, limits, rates, beta_limit, horizon, model="true", offset_free=False):
+        self.limits, self.rates, self.beta_limit, self.horizon = limits, rates, beta_limit, horizon
+        self.model, self.offset_free = model, offset_free
+        self.failures = 0
+
+    def reset(self, env) -> None:
+        episode = env.episode
+        self.plant = episode.plant if self.model == "true" else episode.design
+        self.reference = episode.reference
+        self.theta = math.radians(env.config.theta_limit_deg - THETA_MARGIN_DEG)
+        self.tau = env.config.actuator_tau
+        self.failures = 0
+        self._predicted = self._step = None
+
+    def law(self, env) -> np.ndarray:
+        """The law's command this step, clipped to the position limits (what the residual adds to)."""
+        from inversion_gym.envs.layout import S
+
+        return np.clip(env._s[S["u_inv"]], -self.limits, self.limits)
+
+    def command(self, env) -> np.ndarray:
+        from inversion_gym.envs.layout import S
+
         x = env.state
-        u_now = unwrapped_s[S["actuators"]].copy()
-        law = np.clip(unwrapped_s[S["u_inv"]], -limits, limits)
-        t = float(unwrapped_s[S["t"]][0])
+        u_now = env._s[S["actuators"]].copy()
+        t = float(env._s[S["t"]][0])
+        m = discrete_model(self.plant, x, u_now, self.tau, DT)
+        disturbance = x - self._predicted if self.offset_free and self._predicted is not None else None
         u = _mpc_input(
-            plant, episode.reference, t, x, u_now, limits, rates, beta_limit, horizon, env.config.actuator_tau, theta
+            self.plant,
+            self.reference,
+            t,
+            x,
+            u_now,
+            self.limits,
+            self.rates,
+            self.beta_limit,
+            self.horizon,
+            self.tau,
+            self.theta,
+            m,
+            disturbance,
         )
         if u is None:  # no solution: the law's own surfaces this step
-            failures += 1
-            u = law
+            self.failures += 1
+            u = self.law(env)
+        self._step = (m, x, u_now)
+        return u
+
+    def applied(self, u) -> None:
+        """The surface commands the env flew this step: the model's prediction of the next aircraft state
+        from them, without the disturbance (its miss is the next disturbance)."""
+        m, x, u_now = self._step
+        self._predicted = m[:NX, : NX + NU] @ np.concatenate([x, u_now]) + m[:NX, NX + NU : -1] @ u + m[:NX, -1]
+
+
+def fly(env, seed, limits, rates, beta_limit, horizon, model="true", offset_free=False):
+    """One episode of the MPC in ``env``: (the last info, the QP failures)."""
+    controller = MPCController(limits, rates, beta_limit, horizon, model, offset_free)
+    env.reset(seed=seed)
+    controller.reset(env)
+    while True:
+        law = controller.law(env)
+        u = controller.command(env)
         action = ((u - law) / math.radians(SCALE_DEG)).astype(np.float32)
+        controller.applied(u)
         _, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
-            return info, failures
+            return info, controller.failures
 
 
 def main() -> None:
@@ -170,6 +234,11 @@ def main() -> None:
         choices=("true", "design"),
         help="the model the MPC plans on: the draw's true aircraft (the oracle) or the law's design model",
     )
+    parser.add_argument(
+        "--offset-free",
+        action="store_true",
+        help="add the model's miss of the last step to the next plan (a constant-disturbance estimate)",
+    )
     args = parser.parse_args()
     kwargs = {
         **KWARGS,
@@ -184,7 +253,9 @@ def main() -> None:
     limits, rates = np.radians(cfg.position_limits_deg), np.radians(cfg.rate_limits_deg_s)
     rows = []
     for seed in range(args.seed, args.seed + args.episodes):
-        info, failures = fly(env, seed, limits, rates, math.radians(args.beta_limit), args.horizon, args.model)
+        info, failures = fly(
+            env, seed, limits, rates, math.radians(args.beta_limit), args.horizon, args.model, args.offset_free
+        )
         _, law_info = _fly(law_env, seed)  # the combined law alone on the same draw
         row = {
             "seed": seed,
@@ -205,6 +276,7 @@ def main() -> None:
         "env_kwargs": KWARGS,
         "horizon_s": args.horizon,
         "model": args.model,
+        "offset_free": args.offset_free,
         "beta_limit_deg": args.beta_limit,
         "law_mean_episode_rms_deg": float(law.mean()),
         "law_median_episode_rms_deg": float(np.median(law)),
@@ -215,7 +287,14 @@ def main() -> None:
         "mpc_vs_law": float(mpc.mean() / law.mean()),
         "per_episode": rows,
     }
-    out = Path(args.out) if args.out else ROOT / "bench" / "results" / f"mpc_{args.model}_{args.seed}.json"
+    out = (
+        Path(args.out)
+        if args.out
+        else ROOT
+        / "bench"
+        / "results"
+        / f"mpc_{args.model}{'_offset_free' if args.offset_free else ''}_{args.seed}.json"
+    )
     out.write_text(json.dumps(summary, indent=1, allow_nan=False))
     print({k: v for k, v in summary.items() if k != "per_episode"})
 

@@ -82,3 +82,33 @@ def test_the_qp_respects_the_limits_and_beats_the_law_on_a_saturated_roll(seed):
     _, law_info = mpc._fly(ManeuverEnv(**kwargs), seed)  # the combined law alone on the same draw
     assert info["termination"] == "time_limit" and failures == 0
     assert info["rms_error_deg"] < 0.8 * law_info["rms_error_deg"], (info["rms_error_deg"], law_info["rms_error_deg"])
+
+
+def test_the_offset_free_estimate_brings_the_design_model_to_the_aircraft():
+    """Planned on the law's design model (condition I) on a draw whose derivatives are off by up to 30 %, the
+    one-step prediction of the aircraft states misses the env by a large share of their change; adding the
+    last step's miss (the offset-free MPC's disturbance estimate, ``MPCController(offset_free=True)``) cuts
+    that miss for the angular rates at least in half, and fits the env better in total (measured: the rates'
+    miss 17 to 32 % of their change without it, 7 to 14 % of that with it)."""
+    env = ManeuverEnv(**KWARGS, action_mode="direct")
+    env.reset(seed=950_001)
+    limits = np.radians(env.config.position_limits_deg)
+    design, tau = env.episode.design, env.config.actuator_tau
+    rng = np.random.default_rng(1)
+    plain, offset_free, changes = np.zeros(7), np.zeros(7), np.zeros(7)
+    command, last_miss = np.zeros(3), None
+    for _ in range(60):
+        x, u_now = env.state, env._s[S["actuators"]].copy()
+        command = np.clip(command + rng.uniform(-1, 1, 3) * np.radians(0.8), -limits / 3, limits / 3)
+        m = mpc.discrete_model(design, x, u_now, tau, mpc.DT)
+        predicted = m[:7, :10] @ np.concatenate([x, u_now]) + m[:7, 10:13] @ command + m[:7, 13]
+        env.step((command / limits).astype(np.float32))
+        miss = env.state - predicted
+        if last_miss is not None:
+            plain += np.abs(miss)
+            offset_free += np.abs(miss - last_miss)
+            changes += np.abs(env.state - x)
+        last_miss = miss
+    assert np.all(plain[:3] > 0.1 * changes[:3]), plain[:3] / changes[:3]
+    assert np.all(offset_free[:3] < 0.5 * plain[:3]), offset_free[:3] / plain[:3]
+    assert offset_free.sum() < plain.sum()

@@ -210,11 +210,14 @@ def mpc_table() -> str:
         "|---|---|---|---|---|---|",
     ]
     seen = set()
-    for path in sorted(BENCH.glob("mpc_*_*.json"), key=lambda q: (q.stem.split("_")[2], q.stem.split("_")[1])):
-        r = _load(path)
+    order = {("design", False): 0, ("design", True): 1, ("true", False): 2}
+    results = [_load(path) for path in BENCH.glob("mpc_*_*.json")]
+    for r in sorted(results, key=lambda r: (-r["first_seed"], order[r["model"], r.get("offset_free", False)])):
         which = "validation" if r["first_seed"] == VALIDATION_SEED else "test"
         draws = f"{r['episodes']} {which} draws from seed {r['first_seed']:,}"
         who = "MPC on the true aircraft (oracle)" if r["model"] == "true" else "MPC on the law's design model"
+        if r.get("offset_free"):
+            who = "offset-free MPC on the law's design model (the last step's miss added to the plan)"
         above = sum(e["mpc"] > e["law"] for e in r["per_episode"])
         if draws not in seen:  # the law's row once per set of draws
             seen.add(draws)
@@ -229,7 +232,8 @@ def mpc_table() -> str:
         )
     lines.append("")
     lines.append(
-        "`python bench/oracle_mpc.py --seed SEED [--model design]` (`bench/results/mpc_<model>_<seed>.json`); the "
+        "`python bench/oracle_mpc.py --seed SEED [--model design [--offset-free]]` "
+        "(`bench/results/mpc_<model>[_offset_free]_<seed>.json`); the "
         "law's rows are the same draws flown by the law alone."
     )
     return "\n".join(lines)
