@@ -239,6 +239,27 @@ def mpc_table() -> str:
     return "\n".join(lines)
 
 
+def distill_table() -> str:
+    """The DAgger iterations of bench/distill_mpc.py: the student alone on the validation draws."""
+    r = _load(BENCH / "distill_mpc.json")
+    lines = [
+        "| iteration | flown by | labelled samples | mean episode RMS deg | median episode RMS deg | departures |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in r["iterations"]:
+        v = row["validation"]
+        lines.append(
+            f"| {row['iteration']} | {row['flown_by']} | {row['samples']:,} | {v['mean_episode_rms_deg']:.3f} | "
+            f"{v['median_episode_rms_deg']:.4f} | {v['departures']} |"
+        )
+    lines.append("")
+    lines.append(
+        f"The student alone on {r['args']['validation_episodes']} validation draws from seed 950,000 after each "
+        f"iteration ({r['args']['episodes']} training draws an iteration; `bench/results/distill_mpc.json`)."
+    )
+    return "\n".join(lines)
+
+
 def sampled_table() -> str:
     rows = _load(BENCH / "sampled_data.json")
     cols = ["continuous", "1000 Hz", "400 Hz", "200 Hz", "100 Hz", "50 Hz"]
@@ -404,6 +425,7 @@ RENDER = {
     "jumps-timing": jumps_timing,
     "saturation-headroom": headroom_table,
     "saturation-mpc": mpc_table,
+    "saturation-distill": distill_table,
     "quickstart": quickstart,
     "turbulence": turbulence_table,
     "turbulence-phi-theta-beta": lambda: turbulence_table("turbulence_phi_theta_beta"),

@@ -1,0 +1,213 @@
+#!/usr/bin/env python
+"""Distil the offset-free MPC of bench/oracle_mpc.py (planned on the law's design model) into a residual
+SAC actor on the combined law, by DAgger (Ross, Gordon and Bagnell, AISTATS 2011).
+
+The teacher is ``MPCController(model="design", offset_free=True)``: it knows what the law knows (the
+design model, the actuators' limits and lag) plus the commanded maneuver ahead, and estimates the model's
+miss from the last step. The student is an SB3 SAC actor that sees only the env's observation (with the
+model mismatch). Iteration 0 records the teacher's own flights; every later iteration flies the student
+on new training draws, labels each state it visits with the teacher's action and refits the actor on all
+the data so far (behaviour cloning, ``agents.bc.behaviour_clone``). After each iteration the student flies
+the validation draws (seed 950,000 on) alone; the zip of each iteration is kept, with the env settings the
+suite rebuilds.
+
+    python bench/distill_mpc.py [--iterations 5] [--episodes 64] [--workers 2] [--out logs/distill]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+from oracle_mpc import KWARGS, MPCController
+
+ENV_ID = "InversionGym/PhiAlphaBeta-v0"
+LIMITS_DEG = (21.5, 30.0, 25.0)  # the realistic actuators' position limits (EnvConfig)
+#: The student's env: the combined law, the mismatch observed, a residual that reaches every surface
+#: position from any clipped law command (twice the position limits).
+ENV_KWARGS = {
+    **KWARGS,
+    "action_repeat": 4,
+    "clip_command": True,
+    "clip_inversion": True,
+    "observe_mismatch": True,
+    "residual_scale_deg": [2 * v for v in LIMITS_DEG],
+}
+TRAIN_SEED = 0  # training draws: TRAIN_SEED + iteration * 10_000 + episode
+VALIDATION_SEED = 950_000
+INITIAL_LOG_STD = -3.0
+
+_STUDENT: dict = {}
+
+
+def _env():
+    import gymnasium as gym
+
+    import inversion_gym  # noqa: F401
+
+    return gym.make(ENV_ID, **ENV_KWARGS).unwrapped
+
+
+def _student(path):
+    if path not in _STUDENT:
+        import torch
+
+        torch.set_num_threads(1)
+        from inversion_gym.agents.io import load_agent
+
+        _STUDENT.clear()
+        _STUDENT[path] = load_agent(path)[0]
+    return _STUDENT[path]
+
+
+def episode(job):
+    """(observations, teacher actions, episode RMS deg, termination) of one flight: the teacher flies if
+    ``student`` is None, else the student, and the teacher labels every state."""
+    seed, student = job
+    env = _env()
+    cfg = env.config
+    limits, rates = np.radians(cfg.position_limits_deg), np.radians(cfg.rate_limits_deg_s)
+    scale = np.radians(cfg.residual_scale_deg)
+    teacher = MPCController(limits, rates, math.radians(5.0), 0.5, model="design", offset_free=True)
+    obs, _ = env.reset(seed=seed)
+    teacher.reset(env)
+    xs, ys = [], []
+    while True:
+        law = teacher.law(env)
+        u = teacher.command(env)
+        label = np.clip((u - law) / scale, -1.0, 1.0).astype(np.float32)
+        xs.append(obs)
+        ys.append(label)
+        if student is None:
+            action = label
+        else:
+            action = _student(student).predict(obs, deterministic=True)[0]
+        teacher.applied(np.clip(law + action.astype(float) * scale, -limits, limits))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            rms = float(np.sqrt(np.mean(np.square(info["rms_error_deg_per_output"]))))
+            return np.array(xs), np.array(ys), rms, str(info["termination"])
+
+
+def validate(path, episodes: int) -> dict:
+    """The student alone on the validation draws: mean and median episode RMS (deg), departures."""
+    env = _env()
+    model = _student(path)
+    rms, departures = [], 0
+    for seed in range(VALIDATION_SEED, VALIDATION_SEED + episodes):
+        obs, _ = env.reset(seed=seed)
+        while True:
+            obs, _, terminated, truncated, info = env.step(model.predict(obs, deterministic=True)[0])
+            if terminated or truncated:
+                break
+        rms.append(float(np.sqrt(np.mean(np.square(info["rms_error_deg_per_output"])))))
+        departures += info["termination"] != "time_limit"
+    return {
+        "mean_episode_rms_deg": float(np.mean(rms)),
+        "median_episode_rms_deg": float(np.median(rms)),
+        "departures": int(departures),
+        "per_episode": rms,
+    }
+
+
+def new_student(seed: int, net_arch):
+    import gymnasium as gym
+    import torch
+    from inversion_gym.agents.io import META_KEY
+    from inversion_gym.agents.residual import zero_init_actor
+    from stable_baselines3 import SAC
+
+    import inversion_gym  # noqa: F401
+
+    torch.set_num_threads(1)
+    model = SAC(
+        "MlpPolicy",
+        gym.make(ENV_ID, **ENV_KWARGS),
+        seed=seed,
+        device="cpu",
+        policy_kwargs={"net_arch": list(net_arch)},
+        buffer_size=1,
+    )
+    setattr(model, META_KEY, {"algo": "sac", "env_id": ENV_ID, "env_kwargs": ENV_KWARGS})
+    # behaviour cloning fits the mean; the log std starts small, as train.py's residual runs do, so that SAC
+    # can fine-tune the student (train.py's pretrain with the student's zip as the expert)
+    zero_init_actor(model, INITIAL_LOG_STD)
+    return model
+
+
+def main() -> None:
+    from inversion_gym.agents.bc import behaviour_clone
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--iterations", type=int, default=5)
+    parser.add_argument("--episodes", type=int, default=64, help="training draws per iteration")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--epochs", type=int, default=40)
+    parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
+    parser.add_argument("--validation-episodes", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="logs/distill")
+    parser.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help="continue an earlier run's output folder: its last student flies, its data is kept",
+    )
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model = new_student(args.seed, args.net_arch)
+    xs, ys, history, student, first = [], [], [], None, 0
+    if args.resume is not None:
+        from stable_baselines3 import SAC
+
+        earlier = json.loads((Path(args.resume) / "history.json").read_text())["iterations"]
+        first = len(earlier)
+        student = str(Path(args.resume) / f"student_{first - 1}.zip")
+        model.policy.load_state_dict(SAC.load(student, device="cpu").policy.state_dict())
+        data = Path(args.resume) / "data.npz"
+        if data.exists():
+            with np.load(data) as d:
+                xs, ys = [d["observations"]], [d["labels"]]
+        history = earlier if Path(args.resume) == out else []
+    with Pool(args.workers) as pool:
+        for it in range(first, first + args.iterations):
+            start = time.perf_counter()
+            seeds = range(TRAIN_SEED + it * 10_000, TRAIN_SEED + it * 10_000 + args.episodes)
+            flights = pool.map(episode, [(s, student) for s in seeds])
+            xs += [f[0] for f in flights]
+            ys += [f[1] for f in flights]
+            flown = [f[2] for f in flights]
+            collect = time.perf_counter() - start
+            losses = behaviour_clone(
+                model, np.concatenate(xs), np.concatenate(ys), epochs=args.epochs, seed=args.seed + it
+            )
+            student = str(out / f"student_{it}.zip")
+            model.save(student)
+            np.savez_compressed(out / "data.npz", observations=np.concatenate(xs), labels=np.concatenate(ys))
+            val = validate(student, args.validation_episodes)
+            row = {
+                "iteration": it,
+                "flown_by": "teacher" if it == 0 else "student",
+                "samples": int(sum(len(x) for x in xs)),
+                "flown_mean_episode_rms_deg": float(np.mean(flown)),
+                "flown_departures": int(sum(f[3] != "time_limit" for f in flights)),
+                "final_bc_mse": losses[-1],
+                "collect_s": collect,
+                "total_s": time.perf_counter() - start,
+                "validation": {k: v for k, v in val.items() if k != "per_episode"},
+            }
+            history.append({**row, "validation_per_episode": val["per_episode"]})
+            print(row, flush=True)
+            (out / "history.json").write_text(
+                json.dumps({"env_kwargs": ENV_KWARGS, "args": vars(args), "iterations": history}, indent=1)
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,44 @@
+"""bench/distill_mpc.py: the teacher's labels, flown as the student's actions, are the teacher's flight."""
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from inversion_gym.envs import ManeuverEnv
+
+_BENCH = Path(__file__).resolve().parents[1] / "bench"
+sys.path.insert(0, str(_BENCH))  # both scripts import their siblings
+_MODULES = {}
+for _name in ("oracle_mpc", "distill_mpc"):
+    _spec = importlib.util.spec_from_file_location(_name, _BENCH / f"{_name}.py")
+    _MODULES[_name] = importlib.util.module_from_spec(_spec)
+    _spec.loader.exec_module(_MODULES[_name])
+sys.path.remove(str(_BENCH))
+mpc, distill = _MODULES["oracle_mpc"], _MODULES["distill_mpc"]
+
+
+def test_the_labels_fly_the_offset_free_mpc():
+    """On a draw whose ailerons saturate, the teacher's labels (its surface commands as residuals at the
+    student's scale, twice the position limits) flown in the student's env give the offset-free MPC's own
+    episode of bench/oracle_mpc.py (flown at its 90 deg residual scale) to 1e-3 of its error, and every
+    label lies in the action space."""
+    seed = 950_003
+    observations, labels, rms, termination = distill.episode((seed, None))
+    assert termination == "time_limit" and np.all(np.abs(labels) <= 1.0)
+    assert observations.shape == (len(labels), 39)
+    env = ManeuverEnv(**{**distill.ENV_KWARGS, "residual_scale_deg": (mpc.SCALE_DEG,) * 3})
+    cfg = env.config
+    limits, rates = np.radians(cfg.position_limits_deg), np.radians(cfg.rate_limits_deg_s)
+    info, failures = mpc.fly(env, seed, limits, rates, math.radians(5.0), 0.5, "design", offset_free=True)
+    direct = float(np.sqrt(np.mean(np.square(info["rms_error_deg_per_output"]))))
+    assert failures == 0 and abs(rms - direct) <= 1e-3 * direct, (rms, direct)
+    law = ManeuverEnv(**distill.ENV_KWARGS)
+    law.reset(seed=seed)
+    while True:  # the zero residual is the combined law, which this draw saturates: the labels are not zero
+        _, _, terminated, truncated, law_info = law.step(np.zeros(3, np.float32))
+        if terminated or truncated:
+            break
+    assert law_info["rms_error_deg"] > 2 * info["rms_error_deg"]
