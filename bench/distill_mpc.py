@@ -24,10 +24,14 @@ from multiprocessing import Pool
 from pathlib import Path
 
 import numpy as np
+from inversion_gym.agents.seeds import VALIDATION_SEED
 from oracle_mpc import KWARGS, MPCController
+from saturation_headroom import _episode_rms
+
+from inversion_gym.envs.config import EnvConfig
 
 ENV_ID = "InversionGym/PhiAlphaBeta-v0"
-LIMITS_DEG = (21.5, 30.0, 25.0)  # the realistic actuators' position limits (EnvConfig)
+LIMITS_DEG = EnvConfig().position_limits_deg  # the actuators' position limits
 #: The student's env: the combined law, the mismatch observed, a residual that reaches every surface
 #: position from any clipped law command (twice the position limits).
 ENV_KWARGS = {
@@ -39,7 +43,6 @@ ENV_KWARGS = {
     "residual_scale_deg": [2 * v for v in LIMITS_DEG],
 }
 TRAIN_SEED = 0  # training draws: TRAIN_SEED + iteration * 10_000 + episode
-VALIDATION_SEED = 950_000
 INITIAL_LOG_STD = -3.0
 
 _STUDENT: dict = {}
@@ -90,8 +93,7 @@ def episode(job):
         teacher.applied(np.clip(law + action.astype(float) * scale, -limits, limits))
         obs, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
-            rms = float(np.sqrt(np.mean(np.square(info["rms_error_deg_per_output"]))))
-            return np.array(xs), np.array(ys), rms, str(info["termination"])
+            return np.array(xs), np.array(ys), _episode_rms(info), str(info["termination"])
 
 
 def validate(path, episodes: int) -> dict:
@@ -105,7 +107,7 @@ def validate(path, episodes: int) -> dict:
             obs, _, terminated, truncated, info = env.step(model.predict(obs, deterministic=True)[0])
             if terminated or truncated:
                 break
-        rms.append(float(np.sqrt(np.mean(np.square(info["rms_error_deg_per_output"])))))
+        rms.append(_episode_rms(info))
         departures += info["termination"] != "time_limit"
     return {
         "mean_episode_rms_deg": float(np.mean(rms)),

@@ -287,14 +287,8 @@ def main() -> None:
         "mpc_vs_law": float(mpc.mean() / law.mean()),
         "per_episode": rows,
     }
-    out = (
-        Path(args.out)
-        if args.out
-        else ROOT
-        / "bench"
-        / "results"
-        / f"mpc_{args.model}{'_offset_free' if args.offset_free else ''}_{args.seed}.json"
-    )
+    name = f"mpc_{args.model}{'_offset_free' if args.offset_free else ''}_{args.seed}.json"
+    out = Path(args.out) if args.out else ROOT / "bench" / "results" / name
     out.write_text(json.dumps(summary, indent=1, allow_nan=False))
     print({k: v for k, v in summary.items() if k != "per_episode"})
 

@@ -241,6 +241,8 @@ def mpc_table() -> str:
 
 def distill_table() -> str:
     """The DAgger iterations of bench/distill_mpc.py: the student alone on the validation draws."""
+    from inversion_gym.agents.seeds import VALIDATION_SEED
+
     r = _load(BENCH / "distill_mpc.json")
     lines = [
         "| iteration | flown by | labelled samples | mean episode RMS deg | median episode RMS deg | departures |",
@@ -254,7 +256,8 @@ def distill_table() -> str:
         )
     lines.append("")
     lines.append(
-        f"The student alone on {r['args']['validation_episodes']} validation draws from seed 950,000 after each "
+        f"The student alone on {r['args']['validation_episodes']} validation draws from seed {VALIDATION_SEED:,} "
+        "after each "
         f"iteration ({r['args']['episodes']} training draws an iteration; `bench/results/distill_mpc.json`)."
     )
     return "\n".join(lines)
