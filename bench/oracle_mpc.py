@@ -34,7 +34,7 @@ import math
 from pathlib import Path
 
 import numpy as np
-from saturation_headroom import DT, KWARGS, _fly, dynamics_rows, solve_qp
+from saturation_headroom import DT, KWARGS, _episode_rms, _fly, dynamics_rows, solve_qp
 
 ROOT = Path(__file__).resolve().parents[1]
 SCALE_DEG = 90.0  # the residual scale that lets the MPC set every surface anywhere within its limits
@@ -259,9 +259,9 @@ def main() -> None:
         _, law_info = _fly(law_env, seed)  # the combined law alone on the same draw
         row = {
             "seed": seed,
-            "law": float(np.sqrt(np.mean(np.square(law_info["rms_error_deg_per_output"])))),
+            "law": _episode_rms(law_info),
             "law_termination": str(law_info["termination"]),
-            "mpc": float(np.sqrt(np.mean(np.square(info["rms_error_deg_per_output"])))),
+            "mpc": _episode_rms(info),
             "mpc_per_output": [float(v) for v in info["rms_error_deg_per_output"]],
             "mpc_termination": str(info["termination"]),
             "qp_failures": failures,
