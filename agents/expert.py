@@ -7,7 +7,7 @@ import numpy as np
 from inversion_gym.aircraft import load_condition
 from inversion_gym.dynamics import X_ALPHA, B
 from inversion_gym.envs.config import SEQUENCE_OBS
-from inversion_gym.envs.layout import OBS, OBS_DIM, OBS_DIM_MISMATCH, OBS_SCALE
+from inversion_gym.envs.layout import OBS, OBS_COMMAND_SIZE, OBS_DIM, OBS_DIM_MISMATCH, OBS_SCALE
 
 __all__ = ["InversionExpert", "IncrementalExpert", "AgentExpert", "EXPERTS", "is_saved_agent", "make_expert"]
 
@@ -17,8 +17,13 @@ _MISMATCH = OBS["mismatch"]
 _SCALE = OBS_SCALE[0]  # alpha and the mismatch have the same scale in every task
 
 
-#: The observation widths of the envs: 36, 39 with the mismatch, 4 more each in a sequence.
-_OBS_WIDTHS = (OBS_DIM, OBS_DIM_MISMATCH, OBS_DIM + SEQUENCE_OBS, OBS_DIM_MISMATCH + SEQUENCE_OBS)
+#: The observation widths of the envs with the mismatch (39; 13 more with the command, 4 more in a sequence).
+_MISMATCH_WIDTHS = tuple(
+    OBS_DIM_MISMATCH + command + sequence for command in (0, OBS_COMMAND_SIZE) for sequence in (0, SEQUENCE_OBS)
+)
+#: All observation widths of the envs: 36, or 36 + 13 with the command, and the above.
+_OBS_WIDTHS = tuple(OBS_DIM + command + sequence for command in (0, OBS_COMMAND_SIZE) for sequence in (0, SEQUENCE_OBS))
+_OBS_WIDTHS += _MISMATCH_WIDTHS
 
 
 class InversionExpert:
@@ -82,10 +87,10 @@ class IncrementalExpert:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
-        if obs.shape[-1] not in (OBS_DIM_MISMATCH, OBS_DIM_MISMATCH + SEQUENCE_OBS):
+        if obs.shape[-1] not in _MISMATCH_WIDTHS:
             raise ValueError(
-                f"IncrementalExpert needs the env's observe_mismatch=True ({OBS_DIM_MISMATCH} entries, "
-                f"{OBS_DIM_MISMATCH + SEQUENCE_OBS} in a sequence), got shape {obs.shape}"
+                f"IncrementalExpert needs the env's observe_mismatch=True (observations of {_MISMATCH_WIDTHS} "
+                f"entries), got shape {obs.shape}"
             )
         flat = obs.reshape(-1, obs.shape[-1])
         act = np.clip(self.correction(flat) / self.scale, -1.0, 1.0).astype(np.float32)

@@ -12,6 +12,7 @@ the validation draws (seed 950,000 on) alone; the zip of each iteration is kept,
 suite rebuilds.
 
     python bench/distill_mpc.py [--iterations 5] [--episodes 64] [--workers 2] [--out logs/distill]
+                                [--observe-command] [--resume DIR]
 """
 
 from __future__ import annotations
@@ -42,18 +43,21 @@ ENV_KWARGS = {
     "observe_mismatch": True,
     "residual_scale_deg": [2 * v for v in LIMITS_DEG],
 }
+#: ``--observe-command``: the student also sees the commanded maneuver, its distance to go and lambda_c,
+#: which the teacher plans on (its preview).
+COMMAND_KWARGS = {**ENV_KWARGS, "observe_command": True}
 TRAIN_SEED = 0  # training draws: TRAIN_SEED + iteration * 10_000 + episode
 INITIAL_LOG_STD = -3.0
 
 _STUDENT: dict = {}
 
 
-def _env():
+def _env(env_kwargs):
     import gymnasium as gym
 
     import inversion_gym  # noqa: F401
 
-    return gym.make(ENV_ID, **ENV_KWARGS).unwrapped
+    return gym.make(ENV_ID, **env_kwargs).unwrapped
 
 
 def _student(path):
@@ -71,8 +75,8 @@ def _student(path):
 def episode(job):
     """(observations, teacher actions, episode RMS deg, termination) of one flight: the teacher flies if
     ``student`` is None, else the student, and the teacher labels every state."""
-    seed, student = job
-    env = _env()
+    seed, student, env_kwargs = job
+    env = _env(env_kwargs)
     cfg = env.config
     limits, rates = np.radians(cfg.position_limits_deg), np.radians(cfg.rate_limits_deg_s)
     scale = np.radians(cfg.residual_scale_deg)
@@ -96,9 +100,9 @@ def episode(job):
             return np.array(xs), np.array(ys), _episode_rms(info), str(info["termination"])
 
 
-def validate(path, episodes: int) -> dict:
+def validate(path, episodes: int, env_kwargs=ENV_KWARGS) -> dict:
     """The student alone on the validation draws: mean and median episode RMS (deg), departures."""
-    env = _env()
+    env = _env(env_kwargs)
     model = _student(path)
     rms, departures = [], 0
     for seed in range(VALIDATION_SEED, VALIDATION_SEED + episodes):
@@ -117,7 +121,7 @@ def validate(path, episodes: int) -> dict:
     }
 
 
-def new_student(seed: int, net_arch):
+def new_student(seed: int, net_arch, env_kwargs=ENV_KWARGS):
     import gymnasium as gym
     import torch
     from inversion_gym.agents.io import META_KEY
@@ -129,13 +133,13 @@ def new_student(seed: int, net_arch):
     torch.set_num_threads(1)
     model = SAC(
         "MlpPolicy",
-        gym.make(ENV_ID, **ENV_KWARGS),
+        gym.make(ENV_ID, **env_kwargs),
         seed=seed,
         device="cpu",
         policy_kwargs={"net_arch": list(net_arch)},
         buffer_size=1,
     )
-    setattr(model, META_KEY, {"algo": "sac", "env_id": ENV_ID, "env_kwargs": ENV_KWARGS})
+    setattr(model, META_KEY, {"algo": "sac", "env_id": ENV_ID, "env_kwargs": env_kwargs})
     # behaviour cloning fits the mean; the log std starts small, as train.py's residual runs do, so that SAC
     # can fine-tune the student (train.py's pretrain with the student's zip as the expert)
     zero_init_actor(model, INITIAL_LOG_STD)
@@ -155,6 +159,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="logs/distill")
     parser.add_argument(
+        "--observe-command", action="store_true", help="the student observes the commanded maneuver too"
+    )
+    parser.add_argument(
         "--resume",
         default=None,
         metavar="DIR",
@@ -163,7 +170,8 @@ def main() -> None:
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    model = new_student(args.seed, args.net_arch)
+    env_kwargs = COMMAND_KWARGS if args.observe_command else ENV_KWARGS
+    model = new_student(args.seed, args.net_arch, env_kwargs)
     xs, ys, history, student, first = [], [], [], None, 0
     if args.resume is not None:
         from stable_baselines3 import SAC
@@ -181,7 +189,7 @@ def main() -> None:
         for it in range(first, first + args.iterations):
             start = time.perf_counter()
             seeds = range(TRAIN_SEED + it * 10_000, TRAIN_SEED + it * 10_000 + args.episodes)
-            flights = pool.map(episode, [(s, student) for s in seeds])
+            flights = pool.map(episode, [(s, student, env_kwargs) for s in seeds])
             xs += [f[0] for f in flights]
             ys += [f[1] for f in flights]
             flown = [f[2] for f in flights]
@@ -192,7 +200,7 @@ def main() -> None:
             student = str(out / f"student_{it}.zip")
             model.save(student)
             np.savez_compressed(out / "data.npz", observations=np.concatenate(xs), labels=np.concatenate(ys))
-            val = validate(student, args.validation_episodes)
+            val = validate(student, args.validation_episodes, env_kwargs)
             row = {
                 "iteration": it,
                 "flown_by": "teacher" if it == 0 else "student",
@@ -207,7 +215,7 @@ def main() -> None:
             history.append({**row, "validation_per_episode": val["per_episode"]})
             print(row, flush=True)
             (out / "history.json").write_text(
-                json.dumps({"env_kwargs": ENV_KWARGS, "args": vars(args), "iterations": history}, indent=1)
+                json.dumps({"env_kwargs": env_kwargs, "args": vars(args), "iterations": history}, indent=1)
             )
 
 

@@ -26,9 +26,9 @@ def test_the_labels_fly_the_offset_free_mpc():
     episode of bench/oracle_mpc.py (flown at its 90 deg residual scale) to 1e-3 of its error, and every
     label lies in the action space."""
     seed = 950_003
-    observations, labels, rms, termination = distill.episode((seed, None))
+    observations, labels, rms, termination = distill.episode((seed, None, distill.COMMAND_KWARGS))
     assert termination == "time_limit" and np.all(np.abs(labels) <= 1.0)
-    assert observations.shape == (len(labels), 39)
+    assert observations.shape == (len(labels), 52)  # with the mismatch and the command
     env = ManeuverEnv(**{**distill.ENV_KWARGS, "residual_scale_deg": (mpc.SCALE_DEG,) * 3})
     cfg = env.config
     limits, rates = np.radians(cfg.position_limits_deg), np.radians(cfg.rate_limits_deg_s)

@@ -490,7 +490,7 @@ def test_env_card_has_every_section_and_the_observation_layout():
         assert f"## {section}" in card
     for span, _, doc in OBS.table():  # the observation table is the layout the kernel writes
         assert f"| {span} | {doc} |" in card
-    assert OBS.table()[-1][0] == "36-38" and OBS.table()[0][0] == "0-2"
+    assert OBS.table()[-1][0] == "51" and OBS.table()[0][0] == "0-2"
 
 
 def test_reward_formula():

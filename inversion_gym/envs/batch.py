@@ -13,7 +13,7 @@ from ..scenarios import initial_state
 from ..turbulence import packed as turbulence_packed
 from . import kernel as K
 from .config import FAULT_TYPES, SURFACES, EnvConfig, Episode
-from .layout import OBS_DIM, OBS_SCALE, OUT, TERMINATION_REASONS, C, G, S
+from .layout import OBS_DIM, OBS_MISMATCH_SIZE, OBS_SCALE, OUT, TERMINATION_REASONS, C, G, S
 from .sequence import next_switch, sequence_features, switch_row
 
 __all__ = ["EpisodeBatch", "info_from_out", "INFO_ARRAYS"]
@@ -63,6 +63,7 @@ def shared_constants(cfg: EnvConfig) -> np.ndarray:
     g[G.theta_max] = d(cfg.theta_limit_deg)
     g[G.clip_command] = 1.0 if cfg.clip_command else 0.0
     g[G.clip_inversion] = 1.0 if cfg.clip_inversion else 0.0
+    g[G["observe"]] = (float(cfg.observe_mismatch), float(cfg.observe_command))
     g[G["saturation"]] = cfg.saturation.packed
     g[G["obs_inverse_scale"]] = (1.0 / OBS_SCALE).ravel()
     if cfg.turbulence is not None:
@@ -176,10 +177,11 @@ class EpisodeBatch:
             switch_row(s, self.C[i], self.G, ep.phases[k], half)
             s[S.sequence_phase] = k
             s[S.next_switch] = next_switch(ep.phases, k, self.cfg.duration)
-        mismatch = kobs[due, OBS_DIM:].copy()  # the model mismatch does not depend on the loop
+        kept = slice(OBS_DIM, OBS_DIM + OBS_MISMATCH_SIZE * self.cfg.observe_mismatch)
+        mismatch = kobs[due, kept].copy()  # the model mismatch does not depend on the loop
         status = np.zeros(len(due), dtype=np.int64)
         K.resample_rows(self.S, self.C, self.G, kobs, out, due, status)
-        kobs[due, OBS_DIM:] = mismatch
+        kobs[due, kept] = mismatch
         for i, st in zip(due, status, strict=True):
             if st:
                 out[i, K.O_TERM], out[i, K.O_REASON] = 1.0, float(K.R_OF_STATUS[st])

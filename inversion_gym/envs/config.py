@@ -21,7 +21,7 @@ from ..scenarios import CASE_CONDITIONS, CASES, paper_reference
 from ..sensors import SensorNoise
 from ..turbulence import Turbulence
 from ..validation import choice, flag, integer, number, numbers
-from .layout import NTASK, OBS_DIM, OBS_DIM_MISMATCH
+from .layout import NTASK, OBS_COMMAND_SIZE, OBS_DIM, OBS_MISMATCH_SIZE
 from .sequence import Phase, SequenceSpec, draw_phases, first_reference
 
 #: The sequence entries of the observation: the active task one-hot, the time to the next switch.
@@ -168,6 +168,7 @@ class EnvConfig:
     clip_command: bool = _agent(False)
     clip_inversion: bool = _agent(False)
     observe_mismatch: bool = _agent(False)
+    observe_command: bool = _agent(False)
     position_limits_deg: tuple[float, float, float] = _agent((21.5, 30.0, 25.0))
     rate_limits_deg_s: tuple[float, float, float] = _agent((80.0, 120.0, 60.0))
     actuator_tau: float = _agent(1.0 / 20.2)
@@ -242,7 +243,7 @@ class EnvConfig:
                 f"control_dt * action_repeat ({step:g} s, one agent step) must not exceed duration "
                 f"({self.duration:g} s)"
             )
-        for name in ("clip_command", "clip_inversion", "observe_mismatch"):
+        for name in ("clip_command", "clip_inversion", "observe_mismatch", "observe_command"):
             object.__setattr__(self, name, flag(name, getattr(self, name)))
         object.__setattr__(self, "envelope", self._checked_envelope(self.envelope))
         object.__setattr__(self, "saturation", Saturation.parse(self.saturation, self.position_limits_deg))
@@ -313,8 +314,9 @@ class EnvConfig:
 
     @property
     def kernel_obs_dim(self) -> int:
-        """What the kernel writes: 36, or 39 with ``observe_mismatch`` (the model mismatch appended)."""
-        return OBS_DIM_MISMATCH if self.observe_mismatch else OBS_DIM
+        """What the kernel writes: 36, 3 more with ``observe_mismatch`` (the model mismatch appended), 13 more
+        with ``observe_command`` (the commanded maneuver, last)."""
+        return OBS_DIM + OBS_MISMATCH_SIZE * self.observe_mismatch + OBS_COMMAND_SIZE * self.observe_command
 
     @property
     def obs_dim(self) -> int:

@@ -41,7 +41,7 @@ from ..dynamics import (
 )
 from ..inversion import FIRST_TRACKED, control_given_trig, integrate_over_rk4_step, z_tilde
 from ..jit import kernel
-from ..reference import reference_from_phase, reference_kernel, reference_phase
+from ..reference import REF_LAMBDA, REF_TERMINAL, reference_from_phase, reference_kernel, reference_phase
 from ..saturation import (
     SAT_ANTI_WINDUP,
     SAT_GOVERNOR,
@@ -53,7 +53,7 @@ from ..saturation import (
 )
 from ..sensors import BIAS_CHANNEL, NOISE_CHANNEL
 from ..turbulence import NG_OUT, NG_STATE, gaussian, gust_output, gust_start, gust_step
-from .layout import NU, NX, NXI, OBS, OBS_CLIP, OBS_DIM, OUT, TERMINATION_REASONS, C, G, S, W
+from .layout import NU, NX, NXI, OBS, OBS_CLIP, OBS_DIM, OBS_MISMATCH_SIZE, OUT, TERMINATION_REASONS, C, G, S, W
 
 OBS_SIZE = OBS.size
 
@@ -123,6 +123,7 @@ G_ESCALE, G_RPEN, G_DPEN, G_AMAX, G_BMAX, G_THMAX = (
     G.theta_max,
 )
 G_CLIP, G_CLIPINV, G_OSCALE, NG = G.clip_command, G.clip_inversion, G.obs_inverse_scale, G.size
+G_OBSERVE = G.observe  # observe_mismatch, observe_command
 G_SAT = G.saturation
 G_TURB, G_INV_V, G_GUSTF = G.turbulence, G.inverse_airspeed, G.gust_filter
 #: Offsets of the sampled filters' matrices in G's gust_filter (turbulence.packed: Ad, Ld, C, Lp).
@@ -173,6 +174,7 @@ OB_REFD, OB_REFDD, OB_UINV, OB_UPREV, OB_YC, OB_TIME, OB_MISMATCH = (
     OBS.time,
     OBS.mismatch,
 )
+OB_CMD, OB_TOGO, OB_LAMBDA = OBS.command, OBS.command_to_go, OBS.command_lambda
 
 # ---- reason codes: indices into TERMINATION_REASONS ---------------------------------------------------
 R_NONE, R_TIME, R_ALPHA, R_BETA, R_THETA, R_NONFINITE = (
@@ -602,10 +604,17 @@ def _put(obs, g, scale, i, value):
 
 
 @kernel
-def write_observation(s, g, err, obs, w):
+def _put_at(obs, at, g, scale, i, value):
+    """Observation entry ``at`` holds the layout's entry ``i`` (an optional block placed earlier)."""
+    obs[at] = _clipped(value * g[scale + i])
+
+
+@kernel
+def write_observation(s, c, g, err, obs, w):
     """The observation (see OBS): each entry times its inverse scale, clipped; the mismatch entries (with
-    ``observe_mismatch``) from w's mismatch. The reference entries are the law's (the governed one with the
-    governor); the tracking errors are against the commanded maneuver."""
+    ``observe_mismatch``) from w's mismatch; the commanded maneuver's (with ``observe_command``) from s's
+    reference and c's terminal values and lambda_c. The reference entries are the law's (the governed one
+    with the governor); the tracking errors are against the commanded maneuver."""
     lref = S_LREF if g[G_SAT + SAT_GOVERNOR] > 0.0 else S_REF
     sx = S_X
     task = int(s[S_TASK])
@@ -629,8 +638,19 @@ def write_observation(s, g, err, obs, w):
     for i in range(NX):
         _put(obs, g, sc, OB_X + i, s[sx + i])
     _put(obs, g, sc, OB_TIME, s[S_T] / g[G_DUR])
-    for i in range(OBS_DIM, obs.shape[0]):
-        _put(obs, g, sc, i, w[W_MISMATCH + i - OB_MISMATCH])
+    at = OBS_DIM
+    if g[G_OBSERVE] > 0.0:
+        for i in range(OBS_MISMATCH_SIZE):
+            _put(obs, g, sc, OB_MISMATCH + i, w[W_MISMATCH + i])
+        at += OBS_MISMATCH_SIZE
+    if g[G_OBSERVE + 1] > 0.0:
+        shift = OB_CMD - at  # the command block follows the mismatch, or takes its place
+        for i in range(9):
+            _put_at(obs, OB_CMD + i - shift, g, sc, OB_CMD + i, s[S_REF + i])
+        for i in range(3):
+            to_go = c[C_REF + REF_TERMINAL + i] - s[S_REF + i]
+            _put_at(obs, OB_TOGO + i - shift, g, sc, OB_TOGO + i, to_go)
+        _put_at(obs, OB_LAMBDA - shift, g, sc, OB_LAMBDA, c[C_REF + REF_LAMBDA])
 
 
 @kernel
@@ -649,11 +669,11 @@ def finish_step(s, c, g, obs, out, w, track, pen, reps, reason):
     out[O_TAU] = s[S_TAU] if g[G_SAT + SAT_GOVERNOR] > 0.0 else s[S_T]
     for i in range(NG_OUT):
         out[O_GUST + i] = s[S_GUST + i]
-    if obs.shape[0] > OBS_DIM and not g[G_GATE + 1] > 0.0:  # the gate has it from the last control step
+    if g[G_OBSERVE] > 0.0 and not g[G_GATE + 1] > 0.0:  # the gate has it from the last control step
         model_mismatch(s, c, g, w[W_APPLIED : W_APPLIED + NU], w[W_EFFECTIVE : W_EFFECTIVE + NU], w)
     err = w[W_ERR : W_ERR + 3]
     write_stats(s, g, err, out, reason != R_NONE or truncated)
-    write_observation(s, g, err, obs, w)
+    write_observation(s, c, g, err, obs, w)
     finite_outputs(out, g)
 
 
@@ -678,7 +698,7 @@ def step_one(s, c, g, a_in, obs, out, w):
     applied, effective = w[W_APPLIED : W_APPLIED + NU], w[W_EFFECTIVE : W_EFFECTIVE + NU]
     asq = clip_action(a_in, a)
     gated = g[G_GATE + 1] > 0.0
-    sensing = g[G_SENS] > 0.0 and (gated or obs.shape[0] > OBS_DIM)  # the filters run every sample
+    sensing = g[G_SENS] > 0.0 and (gated or g[G_OBSERVE] > 0.0)  # the filters run every sample
     pen, track, reps, reason = 0.0, 0.0, 0, R_NONE
     for _rep in range(int(g[G_REPEAT])):
         gate = s[S_GATE]
@@ -744,13 +764,13 @@ def reset_one(s, c, g, obs, out, w):
         out[O_GUST + i] = s[S_GUST + i]
     s[S_GATE] = 0.0 if g[G_GATE + 1] > 0.0 else 1.0
     out[O_GATE] = s[S_GATE]
-    if obs.shape[0] > OBS_DIM:  # at rest in trim: the surfaces (s's applied, zeroed above) are zero
+    if g[G_OBSERVE] > 0.0:  # at rest in trim: the surfaces (s's applied, zeroed above) are zero
         zero = s[S_APPLIED : S_APPLIED + NU]
         model_mismatch(s, c, g, zero, zero, w)
     err = w[W_ERR : W_ERR + 3]
     output_errors(s, g, err)
     write_stats(s, g, err, out, False)
-    write_observation(s, g, err, obs, w)
+    write_observation(s, c, g, err, obs, w)
     for i in range(out.shape[0]):  # reset's info: as finite as a step's (see finite_outputs)
         if not math.isfinite(out[i]):
             out[i] = 0.0
@@ -824,7 +844,7 @@ def resample_one(s, c, g, obs, out, w):
     for i in range(NU):
         out[O_UINV + i] = s[S_UINV + i]
     write_stats(s, g, err, out, False)
-    write_observation(s, g, err, obs, w)
+    write_observation(s, c, g, err, obs, w)
     return max(status, 0)
 
 

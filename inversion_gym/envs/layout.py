@@ -20,7 +20,17 @@ from ..saturation import SAT_SIZE
 from ..turbulence import NG_OUT, NG_STATE
 from ..turbulence import PACKED_SIZE as TURB_SIZE
 
-__all__ = ["Layout", "OBS", "OBS_CLIP", "OBS_DIM", "OBS_DIM_MISMATCH", "OBS_SCALE", "TERMINATION_REASONS"]
+__all__ = [
+    "Layout",
+    "OBS",
+    "OBS_CLIP",
+    "OBS_COMMAND_SIZE",
+    "OBS_DIM",
+    "OBS_DIM_MISMATCH",
+    "OBS_MISMATCH_SIZE",
+    "OBS_SCALE",
+    "TERMINATION_REASONS",
+]
 
 
 class Layout:
@@ -153,11 +163,29 @@ OBS_FIELDS = (
         "model's at the measured state and surface positions",
         "1 rad/s^2",
     ),
+    (
+        "command",
+        9,
+        "only with ``observe_command`` (then from index 36 without ``observe_mismatch``): the commanded "
+        "maneuver gamma_c of Eq. (40) at t, values, first and second derivatives (equal to the reference "
+        "entries unless the reference governor slows the law's)",
+        "as the reference entries",
+    ),
+    (
+        "command_to_go",
+        3,
+        "only with ``observe_command``: the commanded maneuver's terminal values less its values, "
+        "gamma* - gamma_c (with the values, they fix the commanded maneuver ahead)",
+        "as the reference values",
+    ),
+    ("command_lambda", 1, "only with ``observe_command``: the filter constant lambda_c of Eq. (40)", "3 1/s"),
 )
 OBS = Layout("OBS", tuple((name, size, doc) for name, size, doc, _ in OBS_FIELDS))
 OBS_SCALE_TEXT = {name: scale for name, _, _, scale in OBS_FIELDS}
-OBS_DIM_MISMATCH = OBS.size
-OBS_DIM = OBS.mismatch  # without observe_mismatch the observation stops before the mismatch
+OBS_DIM = OBS.mismatch  # without observe_mismatch or observe_command the observation stops before the mismatch
+OBS_MISMATCH_SIZE = OBS.command - OBS.mismatch
+OBS_DIM_MISMATCH = OBS_DIM + OBS_MISMATCH_SIZE
+OBS_COMMAND_SIZE = OBS.size - OBS.command  # the command block, after the mismatch (or in its place)
 OBS_CLIP = 10.0
 
 
@@ -175,10 +203,15 @@ def _observation_scales() -> np.ndarray:
         row[OBS["u_inv"]] = 1.0  # the kernel divides by the position limits
         row[OBS["u_prev"]] = 1.0
         row[OBS["rate_command"]] = (3.0, 1.0, 1.0)
+        row[OBS.command : OBS.command + 3] = row[OBS["reference"]]
+        row[OBS.command + 6 : OBS.command + 9] = row[OBS["reference_accel"]]
+        row[OBS["command_to_go"]] = row[OBS["reference"]]
+        row[OBS["command_lambda"]] = 3.0
     theta, p_task = TASKS.index("phi_theta_beta"), TASKS.index("p_alpha_beta")
-    scales[theta, OBS.reference + 1] = 1.0  # theta reference
+    for at in (OBS.reference, OBS.command, OBS.command_to_go):
+        scales[theta, at + 1] = 1.0  # theta reference
+        scales[p_task, at] = 3.0  # p_c
     scales[p_task, OBS.tracking_error] = 10 * d  # p - p_c
-    scales[p_task, OBS.reference] = 3.0  # p_c
     return scales
 
 
@@ -210,6 +243,7 @@ G = Layout(
         ("theta_max", 1, "rad"),
         ("clip_command", 1, "0 or 1"),
         ("clip_inversion", 1, "0 or 1"),
+        ("observe", 2, "observe_mismatch, observe_command: 0 or 1"),
         ("saturation", SAT_SIZE, "Saturation.packed: the law's saturation-aware options"),
         ("obs_inverse_scale", OBS.size * NTASK, "per task: 1 / OBS_SCALE"),
         ("turbulence", 1, "1 with turbulence, else 0"),

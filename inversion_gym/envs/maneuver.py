@@ -136,7 +136,8 @@ class ManeuverEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(-10, 10, (36,), float32)`` (``(39,)`` with ``observe_mismatch=True``; 4 more with ``sequence``),
+    ``Box(-10, 10, (36,), float32)`` (3 more with ``observe_mismatch=True``, then 13 more with
+    ``observe_command=True``, then 4 more with ``sequence``),
     each entry divided by a fixed scale (the active task's) and clipped to [-10, 10]:
 
     @@OBSERVATION_TABLE@@
@@ -144,7 +145,10 @@ class ManeuverEnv(gym.Env):
     Everything the inversion law reads (state, integrators, reference and its derivatives) is in it,
     and so is the command the law produced. The mismatch (entries 36-38) is what incremental NDI feeds
     back (``agents.IncrementalExpert``); it is zero on the nominal aircraft, where the design model's
-    moment equations are exact. With ``sequence`` the last four entries are the active task one-hot
+    moment equations are exact. The command block (``observe_command``) is the commanded maneuver that
+    scores the flight, with how far it still has to go and its lambda_c: with them the maneuver ahead is
+    known (Eq. 40 is a fixed linear filter), which a saturation-aware policy needs to plan a roll it cannot
+    fly at the commanded rate. With ``sequence`` the last four entries are the active task one-hot
     (TASKS order: phi_alpha_beta, phi_theta_beta, p_alpha_beta) and the time to the next switch (to the
     episode's end after the last one) over ``duration``; the other entries follow the active task.
 
@@ -208,6 +212,7 @@ class ManeuverEnv(gym.Env):
       delay of k control steps. The inversion law does not know the limits.
     * ``control_dt`` (0.005 s), ``substeps`` (1), ``action_repeat`` (1), ``duration`` (8 s).
     * ``observe_mismatch`` (False): append the model mismatch to the observation (39 entries).
+    * ``observe_command`` (False): append the commanded maneuver, its distance to go and lambda_c (13 entries).
     * ``saturation`` (None: the paper's law): the law's saturation-aware options (``inversion_gym.saturation``),
       ``"anti_windup"`` (the integrators hold while the law commands a surface beyond its position limit),
       ``"governor"`` (the Eq. (40) references run on their own time tau, slowed while the commands exceed the
