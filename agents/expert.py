@@ -6,8 +6,8 @@ import numpy as np
 
 from inversion_gym.aircraft import load_condition
 from inversion_gym.dynamics import X_ALPHA, B
-from inversion_gym.envs.config import SEQUENCE_OBS
-from inversion_gym.envs.layout import OBS, OBS_COMMAND_SIZE, OBS_DIM, OBS_DIM_MISMATCH, OBS_SCALE
+from inversion_gym.envs.config import OBS_WIDTHS, SEQUENCE_OBS
+from inversion_gym.envs.layout import OBS, OBS_COMMAND_SIZE, OBS_DIM_MISMATCH, OBS_SCALE
 
 __all__ = ["InversionExpert", "IncrementalExpert", "AgentExpert", "EXPERTS", "is_saved_agent", "make_expert"]
 
@@ -17,13 +17,11 @@ _MISMATCH = OBS["mismatch"]
 _SCALE = OBS_SCALE[0]  # alpha and the mismatch have the same scale in every task
 
 
-#: The observation widths of the envs with the mismatch (39; 13 more with the command, 4 more in a sequence).
+#: The observation widths of the envs with the mismatch (its entries 36-38), of all envs (OBS_WIDTHS).
 _MISMATCH_WIDTHS = tuple(
     OBS_DIM_MISMATCH + command + sequence for command in (0, OBS_COMMAND_SIZE) for sequence in (0, SEQUENCE_OBS)
 )
-#: All observation widths of the envs: 36, or 36 + 13 with the command, and the above.
-_OBS_WIDTHS = tuple(OBS_DIM + command + sequence for command in (0, OBS_COMMAND_SIZE) for sequence in (0, SEQUENCE_OBS))
-_OBS_WIDTHS += _MISMATCH_WIDTHS
+_OBS_WIDTHS = OBS_WIDTHS
 
 
 class InversionExpert:

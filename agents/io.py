@@ -18,6 +18,8 @@ from typing import Any
 
 import yaml
 
+from inversion_gym.envs.config import OBS_WIDTHS
+
 __all__ = [
     "CLIError",
     "parse_kv",
@@ -223,15 +225,18 @@ def env_id_of(path: str | Path) -> str | None:
 
 
 def check_agent_zip(path: str | Path) -> str:
-    """The algorithm of a zip that is an inversion_gym agent: three actions, a 36- or 39-entry
-    observation, an inversion_gym env id if it names one; a one-line CLIError otherwise."""
+    """The algorithm of a zip that is an inversion_gym agent: three actions, an observation as wide as an
+    env's (``OBS_WIDTHS``), an inversion_gym env id if it names one; a one-line CLIError otherwise."""
     algo = algo_of(path)
     data = _zip_data(path)
     action, obs = _space_shape(data, "action_space"), _space_shape(data, "observation_space")
     if action != [3]:
         raise CLIError(f"{path} is not an inversion_gym agent: its action space has shape {action} (expected [3])")
-    if obs not in ([36], [39]):
-        raise CLIError(f"{path} is not an inversion_gym agent: its observation has shape {obs} (expected [36] or [39])")
+    if obs is None or len(obs) != 1 or obs[0] not in OBS_WIDTHS:
+        raise CLIError(
+            f"{path} is not an inversion_gym agent: its observation has shape {obs} (expected one of "
+            f"{[[w] for w in OBS_WIDTHS]})"
+        )
     env_id = env_id_of(path)
     if env_id is not None and not str(env_id).startswith("InversionGym/"):
         raise CLIError(f"{path} was trained on {env_id!r}, not an inversion_gym env")

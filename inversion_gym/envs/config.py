@@ -26,6 +26,16 @@ from .sequence import Phase, SequenceSpec, draw_phases, first_reference
 
 #: The sequence entries of the observation: the active task one-hot, the time to the next switch.
 SEQUENCE_OBS = NTASK + 1
+#: Every width an env's observation can have: 36, plus 3 with the mismatch, 13 with the command, and the
+#: sequence's entries.
+OBS_WIDTHS = tuple(
+    sorted(
+        OBS_DIM + OBS_MISMATCH_SIZE * m + OBS_COMMAND_SIZE * c + SEQUENCE_OBS * q
+        for m in (0, 1)
+        for c in (0, 1)
+        for q in (0, 1)
+    )
+)
 
 __all__ = [
     "ACTION_MODES",
@@ -38,6 +48,7 @@ __all__ = [
     "Fault",
     "Episode",
     "draw_episode",
+    "OBS_WIDTHS",
 ]
 
 UNCERTAINTIES = ("none", "paper", "uniform")
