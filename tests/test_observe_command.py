@@ -110,3 +110,20 @@ def test_the_vector_env_writes_the_same_block():
         obs, *_ = venv.step(np.zeros((2, 3)))
         np.testing.assert_array_equal(obs[0], rows[k][0])
     venv.close()
+
+
+def test_a_saved_agent_may_observe_the_command_and_nothing_wider(tmp_path):
+    import gymnasium as gym
+    from inversion_gym.agents.io import CLIError, check_agent_zip
+    from stable_baselines3 import SAC
+
+    SAC("MlpPolicy", ManeuverEnv(observe_command=True, observe_mismatch=True), buffer_size=1, device="cpu").save(
+        tmp_path / "command.zip"
+    )
+    assert check_agent_zip(tmp_path / "command.zip") == "sac"
+    wider = gym.wrappers.TransformObservation(
+        ManeuverEnv(), lambda o: np.append(o, 0.0), gym.spaces.Box(-10.0, 10.0, (OBS_DIM + 1,), np.float32)
+    )
+    SAC("MlpPolicy", wider, buffer_size=1, device="cpu").save(tmp_path / "wider.zip")
+    with pytest.raises(CLIError, match=r"its observation has shape \[37\]"):
+        check_agent_zip(tmp_path / "wider.zip")
