@@ -239,11 +239,11 @@ def mpc_table() -> str:
     return "\n".join(lines)
 
 
-def distill_table() -> str:
+def distill_table(name: str = "distill_mpc.json") -> str:
     """The DAgger iterations of bench/distill_mpc.py: the student alone on the validation draws."""
     from inversion_gym.agents.seeds import VALIDATION_SEED
 
-    r = _load(BENCH / "distill_mpc.json")
+    r = _load(BENCH / name)
     lines = [
         "| iteration | flown by | labelled samples | mean episode RMS deg | median episode RMS deg | departures |",
         "|---|---|---|---|---|---|",
@@ -258,7 +258,7 @@ def distill_table() -> str:
     lines.append(
         f"The student alone on {r['args']['validation_episodes']} validation draws from seed {VALIDATION_SEED:,} "
         "after each "
-        f"iteration ({r['args']['episodes']} training draws an iteration; `bench/results/distill_mpc.json`)."
+        f"iteration ({r['args']['episodes']} training draws an iteration; `bench/results/{name}`)."
     )
     return "\n".join(lines)
 
@@ -429,6 +429,7 @@ RENDER = {
     "saturation-headroom": headroom_table,
     "saturation-mpc": mpc_table,
     "saturation-distill": distill_table,
+    "saturation-distill-command": lambda: distill_table("distill_mpc_command.json"),
     "quickstart": quickstart,
     "turbulence": turbulence_table,
     "turbulence-phi-theta-beta": lambda: turbulence_table("turbulence_phi_theta_beta"),
