@@ -36,6 +36,9 @@ from pathlib import Path
 import numpy as np
 from saturation_headroom import DT, KWARGS, _episode_rms, _fly, dynamics_rows, solve_qp
 
+#: The narrowed profile of the shipped sac_residual_phi_alpha_beta.zip (rolls to +-180 deg, lambda_c 1 to 1.5).
+NARROWED = {"phi": [-180.0, 180.0], "lambda_c": [1.0, 1.5]}
+
 ROOT = Path(__file__).resolve().parents[1]
 SCALE_DEG = 90.0  # the residual scale that lets the MPC set every surface anywhere within its limits
 THETA_MARGIN_DEG = 5.0  # the pitch angle's soft bound lies this far inside the env's theta limit
@@ -217,6 +220,14 @@ def fly(env, seed, limits, rates, beta_limit, horizon, model="true", offset_free
             return info, controller.failures
 
 
+def _pooled(rows, who: str = "mpc") -> float:
+    """The RMS over every tracked sample of every episode, as the suite's pooled RMS (each episode's mean
+    square weighted by its samples)."""
+    n = np.array([r[f"{who}_samples"] for r in rows], dtype=float)
+    sq = np.array([r[who] for r in rows]) ** 2
+    return float(np.sqrt((sq * n).sum() / n.sum()))
+
+
 def main() -> None:
     import gymnasium as gym
 
@@ -239,9 +250,15 @@ def main() -> None:
         action="store_true",
         help="add the model's miss of the last step to the next plan (a constant-disturbance estimate)",
     )
+    parser.add_argument(
+        "--narrowed",
+        action="store_true",
+        help=f"fly the narrowed profile of sac_residual_phi_alpha_beta.zip ({NARROWED}) instead of the default",
+    )
     args = parser.parse_args()
+    env_kwargs = {**KWARGS, "envelope": NARROWED} if args.narrowed else KWARGS
     kwargs = {
-        **KWARGS,
+        **env_kwargs,
         "action_repeat": 4,
         "clip_command": True,
         "clip_inversion": True,
@@ -261,8 +278,10 @@ def main() -> None:
             "seed": seed,
             "law": _episode_rms(law_info),
             "law_termination": str(law_info["termination"]),
+            "law_samples": int(law_info["samples"]),
             "mpc": _episode_rms(info),
             "mpc_per_output": [float(v) for v in info["rms_error_deg_per_output"]],
+            "mpc_samples": int(info["samples"]),
             "mpc_termination": str(info["termination"]),
             "qp_failures": failures,
         }
@@ -273,7 +292,7 @@ def main() -> None:
     summary = {
         "episodes": args.episodes,
         "first_seed": args.seed,
-        "env_kwargs": KWARGS,
+        "env_kwargs": env_kwargs,
         "horizon_s": args.horizon,
         "model": args.model,
         "offset_free": args.offset_free,
@@ -284,10 +303,13 @@ def main() -> None:
         "mpc_mean_episode_rms_deg": float(mpc.mean()),
         "mpc_median_episode_rms_deg": float(np.median(mpc)),
         "mpc_departures": int(sum(r["mpc_termination"] != "time_limit" for r in rows)),
+        "law_pooled_rms_deg": _pooled(rows, "law"),
+        "mpc_pooled_rms_deg": _pooled(rows),
         "mpc_vs_law": float(mpc.mean() / law.mean()),
         "per_episode": rows,
     }
-    name = f"mpc_{args.model}{'_offset_free' if args.offset_free else ''}_{args.seed}.json"
+    name = f"mpc_{args.model}{'_offset_free' if args.offset_free else ''}{'_narrowed' if args.narrowed else ''}"
+    name += f"_{args.seed}.json"
     out = Path(args.out) if args.out else ROOT / "bench" / "results" / name
     out.write_text(json.dumps(summary, indent=1, allow_nan=False))
     print({k: v for k, v in summary.items() if k != "per_episode"})

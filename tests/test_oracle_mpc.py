@@ -112,3 +112,22 @@ def test_the_offset_free_estimate_brings_the_design_model_to_the_aircraft():
     assert np.all(plain[:3] > 0.1 * changes[:3]), plain[:3] / changes[:3]
     assert np.all(offset_free[:3] < 0.5 * plain[:3]), offset_free[:3] / plain[:3]
     assert offset_free.sum() < plain.sum()
+
+
+def test_the_pooled_rms_is_the_suites():
+    """oracle_mpc's pooled RMS of a set of episodes (from each one's RMS and samples) equals the suite's
+    pooled RMS, which sums the squared errors per output, on the same draws of the narrowed profile."""
+    from inversion_gym.agents.suite import baseline_method, run_method, summarise
+
+    kwargs = {**mpc.KWARGS, "envelope": mpc.NARROWED}
+    env = ManeuverEnv(**kwargs)
+    seeds = [1_000_000, 1_000_001, 1_000_002]
+    rows = []
+    for seed in seeds:
+        _, info = mpc._fly(env, seed)
+        rows.append({"law": mpc._episode_rms(info), "law_samples": int(info["samples"])})
+    method = baseline_method("anti_windup+governor")
+    suite_kwargs = {k: v for k, v in kwargs.items() if k != "saturation"}
+    pooled = summarise(run_method(method, suite_kwargs, seeds), "phi_alpha_beta")["rms_error_deg"]
+    assert mpc._pooled(rows, "law") == pytest.approx(pooled, rel=1e-9)
+    assert np.ptp([r["law"] for r in rows]) > 1e-3  # the draws differ: a plain mean of the RMS would not pass

@@ -211,7 +211,7 @@ def mpc_table() -> str:
     ]
     seen = set()
     order = {("design", False): 0, ("design", True): 1, ("true", False): 2}
-    results = [_load(path) for path in BENCH.glob("mpc_*_*.json")]
+    results = [r for r in map(_load, BENCH.glob("mpc_*_*.json")) if "envelope" not in r["env_kwargs"]]
     for r in sorted(results, key=lambda r: (-r["first_seed"], order[r["model"], r.get("offset_free", False)])):
         which = "validation" if r["first_seed"] == VALIDATION_SEED else "test"
         draws = f"{r['episodes']} {which} draws from seed {r['first_seed']:,}"
@@ -235,6 +235,41 @@ def mpc_table() -> str:
         "`python bench/oracle_mpc.py --seed SEED [--model design [--offset-free]]` "
         "(`bench/results/mpc_<model>[_offset_free]_<seed>.json`); the "
         "law's rows are the same draws flown by the law alone."
+    )
+    return "\n".join(lines)
+
+
+def mpc_narrowed_table() -> str:
+    """The offset-free MPC on the narrowed profile, beside the law and the narrowed-profile agent."""
+    r = _load(BENCH / "mpc_design_offset_free_narrowed_1000000.json")
+    suite = _load(RESULTS / "suite_full_envelope_narrowed.json")["methods"]
+    lines = [
+        "| controller | RMS error deg, pooled | mean episode RMS deg | median episode RMS deg | departures |",
+        "|---|---|---|---|---|",
+        f"| the combined law (anti-windup + governor) | {r['law_pooled_rms_deg']:.4f} | "
+        f"{r['law_mean_episode_rms_deg']:.4f} | {r['law_median_episode_rms_deg']:.4f} | {r['law_departures']} |",
+    ]
+    agents = (
+        ("sac_residual_phi_alpha_beta", "`sac_residual_phi_alpha_beta.zip`, the narrowed-profile agent"),
+        ("sac_residual_phi_alpha_beta_full_envelope", "the full-envelope agent"),
+    )
+    for name, label in agents:
+        m = suite[name]
+        lines.append(
+            f"| {label} | {m['rms_error_deg']:.4f} | {m['mean_episode_rms_error_deg']:.4f} | "
+            f"{m['median_episode_rms_error_deg']:.4f} | {m['departures']} |"
+        )
+    lines.append(
+        f"| offset-free MPC on the law's design model | {r['mpc_pooled_rms_deg']:.4f} | "
+        f"{r['mpc_mean_episode_rms_deg']:.4f} | {r['mpc_median_episode_rms_deg']:.4f} | {r['mpc_departures']} |"
+    )
+    lines.append("")
+    lines.append(
+        f"{r['episodes']} test draws from seed {r['first_seed']:,} of the narrowed profile "
+        f"{r['env_kwargs']['envelope']}: "
+        "`python bench/oracle_mpc.py --model design --offset-free --narrowed --seed 1000000` "
+        "(`bench/results/mpc_design_offset_free_narrowed_1000000.json`); the agents' rows from "
+        "`docs/results/suite_full_envelope_narrowed.json`, the same draws."
     )
     return "\n".join(lines)
 
@@ -429,6 +464,7 @@ RENDER = {
     "saturation-headroom": headroom_table,
     "saturation-mpc": mpc_table,
     "saturation-distill": distill_table,
+    "saturation-mpc-narrowed": mpc_narrowed_table,
     "saturation-distill-command": lambda: distill_table("distill_mpc_command.json"),
     "quickstart": quickstart,
     "turbulence": turbulence_table,
