@@ -74,8 +74,11 @@ def _student(path):
 
 def episode(job):
     """(observations, teacher actions, episode RMS deg, termination) of one flight: the teacher flies if
-    ``student`` is None, else the student, and the teacher labels every state."""
-    seed, student, env_kwargs = job
+    ``student`` is None, else the student, and the teacher labels every state. With ``teacher_share`` > 0
+    the teacher flies each agent step with that probability (DAgger's mixture policy)."""
+    seed, student, env_kwargs, *rest = job
+    teacher_share = rest[0] if rest else 0.0
+    coin = np.random.default_rng(seed)
     env = _env(env_kwargs)
     cfg = env.config
     limits, rates = np.radians(cfg.position_limits_deg), np.radians(cfg.rate_limits_deg_s)
@@ -90,7 +93,7 @@ def episode(job):
         label = np.clip((u - law) / scale, -1.0, 1.0).astype(np.float32)
         xs.append(obs)
         ys.append(label)
-        if student is None:
+        if student is None or (teacher_share > 0.0 and coin.random() < teacher_share):
             action = label
         else:
             action = _student(student).predict(obs, deterministic=True)[0]
@@ -162,6 +165,12 @@ def main() -> None:
         "--observe-command", action="store_true", help="the student observes the commanded maneuver too"
     )
     parser.add_argument(
+        "--teacher-share",
+        type=float,
+        default=0.0,
+        help="the probability that the teacher flies an agent step of the student's flights (DAgger's mixture)",
+    )
+    parser.add_argument(
         "--resume",
         default=None,
         metavar="DIR",
@@ -189,7 +198,9 @@ def main() -> None:
         for it in range(first, first + args.iterations):
             start = time.perf_counter()
             seeds = range(TRAIN_SEED + it * 10_000, TRAIN_SEED + it * 10_000 + args.episodes)
-            flights = pool.map(episode, [(s, student, env_kwargs) for s in seeds])
+            student_flew = student
+            share = args.teacher_share if student is not None else 0.0
+            flights = pool.map(episode, [(s, student, env_kwargs, share) for s in seeds])
             xs += [f[0] for f in flights]
             ys += [f[1] for f in flights]
             flown = [f[2] for f in flights]
@@ -203,7 +214,7 @@ def main() -> None:
             val = validate(student, args.validation_episodes, env_kwargs)
             row = {
                 "iteration": it,
-                "flown_by": "teacher" if it == 0 else "student",
+                "flown_by": "teacher" if student_flew is None else ("mixture" if args.teacher_share else "student"),
                 "samples": int(sum(len(x) for x in xs)),
                 "flown_mean_episode_rms_deg": float(np.mean(flown)),
                 "flown_departures": int(sum(f[3] != "time_limit" for f in flights)),

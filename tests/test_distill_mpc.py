@@ -42,3 +42,19 @@ def test_the_labels_fly_the_offset_free_mpc():
         if terminated or truncated:
             break
     assert law_info["rms_error_deg"] > 2 * info["rms_error_deg"]
+
+
+def test_the_mixture_flies_the_teacher_at_its_share(tmp_path):
+    """With ``teacher_share`` 1 the student's flight is the teacher's own (same states, same labels); with 0
+    a zero-initialised student flies the law, so its labels differ."""
+    kwargs = {**distill.COMMAND_KWARGS, "duration": 1.5}
+    student = distill.new_student(0, [16, 16], kwargs)
+    student.save(tmp_path / "student.zip")
+    path = str(tmp_path / "student.zip")
+    seed = 950_003
+    x_teacher, y_teacher, *_ = distill.episode((seed, None, kwargs))
+    x_mix, y_mix, *_ = distill.episode((seed, path, kwargs, 1.0))
+    np.testing.assert_array_equal(x_mix, x_teacher)
+    np.testing.assert_array_equal(y_mix, y_teacher)
+    x_own, _, *_ = distill.episode((seed, path, kwargs, 0.0))
+    assert x_own.shape == x_teacher.shape and np.abs(x_own - x_teacher).max() > 1e-3

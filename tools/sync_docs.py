@@ -274,6 +274,29 @@ def mpc_narrowed_table() -> str:
     return "\n".join(lines)
 
 
+def finetune_table() -> str:
+    """bench/select_checkpoint.py's validation table of the fine-tuned DAgger student."""
+    r = _load(BENCH / "distill_mpc_command_finetune_selection.json")
+    lines = [
+        "| checkpoint | mean episode RMS deg | departures | nominal paper scenario deg |",
+        "|---|---|---|---|",
+    ]
+    for name, row in r["rows"].items():
+        if name == r["baseline"]:
+            label = f"the combined law ({name})"
+        elif name == "pretrained.zip":
+            label = "the student (start)"
+        else:
+            label = f"{int(name.split('_')[2]):,} steps"
+        lines.append(f"| {label} | {row['mean_episode_rms']:.3f} | {row['departures']} | {row['nominal_rms']:.4f} |")
+    lines.append("")
+    lines.append(
+        f"{r['episodes']} validation draws from seed {r['validation_seed']:,} "
+        "(`bench/results/distill_mpc_command_finetune_selection.json`)."
+    )
+    return "\n".join(lines)
+
+
 def distill_table(name: str = "distill_mpc.json") -> str:
     """The DAgger iterations of bench/distill_mpc.py: the student alone on the validation draws."""
     from inversion_gym.agents.seeds import VALIDATION_SEED
@@ -465,6 +488,7 @@ RENDER = {
     "saturation-mpc": mpc_table,
     "saturation-distill": distill_table,
     "saturation-mpc-narrowed": mpc_narrowed_table,
+    "saturation-finetune": finetune_table,
     "saturation-distill-command": lambda: distill_table("distill_mpc_command.json"),
     "quickstart": quickstart,
     "turbulence": turbulence_table,
