@@ -490,6 +490,7 @@ RENDER = {
     "saturation-mpc-narrowed": mpc_narrowed_table,
     "saturation-finetune": finetune_table,
     "saturation-distill-command": lambda: distill_table("distill_mpc_command.json"),
+    "saturation-distill-mixture": lambda: distill_table("distill_mpc_mixture.json"),
     "quickstart": quickstart,
     "turbulence": turbulence_table,
     "turbulence-phi-theta-beta": lambda: turbulence_table("turbulence_phi_theta_beta"),
