@@ -17,11 +17,10 @@ _MISMATCH = OBS["mismatch"]
 _SCALE = OBS_SCALE[0]  # alpha and the mismatch have the same scale in every task
 
 
-#: The observation widths of the envs with the mismatch (its entries 36-38), of all envs (OBS_WIDTHS).
+#: The observation widths of the envs with the mismatch (its entries 36-38).
 _MISMATCH_WIDTHS = tuple(
     OBS_DIM_MISMATCH + command + sequence for command in (0, OBS_COMMAND_SIZE) for sequence in (0, SEQUENCE_OBS)
 )
-_OBS_WIDTHS = OBS_WIDTHS
 
 
 class InversionExpert:
@@ -49,8 +48,8 @@ class InversionExpert:
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
-        if obs.shape[-1] not in _OBS_WIDTHS:
-            raise ValueError(f"observation must end in one of {_OBS_WIDTHS} entries, got shape {obs.shape}")
+        if obs.shape[-1] not in OBS_WIDTHS:
+            raise ValueError(f"observation must end in one of {OBS_WIDTHS} entries, got shape {obs.shape}")
         if self.action_mode == "residual":
             return np.zeros(obs.shape[:-1] + (3,), np.float32), state
         return np.clip(obs[..., _UINV], -1.0, 1.0).astype(np.float32), state

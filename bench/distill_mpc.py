@@ -76,8 +76,7 @@ def episode(job):
     """(observations, teacher actions, episode RMS deg, termination) of one flight: the teacher flies if
     ``student`` is None, else the student, and the teacher labels every state. With ``teacher_share`` > 0
     the teacher flies each agent step with that probability (DAgger's mixture policy)."""
-    seed, student, env_kwargs, *rest = job
-    teacher_share = rest[0] if rest else 0.0
+    seed, student, env_kwargs, teacher_share = job
     coin = np.random.default_rng(seed)
     env = _env(env_kwargs)
     cfg = env.config
@@ -199,8 +198,7 @@ def main() -> None:
             start = time.perf_counter()
             seeds = range(TRAIN_SEED + it * 10_000, TRAIN_SEED + it * 10_000 + args.episodes)
             student_flew = student
-            share = args.teacher_share if student is not None else 0.0
-            flights = pool.map(episode, [(s, student, env_kwargs, share) for s in seeds])
+            flights = pool.map(episode, [(s, student, env_kwargs, args.teacher_share) for s in seeds])
             xs += [f[0] for f in flights]
             ys += [f[1] for f in flights]
             flown = [f[2] for f in flights]

@@ -23,7 +23,7 @@ Writes bench/results/mpc_<model>[_offset_free]_<seed>.json. Needs the ``bench`` 
 (``pip install -e ".[bench]"``: clarabel).
 
     python bench/oracle_mpc.py [--episodes 100] [--seed 950000] [--horizon 0.5] [--beta-limit 5]
-        [--model true|design] [--offset-free]
+        [--model true|design] [--offset-free] [--narrowed]
 """
 
 from __future__ import annotations
@@ -34,12 +34,15 @@ import math
 from pathlib import Path
 
 import numpy as np
+import yaml
 from saturation_headroom import DT, KWARGS, _episode_rms, _fly, dynamics_rows, solve_qp
 
-#: The narrowed profile of the shipped sac_residual_phi_alpha_beta.zip (rolls to +-180 deg, lambda_c 1 to 1.5).
-NARROWED = {"phi": [-180.0, 180.0], "lambda_c": [1.0, 1.5]}
-
 ROOT = Path(__file__).resolve().parents[1]
+#: The narrowed profile of the shipped sac_residual_phi_alpha_beta.zip (rolls to +-180 deg, lambda_c 1 to 1.5),
+#: from its recipe.
+NARROWED = yaml.safe_load((ROOT / "agents" / "hyperparams" / "sac_residual_phi_alpha_beta.yml").read_text())[
+    "InversionGym/PhiAlphaBeta-v0"
+]["env_kwargs"]["envelope"]
 SCALE_DEG = 90.0  # the residual scale that lets the MPC set every surface anywhere within its limits
 THETA_MARGIN_DEG = 5.0  # the pitch angle's soft bound lies this far inside the env's theta limit
 SLACK_WEIGHT = 100.0  # the weight of a soft bound's squared slack (rad^2), against 1 on each output error

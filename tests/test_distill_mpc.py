@@ -26,7 +26,7 @@ def test_the_labels_fly_the_offset_free_mpc():
     episode of bench/oracle_mpc.py (flown at its 90 deg residual scale) to 1e-3 of its error, and every
     label lies in the action space."""
     seed = 950_003
-    observations, labels, rms, termination = distill.episode((seed, None, distill.COMMAND_KWARGS))
+    observations, labels, rms, termination = distill.episode((seed, None, distill.COMMAND_KWARGS, 0.0))
     assert termination == "time_limit" and np.all(np.abs(labels) <= 1.0)
     assert observations.shape == (len(labels), 52)  # with the mismatch and the command
     env = ManeuverEnv(**{**distill.ENV_KWARGS, "residual_scale_deg": (mpc.SCALE_DEG,) * 3})
@@ -52,7 +52,7 @@ def test_the_mixture_flies_the_teacher_at_its_share(tmp_path):
     student.save(tmp_path / "student.zip")
     path = str(tmp_path / "student.zip")
     seed = 950_003
-    x_teacher, y_teacher, *_ = distill.episode((seed, None, kwargs))
+    x_teacher, y_teacher, *_ = distill.episode((seed, None, kwargs, 0.0))
     x_mix, y_mix, *_ = distill.episode((seed, path, kwargs, 1.0))
     np.testing.assert_array_equal(x_mix, x_teacher)
     np.testing.assert_array_equal(y_mix, y_teacher)

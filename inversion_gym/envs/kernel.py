@@ -599,14 +599,14 @@ def _clipped(o):
 
 
 @kernel
-def _put(obs, g, scale, i, value):
-    obs[i] = _clipped(value * g[scale + i])
+def _put_at(obs, at, g, scale, i, value):
+    """Observation entry ``at`` holds the layout's entry ``i`` (an optional block may sit earlier)."""
+    obs[at] = _clipped(value * g[scale + i])
 
 
 @kernel
-def _put_at(obs, at, g, scale, i, value):
-    """Observation entry ``at`` holds the layout's entry ``i`` (an optional block placed earlier)."""
-    obs[at] = _clipped(value * g[scale + i])
+def _put(obs, g, scale, i, value):
+    _put_at(obs, i, g, scale, i, value)
 
 
 @kernel
@@ -643,14 +643,13 @@ def write_observation(s, c, g, err, obs, w):
         for i in range(OBS_MISMATCH_SIZE):
             _put(obs, g, sc, OB_MISMATCH + i, w[W_MISMATCH + i])
         at += OBS_MISMATCH_SIZE
-    if g[G_OBSERVE + 1] > 0.0:
-        shift = OB_CMD - at  # the command block follows the mismatch, or takes its place
+    if g[G_OBSERVE + 1] > 0.0:  # the command block follows the mismatch, or takes its place (at)
         for i in range(9):
-            _put_at(obs, OB_CMD + i - shift, g, sc, OB_CMD + i, s[S_REF + i])
+            _put_at(obs, at + i, g, sc, OB_CMD + i, s[S_REF + i])
         for i in range(3):
             to_go = c[C_REF + REF_TERMINAL + i] - s[S_REF + i]
-            _put_at(obs, OB_TOGO + i - shift, g, sc, OB_TOGO + i, to_go)
-        _put_at(obs, OB_LAMBDA - shift, g, sc, OB_LAMBDA, c[C_REF + REF_LAMBDA])
+            _put_at(obs, at + OB_TOGO - OB_CMD + i, g, sc, OB_TOGO + i, to_go)
+        _put_at(obs, at + OB_LAMBDA - OB_CMD, g, sc, OB_LAMBDA, c[C_REF + REF_LAMBDA])
 
 
 @kernel
