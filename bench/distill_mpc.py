@@ -12,7 +12,7 @@ the validation draws (seed 950,000 on) alone; the zip of each iteration is kept,
 suite rebuilds.
 
     python bench/distill_mpc.py [--iterations 5] [--episodes 64] [--workers 2] [--out logs/distill]
-                                [--observe-command] [--resume DIR]
+                                [--observe-command] [--teacher-share P] [--law-skip] [--resume DIR]
 """
 
 from __future__ import annotations
@@ -47,6 +47,8 @@ ENV_KWARGS = {
 #: which the teacher plans on (its preview).
 COMMAND_KWARGS = {**ENV_KWARGS, "observe_command": True}
 TRAIN_SEED = 0  # training draws: TRAIN_SEED + iteration * 10_000 + episode
+#: ``--refit``: (epochs, Adam step) of the fresh student's fit on the resumed data, the step falling.
+REFIT_SCHEDULE = ((30, 1e-3), (20, 3e-4), (20, 1e-4))
 INITIAL_LOG_STD = -3.0
 
 _STUDENT: dict = {}
@@ -123,7 +125,9 @@ def validate(path, episodes: int, env_kwargs=ENV_KWARGS) -> dict:
     }
 
 
-def new_student(seed: int, net_arch, env_kwargs=ENV_KWARGS):
+def new_student(seed: int, net_arch, env_kwargs=ENV_KWARGS, law_skip: bool = False):
+    """A SAC model for the student (``law_skip``: ``agents.skip.LawSkipSACPolicy``, whose actor outputs the
+    surface commands and subtracts the law's, with the gain limits / residual scale)."""
     import gymnasium as gym
     import torch
     from inversion_gym.agents.io import META_KEY
@@ -133,12 +137,21 @@ def new_student(seed: int, net_arch, env_kwargs=ENV_KWARGS):
     import inversion_gym  # noqa: F401
 
     torch.set_num_threads(1)
+    policy, policy_kwargs = "MlpPolicy", {"net_arch": list(net_arch)}
+    if law_skip:
+        from inversion_gym.agents.skip import LawSkipSACPolicy
+
+        scale = env_kwargs["residual_scale_deg"]
+        policy, policy_kwargs["skip_gain"] = (
+            LawSkipSACPolicy,
+            tuple(lim / k for lim, k in zip(LIMITS_DEG, scale, strict=True)),
+        )
     model = SAC(
-        "MlpPolicy",
+        policy,
         gym.make(ENV_ID, **env_kwargs),
         seed=seed,
         device="cpu",
-        policy_kwargs={"net_arch": list(net_arch)},
+        policy_kwargs=policy_kwargs,
         buffer_size=1,
     )
     setattr(model, META_KEY, {"algo": "sac", "env_id": ENV_ID, "env_kwargs": env_kwargs})
@@ -146,6 +159,32 @@ def new_student(seed: int, net_arch, env_kwargs=ENV_KWARGS):
     # can fine-tune the student (train.py's pretrain with the student's zip as the expert)
     zero_init_actor(model, INITIAL_LOG_STD)
     return model
+
+
+def refit(model, xs, ys, args, out: Path, iteration: int, env_kwargs) -> dict:
+    """``--refit``: fit the fresh ``model`` on the resumed data (REFIT_SCHEDULE), save it as
+    ``student_<iteration>_refit.zip`` and validate it; returns its history row."""
+    from inversion_gym.agents.bc import behaviour_clone
+
+    if not xs:
+        raise SystemExit("--refit needs the resumed run's data.npz")
+    start = time.perf_counter()
+    x, y = np.concatenate(xs), np.concatenate(ys)
+    for epochs, lr in REFIT_SCHEDULE:
+        losses = behaviour_clone(model, x, y, epochs=epochs, learning_rate=lr, seed=args.seed + epochs)
+    path = out / f"student_{iteration}_refit.zip"
+    model.save(path)
+    val = validate(str(path), args.validation_episodes, env_kwargs)
+    row = {
+        "iteration": iteration,
+        "flown_by": "refit",
+        "samples": len(x),
+        "final_bc_mse": losses[-1],
+        "total_s": time.perf_counter() - start,
+        "validation": {k: v for k, v in val.items() if k != "per_episode"},
+    }
+    print(row, flush=True)
+    return {**row, "validation_per_episode": val["per_episode"]}
 
 
 def main() -> None:
@@ -156,6 +195,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=64, help="training draws per iteration")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--epochs", type=int, default=40)
+    parser.add_argument("--learning-rate", type=float, default=1e-3, help="behaviour cloning's Adam step")
+    parser.add_argument(
+        "--law-skip",
+        action="store_true",
+        help="the student's actor outputs the surface commands, the law's subtracted (agents.skip)",
+    )
     parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
     parser.add_argument("--validation-episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
@@ -170,6 +215,12 @@ def main() -> None:
         help="the probability that the teacher flies an agent step of the student's flights (DAgger's mixture)",
     )
     parser.add_argument(
+        "--refit",
+        action="store_true",
+        help="with --resume: fit a fresh student on the resumed data first (REFIT_SCHEDULE), for example to change "
+        "its architecture (--law-skip), instead of continuing the resumed one",
+    )
+    parser.add_argument(
         "--resume",
         default=None,
         metavar="DIR",
@@ -179,20 +230,29 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = COMMAND_KWARGS if args.observe_command else ENV_KWARGS
-    model = new_student(args.seed, args.net_arch, env_kwargs)
+    model = new_student(args.seed, args.net_arch, env_kwargs, args.law_skip)
     xs, ys, history, student, first = [], [], [], None, 0
+    if args.refit and args.resume is None:
+        parser.error("--refit needs --resume")
     if args.resume is not None:
         from stable_baselines3 import SAC
 
         earlier = json.loads((Path(args.resume) / "history.json").read_text())["iterations"]
-        first = len(earlier)
+        first = earlier[-1]["iteration"] + 1  # a resumed run's history starts where it resumed
         student = str(Path(args.resume) / f"student_{first - 1}.zip")
-        model.policy.load_state_dict(SAC.load(student, device="cpu").policy.state_dict())
+        if not args.refit:
+            model.policy.load_state_dict(SAC.load(student, device="cpu").policy.state_dict())
         data = Path(args.resume) / "data.npz"
         if data.exists():
             with np.load(data) as d:
                 xs, ys = [d["observations"]], [d["labels"]]
         history = earlier if Path(args.resume) == out else []
+        if args.refit:
+            history.append(refit(model, xs, ys, args, out, first - 1, env_kwargs))
+            student = str(out / f"student_{first - 1}_refit.zip")
+            (out / "history.json").write_text(
+                json.dumps({"env_kwargs": env_kwargs, "args": vars(args), "iterations": history}, indent=1)
+            )
     with Pool(args.workers) as pool:
         for it in range(first, first + args.iterations):
             start = time.perf_counter()
@@ -204,7 +264,12 @@ def main() -> None:
             flown = [f[2] for f in flights]
             collect = time.perf_counter() - start
             losses = behaviour_clone(
-                model, np.concatenate(xs), np.concatenate(ys), epochs=args.epochs, seed=args.seed + it
+                model,
+                np.concatenate(xs),
+                np.concatenate(ys),
+                epochs=args.epochs,
+                learning_rate=args.learning_rate,
+                seed=args.seed + it,
             )
             student = str(out / f"student_{it}.zip")
             model.save(student)

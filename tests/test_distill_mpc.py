@@ -58,3 +58,23 @@ def test_the_mixture_flies_the_teacher_at_its_share(tmp_path):
     np.testing.assert_array_equal(y_mix, y_teacher)
     x_own, _, *_ = distill.episode((seed, path, kwargs, 0.0))
     assert x_own.shape == x_teacher.shape and np.abs(x_own - x_teacher).max() > 1e-3
+
+
+def test_a_law_skip_student_sets_the_surfaces_itself():
+    """``--law-skip``: the gain is the limits over the student's residual scale (0.5), and the zero-initialised
+    actor commands zero surfaces (not a zero residual): with ideal actuators the law's saturated command
+    never reaches them (at one control step an agent step; over a longer one the law's command moves under
+    the held action)."""
+    from inversion_gym.agents.skip import LawSkipActor
+
+    kwargs = {**distill.COMMAND_KWARGS, "actuators": "ideal", "duration": 1.0, "action_repeat": 1}
+    student = distill.new_student(0, [16, 16], kwargs, law_skip=True)
+    assert isinstance(student.actor, LawSkipActor) and student.actor.skip_gain == (0.5, 0.5, 0.5)
+    env = ManeuverEnv(**kwargs)
+    obs, _ = env.reset(seed=950_003)
+    law_max = 0.0
+    for _ in range(20):
+        obs, _, terminated, truncated, info = env.step(student.predict(obs, deterministic=True)[0])
+        law_max = max(law_max, float(np.abs(info["u_inv"]).max()))
+        np.testing.assert_allclose(info["u_applied"], 0.0, atol=1e-6)
+    assert law_max > math.radians(5.0)
