@@ -78,3 +78,36 @@ def test_a_law_skip_student_sets_the_surfaces_itself():
         law_max = max(law_max, float(np.abs(info["u_inv"]).max()))
         np.testing.assert_allclose(info["u_applied"], 0.0, atol=1e-6)
     assert law_max > math.radians(5.0)
+
+
+def test_refit_fits_a_fresh_law_skip_student_to_the_resumed_data(tmp_path, monkeypatch):
+    """``--resume DIR --refit --law-skip``: a fresh law-skip student is fitted to DIR's labels (its fit beats
+    the zero-initialised actor's), saved beside the run's last iteration and recorded as a refit row."""
+    import json
+
+    import torch
+    from inversion_gym.agents.skip import LawSkipActor
+    from stable_baselines3 import SAC
+
+    run, out = tmp_path / "run", tmp_path / "out"
+    run.mkdir()
+    kwargs = {**distill.COMMAND_KWARGS, "duration": 1.0}
+    x, y, *_ = distill.episode((950_003, None, kwargs, 0.0))
+    np.savez_compressed(run / "data.npz", observations=x, labels=y)
+    distill.new_student(0, [16, 16], kwargs).save(run / "student_4.zip")
+    (run / "history.json").write_text(json.dumps({"iterations": [{"iteration": 4}]}))
+    monkeypatch.setattr(distill, "COMMAND_KWARGS", kwargs)
+    argv = ["distill_mpc.py", "--resume", str(run), "--out", str(out), "--refit", "--law-skip"]
+    argv += ["--observe-command", "--iterations", "0", "--validation-episodes", "1", "--net-arch", "16", "16"]
+    monkeypatch.setattr(sys, "argv", argv)
+    distill.main()
+    row = json.loads((out / "history.json").read_text())["iterations"][-1]
+    assert row["iteration"] == 4 and row["flown_by"] == "refit" and row["samples"] == len(x)
+    student = SAC.load(out / "student_4_refit.zip", device="cpu")
+    assert isinstance(student.actor, LawSkipActor)
+    fresh = distill.new_student(0, [16, 16], kwargs, law_skip=True)
+    obs = torch.as_tensor(x)
+    with torch.no_grad():
+        fitted = float(torch.mean((student.actor(obs, deterministic=True) - torch.as_tensor(y)) ** 2))
+        start = float(torch.mean((fresh.actor(obs, deterministic=True) - torch.as_tensor(y)) ** 2))
+    assert fitted < 0.5 * start and abs(fitted - row["final_bc_mse"]) < 0.5 * row["final_bc_mse"] + 1e-6
