@@ -12,8 +12,8 @@ limits):
 With a residual scale of twice the limits (``skip_gain`` 0.5) every surface command in the limits is
 reachable and ``a`` stays in [-1, 1]. The env is unchanged: the agent is still a residual on the law. The
 surface command is exactly ``d`` at the first control step of an agent step; with ``action_repeat`` > 1 the
-law's command moves under the held action in the later ones.
-The map from d to a is affine, so SAC's log-probability only shifts by ``-sum(log skip_gain)``.
+law's command moves under the held action in the later ones. The map from d to a is affine, so SAC's
+log-probability only shifts by ``-sum(log skip_gain)``.
 """
 
 from __future__ import annotations

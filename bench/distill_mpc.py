@@ -161,6 +161,12 @@ def new_student(seed: int, net_arch, env_kwargs=ENV_KWARGS, law_skip: bool = Fal
     return model
 
 
+def _write_history(out: Path, env_kwargs, args, history) -> None:
+    (out / "history.json").write_text(
+        json.dumps({"env_kwargs": env_kwargs, "args": vars(args), "iterations": history}, indent=1)
+    )
+
+
 def refit(model, xs, ys, args, out: Path, iteration: int, env_kwargs) -> dict:
     """``--refit``: fit the fresh ``model`` on the resumed data (REFIT_SCHEDULE), save it as
     ``student_<iteration>_refit.zip`` and validate it; returns its history row."""
@@ -227,13 +233,13 @@ def main() -> None:
         help="continue an earlier run's output folder: its last student flies, its data is kept",
     )
     args = parser.parse_args()
+    if args.refit and args.resume is None:
+        parser.error("--refit needs --resume")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = COMMAND_KWARGS if args.observe_command else ENV_KWARGS
     model = new_student(args.seed, args.net_arch, env_kwargs, args.law_skip)
     xs, ys, history, student, first = [], [], [], None, 0
-    if args.refit and args.resume is None:
-        parser.error("--refit needs --resume")
     if args.resume is not None:
         from stable_baselines3 import SAC
 
@@ -250,9 +256,7 @@ def main() -> None:
         if args.refit:
             history.append(refit(model, xs, ys, args, out, first - 1, env_kwargs))
             student = str(out / f"student_{first - 1}_refit.zip")
-            (out / "history.json").write_text(
-                json.dumps({"env_kwargs": env_kwargs, "args": vars(args), "iterations": history}, indent=1)
-            )
+            _write_history(out, env_kwargs, args, history)
     with Pool(args.workers) as pool:
         for it in range(first, first + args.iterations):
             start = time.perf_counter()
@@ -288,9 +292,7 @@ def main() -> None:
             }
             history.append({**row, "validation_per_episode": val["per_episode"]})
             print(row, flush=True)
-            (out / "history.json").write_text(
-                json.dumps({"env_kwargs": env_kwargs, "args": vars(args), "iterations": history}, indent=1)
-            )
+            _write_history(out, env_kwargs, args, history)
 
 
 if __name__ == "__main__":
