@@ -13,6 +13,11 @@ suite rebuilds.
 
     python bench/distill_mpc.py [--iterations 5] [--episodes 64] [--workers 2] [--out logs/distill]
                                 [--observe-command] [--teacher-share P] [--law-skip] [--resume DIR]
+                                [--train-envelope KEY:[LO,HI] ...]
+
+``--train-envelope`` draws the new training maneuvers from a part of the envelope (for example
+``lambda_c:[2,3]``, the fast maneuvers where the surfaces saturate longest); the student's zip, its
+validation and the suite keep the env's default envelope.
 """
 
 from __future__ import annotations
@@ -78,9 +83,9 @@ def episode(job):
     """(observations, teacher actions, episode RMS deg, termination) of one flight: the teacher flies if
     ``student`` is None, else the student, and the teacher labels every state. With ``teacher_share`` > 0
     the teacher flies each agent step with that probability (DAgger's mixture policy)."""
-    seed, student, env_kwargs, teacher_share = job
+    seed, student, env_kwargs, teacher_share, envelope = job
     coin = np.random.default_rng(seed)
-    env = _env(env_kwargs)
+    env = _env(env_kwargs if envelope is None else {**env_kwargs, "envelope": envelope})
     cfg = env.config
     limits, rates = np.radians(cfg.position_limits_deg), np.radians(cfg.rate_limits_deg_s)
     scale = np.radians(cfg.residual_scale_deg)
@@ -195,6 +200,7 @@ def refit(model, xs, ys, args, out: Path, iteration: int, env_kwargs) -> dict:
 
 def main() -> None:
     from inversion_gym.agents.bc import behaviour_clone
+    from inversion_gym.agents.io import CLIError, parse_kv
 
     parser = argparse.ArgumentParser()
     parser.add_argument("--iterations", type=int, default=5)
@@ -227,6 +233,13 @@ def main() -> None:
         "its architecture (--law-skip), instead of continuing the resumed one",
     )
     parser.add_argument(
+        "--train-envelope",
+        nargs="+",
+        default=None,
+        metavar="KEY:[LO,HI]",
+        help="draw the new training maneuvers from this part of the envelope (validation keeps the default)",
+    )
+    parser.add_argument(
         "--resume",
         default=None,
         metavar="DIR",
@@ -235,6 +248,15 @@ def main() -> None:
     args = parser.parse_args()
     if args.refit and args.resume is None:
         parser.error("--refit needs --resume")
+    envelope = None
+    if args.train_envelope:
+        try:  # a bad range fails here, before any flight
+            envelope = parse_kv(args.train_envelope, "--train-envelope")
+            EnvConfig(task="phi_alpha_beta", envelope=envelope)
+        except CLIError as exc:
+            parser.error(str(exc))
+        except ValueError as exc:
+            parser.error(f"--train-envelope: {exc}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = COMMAND_KWARGS if args.observe_command else ENV_KWARGS
@@ -262,7 +284,7 @@ def main() -> None:
             start = time.perf_counter()
             seeds = range(TRAIN_SEED + it * 10_000, TRAIN_SEED + it * 10_000 + args.episodes)
             student_flew = student
-            flights = pool.map(episode, [(s, student, env_kwargs, args.teacher_share) for s in seeds])
+            flights = pool.map(episode, [(s, student, env_kwargs, args.teacher_share, envelope) for s in seeds])
             xs += [f[0] for f in flights]
             ys += [f[1] for f in flights]
             flown = [f[2] for f in flights]

@@ -26,7 +26,7 @@ def test_the_labels_fly_the_offset_free_mpc():
     episode of bench/oracle_mpc.py (flown at its 90 deg residual scale) to 1e-3 of its error, and every
     label lies in the action space."""
     seed = 950_003
-    observations, labels, rms, termination = distill.episode((seed, None, distill.COMMAND_KWARGS, 0.0))
+    observations, labels, rms, termination = distill.episode((seed, None, distill.COMMAND_KWARGS, 0.0, None))
     assert termination == "time_limit" and np.all(np.abs(labels) <= 1.0)
     assert observations.shape == (len(labels), 52)  # with the mismatch and the command
     env = ManeuverEnv(**{**distill.ENV_KWARGS, "residual_scale_deg": (mpc.SCALE_DEG,) * 3})
@@ -52,11 +52,11 @@ def test_the_mixture_flies_the_teacher_at_its_share(tmp_path):
     student.save(tmp_path / "student.zip")
     path = str(tmp_path / "student.zip")
     seed = 950_003
-    x_teacher, y_teacher, *_ = distill.episode((seed, None, kwargs, 0.0))
-    x_mix, y_mix, *_ = distill.episode((seed, path, kwargs, 1.0))
+    x_teacher, y_teacher, *_ = distill.episode((seed, None, kwargs, 0.0, None))
+    x_mix, y_mix, *_ = distill.episode((seed, path, kwargs, 1.0, None))
     np.testing.assert_array_equal(x_mix, x_teacher)
     np.testing.assert_array_equal(y_mix, y_teacher)
-    x_own, _, *_ = distill.episode((seed, path, kwargs, 0.0))
+    x_own, _, *_ = distill.episode((seed, path, kwargs, 0.0, None))
     assert x_own.shape == x_teacher.shape and np.abs(x_own - x_teacher).max() > 1e-3
 
 
@@ -92,7 +92,7 @@ def test_refit_fits_a_fresh_law_skip_student_to_the_resumed_data(tmp_path, monke
     run, out = tmp_path / "run", tmp_path / "out"
     run.mkdir()
     kwargs = {**distill.COMMAND_KWARGS, "duration": 1.0}
-    x, y, *_ = distill.episode((950_003, None, kwargs, 0.0))
+    x, y, *_ = distill.episode((950_003, None, kwargs, 0.0, None))
     np.savez_compressed(run / "data.npz", observations=x, labels=y)
     distill.new_student(0, [16, 16], kwargs).save(run / "student_4.zip")
     (run / "history.json").write_text(json.dumps({"iterations": [{"iteration": 4}]}))
@@ -111,3 +111,31 @@ def test_refit_fits_a_fresh_law_skip_student_to_the_resumed_data(tmp_path, monke
         fitted = float(torch.mean((student.actor(obs, deterministic=True) - torch.as_tensor(y)) ** 2))
         start = float(torch.mean((fresh.actor(obs, deterministic=True) - torch.as_tensor(y)) ** 2))
     assert fitted < 0.5 * start and abs(fitted - row["final_bc_mse"]) < 0.5 * row["final_bc_mse"] + 1e-6
+
+
+def test_a_train_envelope_draws_the_training_maneuvers_from_it(monkeypatch, capsys):
+    """``--train-envelope``: a training flight's commanded maneuver (lambda_c and phi*, read from the observed
+    command) lies in the given ranges, where the same seed's default draw does not; a bad range is refused
+    in one line before any flight."""
+    import pytest
+
+    from inversion_gym.envs.layout import OBS, OBS_SCALE
+
+    kwargs = {**distill.COMMAND_KWARGS, "duration": 0.1}
+    envelope = {"phi": [100.0, 110.0], "lambda_c": [2.5, 2.6]}
+    seed = 950_003
+
+    def command(env):
+        value = distill.episode((seed, None, kwargs, 0.0, env))[0][0] * OBS_SCALE[0]  # task phi_alpha_beta
+        phi_star = value[OBS["command"]][0] + value[OBS["command_to_go"]][0]
+        return value[OBS["command_lambda"]][0], math.degrees(phi_star)
+
+    lam, phi_star = command(envelope)
+    assert 2.5 <= lam <= 2.6 and 100.0 <= phi_star <= 110.0, (lam, phi_star)
+    lam, phi_star = command(None)
+    assert not (2.5 <= lam <= 2.6 and 100.0 <= phi_star <= 110.0), (lam, phi_star)
+    monkeypatch.setattr(sys, "argv", ["distill_mpc.py", "--train-envelope", "lambda_c:[2,300]"])
+    with pytest.raises(SystemExit):
+        distill.main()
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "--train-envelope" in err and "lambda_c" in err and "300" in err

@@ -492,6 +492,7 @@ RENDER = {
     "saturation-distill-command": lambda: distill_table("distill_mpc_command.json"),
     "saturation-distill-mixture": lambda: distill_table("distill_mpc_mixture.json"),
     "saturation-distill-skip": lambda: distill_table("distill_mpc_skip.json"),
+    "saturation-distill-fast": lambda: distill_table("distill_mpc_fast.json"),
     "quickstart": quickstart,
     "turbulence": turbulence_table,
     "turbulence-phi-theta-beta": lambda: turbulence_table("turbulence_phi_theta_beta"),
