@@ -125,8 +125,9 @@ def test_a_train_envelope_draws_the_training_maneuvers_from_it(monkeypatch, caps
     envelope = {"phi": [100.0, 110.0], "lambda_c": [2.5, 2.6]}
     seed = 950_003
 
-    def command(env):
-        value = distill.episode((seed, None, kwargs, 0.0, env))[0][0] * OBS_SCALE[0]  # task phi_alpha_beta
+    def command(train_envelope):
+        first = distill.episode((seed, None, kwargs, 0.0, train_envelope))[0][0]
+        value = first * OBS_SCALE[0]  # the observation's scales for the task phi_alpha_beta
         phi_star = value[OBS["command"]][0] + value[OBS["command_to_go"]][0]
         return value[OBS["command_lambda"]][0], math.degrees(phi_star)
 
