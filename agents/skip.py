@@ -14,6 +14,10 @@ reachable and ``a`` stays in [-1, 1]. The env is unchanged: the agent is still a
 surface command is exactly ``d`` at the first control step of an agent step; with ``action_repeat`` > 1 the
 law's command moves under the held action in the later ones. The map from d to a is affine, so SAC's
 log-probability only shifts by ``-sum(log skip_gain)``.
+
+``LawSkipEnsembleSACPolicy`` flies the mean action of several such actors (``members``), for example the
+students of successive DAgger iterations (``bench/ensemble_students.py``). It is for flying, not for
+training: a mean of deterministic actions has no log-probability.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import math
 
 import torch as th
 from stable_baselines3.sac.policies import Actor, SACPolicy
+from torch import nn
 
 from inversion_gym.envs.layout import OBS
 
@@ -69,3 +74,39 @@ class LawSkipSACPolicy(SACPolicy):
 
     def _get_constructor_parameters(self) -> dict:
         return {**super()._get_constructor_parameters(), "skip_gain": self.skip_gain}
+
+
+class LawSkipEnsembleActor(nn.Module):
+    """The mean of ``members`` ``LawSkipActor`` s' deterministic actions (the law skip is affine, so this is
+    the mean of their surface commands, less the law's)."""
+
+    def __init__(self, members: int, **actor_kwargs):
+        super().__init__()
+        if isinstance(members, bool) or not isinstance(members, int) or members < 1:
+            raise ValueError(f"members must be a positive whole number, got {members!r}")
+        self.members = nn.ModuleList(LawSkipActor(**actor_kwargs) for _ in range(members))
+
+    def forward(self, obs, deterministic: bool = True) -> th.Tensor:
+        return th.stack([m(obs, deterministic=True) for m in self.members]).mean(dim=0)
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.train(mode)
+
+    def action_log_prob(self, obs):
+        raise NotImplementedError("a LawSkipEnsembleActor flies; it has no log-probability to train with")
+
+
+class LawSkipEnsembleSACPolicy(LawSkipSACPolicy):
+    """``LawSkipSACPolicy`` whose actor is a ``LawSkipEnsembleActor``; ``policy_kwargs={"skip_gain": ...,
+    "members": n}``."""
+
+    def __init__(self, *args, members: int = 2, **kwargs):
+        self.n_members = members
+        super().__init__(*args, **kwargs)
+
+    def make_actor(self, features_extractor=None) -> LawSkipEnsembleActor:
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return LawSkipEnsembleActor(self.n_members, **actor_kwargs, skip_gain=self.skip_gain).to(self.device)
+
+    def _get_constructor_parameters(self) -> dict:
+        return {**super()._get_constructor_parameters(), "members": self.n_members}

@@ -304,6 +304,7 @@ def main() -> None:
             row = {
                 "iteration": it,
                 "flown_by": "teacher" if student_flew is None else ("mixture" if args.teacher_share else "student"),
+                "train_envelope": args.train_envelope,
                 "samples": int(sum(len(x) for x in xs)),
                 "flown_mean_episode_rms_deg": float(np.mean(flown)),
                 "flown_departures": int(sum(f[3] != "time_limit" for f in flights)),

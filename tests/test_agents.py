@@ -436,13 +436,18 @@ def test_a_residual_agent_is_shipped():
 
 
 def test_the_full_envelope_agent_carries_its_recipe_and_the_saturation_aware_law():
-    import yaml
+    """The full-envelope agent is the ensemble of the law-skip DAgger students of iterations 11 to 25
+    (docs/saturation.md), flown on the combined law over the env's default envelope."""
+    from inversion_gym.agents.skip import LawSkipEnsembleSACPolicy
 
     model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta_full_envelope.zip")
-    recipe = yaml.safe_load((HYPERPARAMS / "sac_full_envelope.yml").read_text())["InversionGym/PhiAlphaBeta-v0"]
-    assert meta["env_kwargs"] == recipe["env_kwargs"]
-    assert meta["env_kwargs"]["saturation"] == "anti_windup+governor" and "envelope" not in meta["env_kwargs"]
-    assert model.num_timesteps == 50_000  # the checkpoint chosen on validation draws
+    kwargs = meta["env_kwargs"]
+    assert kwargs["saturation"] == "anti_windup+governor" and "envelope" not in kwargs
+    assert kwargs["uncertainty"] == "uniform" and kwargs["spread"] == 0.3 and kwargs["actuators"] == "realistic"
+    assert kwargs["observe_command"] is True and kwargs["observe_mismatch"] is True
+    assert kwargs.get("action_mode", "residual") == "residual"
+    assert isinstance(model.policy, LawSkipEnsembleSACPolicy) and len(model.policy.actor.members) == 15
+    assert meta["members"] == [f"student_{i}.zip" for i in range(11, 26)]
 
 
 @pytest.mark.slow

@@ -12,12 +12,12 @@ from inversion_gym.envs import ManeuverEnv
 _BENCH = Path(__file__).resolve().parents[1] / "bench"
 sys.path.insert(0, str(_BENCH))  # both scripts import their siblings
 _MODULES = {}
-for _name in ("oracle_mpc", "distill_mpc"):
+for _name in ("oracle_mpc", "distill_mpc", "ensemble_students"):
     _spec = importlib.util.spec_from_file_location(_name, _BENCH / f"{_name}.py")
     _MODULES[_name] = importlib.util.module_from_spec(_spec)
     _spec.loader.exec_module(_MODULES[_name])
 sys.path.remove(str(_BENCH))
-mpc, distill = _MODULES["oracle_mpc"], _MODULES["distill_mpc"]
+mpc, distill, ensemble = _MODULES["oracle_mpc"], _MODULES["distill_mpc"], _MODULES["ensemble_students"]
 
 
 def test_the_labels_fly_the_offset_free_mpc():
@@ -140,3 +140,64 @@ def test_a_train_envelope_draws_the_training_maneuvers_from_it(monkeypatch, caps
         distill.main()
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert "--train-envelope" in err and "lambda_c" in err and "300" in err
+
+
+def test_an_iteration_records_the_training_envelope_it_drew_from(tmp_path, monkeypatch):
+    """Each iteration's history row names the ``--train-envelope`` its new maneuvers came from (None: the
+    default envelope), so that a run resumed with another envelope stays readable."""
+    import json
+
+    class InProcess:  # the flights in this process: the test's module is not importable by a worker
+        def __init__(self, workers):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        map = staticmethod(lambda f, jobs: list(map(f, jobs)))
+
+    monkeypatch.setattr(distill, "COMMAND_KWARGS", {**distill.COMMAND_KWARGS, "duration": 0.2})
+    monkeypatch.setattr(distill, "Pool", InProcess)
+    argv = ["distill_mpc.py", "--out", str(tmp_path / "out"), "--observe-command", "--iterations", "1"]
+    argv += ["--episodes", "1", "--workers", "1", "--validation-episodes", "1", "--epochs", "1"]
+    argv += ["--net-arch", "16", "16", "--train-envelope", "lambda_c:[2.5,2.6]"]
+    monkeypatch.setattr(sys, "argv", argv)
+    distill.main()
+    row = json.loads((tmp_path / "out" / "history.json").read_text())["iterations"][-1]
+    assert row["iteration"] == 0 and row["train_envelope"] == ["lambda_c:[2.5,2.6]"]
+
+
+def test_an_ensemble_flies_the_mean_of_its_students_actions(tmp_path, capsys):
+    """bench/ensemble_students.py: the ensemble zip, loaded like any agent, acts as the mean of its members'
+    own deterministic actions, each member loaded from its own zip; a zip that is not a law-skip student is
+    refused in one line naming it."""
+    import pytest
+    import torch
+    from inversion_gym.agents.io import load_agent
+
+    kwargs = distill.COMMAND_KWARGS
+    paths = []
+    for seed in (1, 2, 3):
+        student = distill.new_student(seed, [16, 16], kwargs, law_skip=True)
+        noise = torch.Generator().manual_seed(seed)
+        with torch.no_grad():
+            for p in student.policy.actor.parameters():  # members unlike one another and the zero residual
+                p.add_(0.3 * torch.randn(p.shape, generator=noise))
+        paths.append(tmp_path / f"student_{seed}.zip")
+        student.save(paths[-1])
+    ensemble.main(["--out", str(tmp_path / "ens.zip"), *map(str, paths)])
+    model, meta = load_agent(tmp_path / "ens.zip")
+    assert meta["env_kwargs"] == kwargs and meta["members"] == [p.name for p in paths]
+    x, *_ = distill.episode((950_003, None, {**kwargs, "duration": 0.2}, 0.0, None))
+    members = [load_agent(p)[0].predict(x, deterministic=True)[0] for p in paths]
+    assert np.ptp(members, axis=0).max() > 1e-2  # the members differ, so a mean is not one of them
+    np.testing.assert_allclose(model.predict(x, deterministic=True)[0], np.mean(members, axis=0), atol=1e-6)
+    plain = distill.new_student(0, [16, 16], kwargs)  # an MlpPolicy student, not a law-skip one
+    plain.save(tmp_path / "plain.zip")
+    with pytest.raises(SystemExit) as exc:
+        ensemble.main(["--out", str(tmp_path / "bad.zip"), str(paths[0]), str(tmp_path / "plain.zip")])
+    assert "plain.zip" in str(exc.value) and "law-skip" in str(exc.value) and "\n" not in str(exc.value)
+    assert not (tmp_path / "bad.zip").exists()

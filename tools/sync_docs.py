@@ -297,26 +297,69 @@ def finetune_table() -> str:
     return "\n".join(lines)
 
 
-def distill_table(name: str = "distill_mpc.json") -> str:
-    """The DAgger iterations of bench/distill_mpc.py: the student alone on the validation draws."""
+def distill_table(name: str = "distill_mpc.json", narrowed: str | None = None) -> str:
+    """The DAgger iterations of bench/distill_mpc.py: the student alone on the validation draws; with
+    ``narrowed`` (a suite json of the students on the narrowed profile's validation draws) its pooled RMS
+    there too, and a column for the training maneuvers where the iterations drew them from part of the
+    envelope (``--train-envelope``)."""
     from inversion_gym.agents.seeds import VALIDATION_SEED
 
     r = _load(BENCH / name)
-    lines = [
-        "| iteration | flown by | labelled samples | mean episode RMS deg | median episode RMS deg | departures |",
-        "|---|---|---|---|---|---|",
-    ]
-    for row in r["iterations"]:
+    rows = r["iterations"]
+    envelopes = any(row.get("train_envelope") for row in rows)
+    pooled = _load(BENCH / narrowed)["methods"] if narrowed else None
+    head = ["iteration", "flown by"] + ["training maneuvers"] * envelopes
+    head += ["labelled samples", "mean episode RMS deg", "median episode RMS deg", "departures"]
+    head += ["narrowed profile, pooled RMS deg"] * (pooled is not None)
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
         v = row["validation"]
-        lines.append(
-            f"| {row['iteration']} | {row['flown_by']} | {row['samples']:,} | {v['mean_episode_rms_deg']:.3f} | "
-            f"{v['median_episode_rms_deg']:.4f} | {v['departures']} |"
-        )
+        cells = [str(row["iteration"]), row["flown_by"]]
+        if envelopes:
+            cells.append(" ".join(f"`{e}`" for e in row.get("train_envelope") or []) or "the default envelope")
+        cells += [
+            f"{row['samples']:,}",
+            f"{v['mean_episode_rms_deg']:.3f}",
+            f"{v['median_episode_rms_deg']:.4f}",
+            str(v["departures"]),
+        ]
+        if pooled is not None:
+            student = pooled[f"student_{row['iteration']}"]
+            cells.append(f"{student['rms_error_deg']:.4f}")
+        lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(
         f"The student alone on {r['args']['validation_episodes']} validation draws from seed {VALIDATION_SEED:,} "
         "after each "
         f"iteration ({r['args']['episodes']} training draws an iteration; `bench/results/{name}`)."
+    )
+    if pooled is not None:
+        lines[-1] += (
+            f" The narrowed profile's column: the same {r['args']['validation_episodes']} seeds with rolls to "
+            f"+-180 deg at lambda_c 1 to 1.5 (`bench/results/{narrowed}`)."
+        )
+    return "\n".join(lines)
+
+
+def ensembles_table() -> str:
+    """The students' ensembles on the validation draws: the default envelope and the narrowed profile."""
+    default = _load(BENCH / "distill_mpc_ensembles_validation.json")
+    narrowed = _load(BENCH / "distill_mpc_ensembles_narrowed_validation.json")["methods"]
+    lines = [
+        "| method | mean episode RMS deg | median episode RMS deg | departures | narrowed profile, pooled RMS deg |",
+        "|---|---|---|---|---|",
+    ]
+    for name, r in default["methods"].items():
+        pooled = f"{narrowed[name]['rms_error_deg']:.4f}" if name in narrowed else ""
+        lines.append(
+            f"| {name} | {r['mean_episode_rms_error_deg']:.3f} | {r['median_episode_rms_error_deg']:.4f} | "
+            f"{r['departures']} | {pooled} |"
+        )
+    agent = narrowed["sac_residual_phi_alpha_beta"]["rms_error_deg"]
+    lines.append("")
+    lines.append(
+        f"100 validation draws from seed {default['settings']['seed']:,}; the narrowed-profile agent measures "
+        f"{agent:.4f} deg pooled on the narrowed profile's."
     )
     return "\n".join(lines)
 
@@ -492,7 +535,10 @@ RENDER = {
     "saturation-distill-command": lambda: distill_table("distill_mpc_command.json"),
     "saturation-distill-mixture": lambda: distill_table("distill_mpc_mixture.json"),
     "saturation-distill-skip": lambda: distill_table("distill_mpc_skip.json"),
-    "saturation-distill-fast": lambda: distill_table("distill_mpc_fast.json"),
+    "saturation-distill-fast": lambda: distill_table(
+        "distill_mpc_fast.json", narrowed="distill_mpc_fast_narrowed_validation.json"
+    ),
+    "saturation-distill-ensembles": ensembles_table,
     "quickstart": quickstart,
     "turbulence": turbulence_table,
     "turbulence-phi-theta-beta": lambda: turbulence_table("turbulence_phi_theta_beta"),
