@@ -170,7 +170,7 @@ def test_an_iteration_records_the_training_envelope_it_drew_from(tmp_path, monke
     assert row["iteration"] == 0 and row["train_envelope"] == ["lambda_c:[2.5,2.6]"]
 
 
-def test_an_ensemble_flies_the_mean_of_its_students_actions(tmp_path, capsys):
+def test_an_ensemble_flies_the_mean_of_its_students_actions(tmp_path):
     """bench/ensemble_students.py: the ensemble zip, loaded like any agent, acts as the mean of its members'
     own deterministic actions, each member loaded from its own zip; a zip that is not a law-skip student is
     refused in one line naming it."""
