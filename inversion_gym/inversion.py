@@ -51,7 +51,16 @@ from .dynamics import (
 )
 from .jit import kernel
 from .reference import Reference, reference_kernel
-from .saturation import Saturation, governed_reference, governor_rate, prioritized_allocation, saturation_response
+from .saturation import (
+    SAT_ATTITUDE,
+    SAT_ATTITUDE_GAIN,
+    SAT_THETA_ON,
+    Saturation,
+    governed_reference,
+    governor_rate,
+    prioritized_allocation,
+    saturation_response,
+)
 from .validation import number
 
 __all__ = [
@@ -67,6 +76,7 @@ __all__ = [
     "InversionController",
     "ControlOutput",
     "control_given_ref",
+    "protect_attitude",
     "task_index",
     "tracked_slots",
 ]
@@ -284,6 +294,28 @@ def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
 
 
 @kernel
+def protect_attitude(task, x, ref, sat):
+    """The attitude option (``inversion_gym.saturation``) on the law's reference ``ref`` (9,), in place, at
+    state x: beyond |theta| = theta_on the alpha reference moves by -k sgn(theta) cos(phi) (|theta| -
+    theta_on) and its rate by that expression's rate along Eq. (1)'s kinematics. Returns whether it acted
+    (never without the option, within theta_on, or for the (phi, theta, beta) task, which commands theta)."""
+    if not sat[SAT_ATTITUDE] > 0.0 or task == TASK_PHI_THETA_BETA:
+        return False
+    theta = x[6]
+    excess = abs(theta) - sat[SAT_THETA_ON]
+    if not excess > 0.0:
+        return False
+    sign = 1.0 if theta > 0.0 else -1.0
+    sphi, cphi, sth, cth = math.sin(x[5]), math.cos(x[5]), math.sin(theta), math.cos(theta)
+    thetad = x[1] * cphi - x[2] * sphi
+    phid = x[0] + sth / cth * (x[1] * sphi + x[2] * cphi)
+    k = sat[SAT_ATTITUDE_GAIN]
+    ref[1] -= k * sign * cphi * excess
+    ref[4] -= k * sign * (cphi * sign * thetad - sphi * phid * excess)
+    return True
+
+
+@kernel
 def control_given_ref(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd):
     """Outer then inner loop with the reference evaluated into ``ref`` (9,: values, first, second derivatives);
     ``gains`` = (lambda1, lambda2, lambda3, lambda0, mu1, mu0, singular_tol); ``fd`` (7,) is work (receives the
@@ -401,6 +433,8 @@ class InversionController:
         if x.shape != (7,) or not np.all(np.isfinite(x)):
             raise ValueError(f"state x must be a finite array of shape (7,), got {x!r}")
         xi = self._xi if xi is None else np.asarray(xi, dtype=np.float64)
+        ref = np.array(ref, dtype=np.float64)
+        protected = protect_attitude(self.task_id, x, ref, self._sat)
         u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
         status, near_d, near_g = control_given_ref(
             self.task_id, x, xi, ref, self.design_params.array, self._gains, u, yc, ycd, xid, np.empty(7)
@@ -408,7 +442,7 @@ class InversionController:
         g_name = {0: "M1", 1: "M2", 2: "G3"}[self.task_id]
         excess, held, target = saturation_response(u, self._sat)
         prioritized_allocation(u, x, self.design_params.array, self._sat)
-        if held:
+        if held or protected:
             xid[:] = 0.0
         governor_dot = None
         if self.saturation.governor:

@@ -1,7 +1,7 @@
 """Saturation-aware options of the inversion law: where the paper's law breaks.
 
 The paper's law assumes the surfaces deliver what it commands. Where a roll asks for more aileron than
-there is, the outer integrators wind up and the law's commands run away. Three options, each off by default
+there is, the outer integrators wind up and the law's commands run away. Four options, each off by default
 (then the law is the paper's, bit for bit), know the surfaces' position limits and nothing more of the
 aircraft than the law's own design model:
 
@@ -21,7 +21,17 @@ aircraft than the law's own design model:
   acceleration, and with it the sideslip, keeps what the law asks, and only the roll loses what the
   aileron cannot give (the daisy-chain idea of Buffington & Enns, "Lyapunov stability analysis of daisy
   chain control allocation", J. Guid. Control Dyn. 19(6), 1996, with roll ranked below yaw). The
-  anti-windup and the governor still see the law's command before this step.
+  anti-windup and the governor still see the law's command before this step;
+* **pitch-attitude protection** (``attitude``) for the tasks that track alpha: a maneuver may command a
+  dive or a climb past the env's pitch-angle limit (80 deg, short of the Euler kinematics' singularity
+  at 90): inverted at positive alpha the aircraft pulls toward the ground, and theta runs on however well
+  the law tracks. Beyond |theta| = theta_on the law flies the alpha reference moved by
+  ``dalpha_c = -k sgn(theta) cos(phi) (|theta| - theta_on)``, with its rate from Eq. (1)'s kinematics,
+  the direction in which alpha turns theta' = q cos phi - r sin phi away from the limit (an inverted dive
+  pushes, an upright one pulls), and the integrators hold. The outer loop tracks the moved reference
+  with its own feedback, so theta settles short of the limit whatever the aircraft's derivatives; within
+  theta_on (``theta_on_deg`` = 70 deg) nothing changes. ``attitude_gain`` k = 3 (deg of alpha per deg of
+  theta). The maneuver is still scored against the commanded alpha.
 
 The kernels below are the one implementation that ``InversionController``, the continuous simulation and
 the env kernel share.
@@ -53,7 +63,7 @@ __all__ = [
 ]
 
 #: The options a mode name joins with "+", in this order.
-SATURATION_OPTIONS = ("anti_windup", "governor", "allocation")
+SATURATION_OPTIONS = ("anti_windup", "governor", "allocation", "attitude")
 #: The named modes (``Saturation.parse`` takes any "+"-joined subset of ``SATURATION_OPTIONS`` in order).
 SATURATION_MODES = (
     "none",
@@ -63,9 +73,12 @@ SATURATION_MODES = (
     "allocation",
     "anti_windup+allocation",
     "anti_windup+governor+allocation",
+    "attitude",
+    "anti_windup+governor+attitude",
 )
 #: Layout of ``Saturation.packed``.
-SAT_ANTI_WINDUP, SAT_GOVERNOR, SAT_LIMITS, SAT_GAIN, SAT_TIME_CONSTANT, SAT_ALLOCATION, SAT_SIZE = 0, 1, 2, 5, 6, 7, 8
+SAT_ANTI_WINDUP, SAT_GOVERNOR, SAT_LIMITS, SAT_GAIN, SAT_TIME_CONSTANT, SAT_ALLOCATION = 0, 1, 2, 5, 6, 7
+SAT_ATTITUDE, SAT_THETA_ON, SAT_ATTITUDE_GAIN, SAT_SIZE = 8, 9, 10, 11
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,11 +91,19 @@ class Saturation:
     governor_gain: float = 1.0
     governor_time_constant: float = 0.05
     allocation: bool = False
+    attitude: bool = False
+    theta_on_deg: float = 70.0
+    attitude_gain: float = 3.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "anti_windup", flag("Saturation.anti_windup", self.anti_windup))
         object.__setattr__(self, "governor", flag("Saturation.governor", self.governor))
         object.__setattr__(self, "allocation", flag("Saturation.allocation", self.allocation))
+        object.__setattr__(self, "attitude", flag("Saturation.attitude", self.attitude))
+        theta_on = number("Saturation.theta_on_deg", self.theta_on_deg, low=0.0, high=89.0)
+        object.__setattr__(self, "theta_on_deg", theta_on)
+        gain = number("Saturation.attitude_gain", self.attitude_gain, low=0.0, low_open=True, high=1e3)
+        object.__setattr__(self, "attitude_gain", gain)
         limits = numbers(
             "Saturation.limits_deg", self.limits_deg, 3, "aileron, rudder, elevator", low=0.0, low_open=True, high=90.0
         )
@@ -97,7 +118,7 @@ class Saturation:
 
     @property
     def active(self) -> bool:
-        return self.anti_windup or self.governor or self.allocation
+        return self.anti_windup or self.governor or self.allocation or self.attitude
 
     @property
     def name(self) -> str:
@@ -114,6 +135,9 @@ class Saturation:
                 self.governor_gain,
                 self.governor_time_constant,
                 float(self.allocation),
+                float(self.attitude),
+                math.radians(self.theta_on_deg),
+                self.attitude_gain,
             ]
         )
 

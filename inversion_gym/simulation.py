@@ -21,6 +21,7 @@ from .inversion import (
     Gains,
     SingularSetError,
     control_given_ref,
+    protect_attitude,
     task_index,
     tracked_slots,
 )
@@ -51,10 +52,11 @@ def _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid):
         governed_reference(refp, s[11], s[12], ref)
     else:
         reference_kernel(refp, t, ref)
+    protected = protect_attitude(task, s[:7], ref, sat)
     status, near_d, near_g = control_given_ref(task, s[:7], s[7:11], ref, Pdesign, gains, u, yc, ycd, xid, fd)
     _, held, target = saturation_response(u, sat)
     prioritized_allocation(u, s[:7], Pdesign, sat)
-    if held:
+    if held or protected:
         xid[:] = 0.0
     return status, near_d if status == 1 else near_g, target
 

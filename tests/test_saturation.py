@@ -202,3 +202,70 @@ def test_saturation_modes_parse_as_ordered_option_sets():
     for bad in ("allocation+anti_windup", "anti_windup+anti_windup", "hedge", ""):
         with pytest.raises(ValueError, match=re.escape(f"unknown saturation {bad!r}")):
             Saturation.parse(bad)
+
+
+#: A commanded inverted dive (phi -175 deg, alpha 9.2 deg) that carries theta past the env's -80 deg limit
+#: at 7.56 s, whatever the law: with ideal actuators the paper's law tracks it within 0.04 deg until then.
+DIVE = 1_000_036
+DRAWN = {"uncertainty": "uniform", "spread": 0.3, "actuators": "ideal"}
+
+
+def _fly_draw(seed, **kwargs):
+    env = ManeuverEnv(**DRAWN, **kwargs)
+    env.reset(seed=seed)
+    rows = []
+    while True:
+        obs, _, term, trunc, info = env.step(np.zeros(3))
+        law_ref = obs[OBS["reference"]] * OBS_SCALE[0, OBS["reference"]]
+        rows.append((env.state, info, law_ref))
+        if term or trunc:
+            return env, rows
+
+
+def test_attitude_protection_keeps_a_commanded_dive_within_the_pitch_limit():
+    """The paper's law departs at the theta limit on the commanded dive; with the attitude option the same
+    draw flies to the end and |theta| stays below 80 deg. Within |theta| = 70 deg the flight is the paper
+    law's, bit for bit; beyond it the law's alpha reference leaves the commanded one, which is scored."""
+    _, paper = _fly_draw(DIVE)
+    assert paper[-1][1]["termination"] == "theta_limit"
+    env, aware = _fly_draw(DIVE, saturation="attitude")
+    assert aware[-1][1]["termination"] == "time_limit"
+    theta = np.array([r[0][6] for r in aware])
+    assert np.abs(theta).max() < D * 78.0
+    first = int(np.argmax(np.abs(theta) > D * 70.0))
+    assert first > 0
+    for a, b in zip(paper[:first], aware[:first], strict=True):
+        np.testing.assert_array_equal(a[0], b[0])
+    commanded = env.episode.reference(np.array([r[1]["t"] for r in aware]))[:, 0, :]
+    law_alpha = np.array([r[2][1] for r in aware])
+    np.testing.assert_allclose(law_alpha[:first], commanded[:first, 1], atol=1e-6)
+    assert np.abs(law_alpha[first:] - commanded[first:, 1]).min() > 1e-4 and law_alpha[-1] < commanded[-1, 1] - D * 3
+    alpha = np.array([r[0][3] for r in aware])
+    tracked = np.array([r[1]["tracking_error_deg"][1] for r in aware])
+    np.testing.assert_allclose(tracked, np.degrees(alpha - commanded[:, 1]), atol=1e-9)
+
+
+def test_the_continuous_simulation_and_the_controller_carry_the_attitude_protection():
+    """The same draw in the continuous closed loop: the paper's law passes -80 deg, the protected law
+    stays within it; the controller moves only the alpha channel's reference, and only beyond theta_on."""
+    env = ManeuverEnv(**DRAWN)
+    env.reset(seed=DIVE)
+    ep = env.episode
+    paper = simulate(ep.plant, ep.design, "phi_alpha_beta", ep.reference, singular_tol=1e-6)
+    aware = simulate(ep.plant, ep.design, "phi_alpha_beta", ep.reference, saturation="attitude", singular_tol=1e-6)
+    assert np.degrees(paper.x[:, 6]).min() < -80.0
+    assert -78.0 < np.degrees(aware.x[:, 6]).min()
+    ctrl = {
+        name: InversionController(ep.design, "phi_alpha_beta", ep.reference, saturation=name)
+        for name in ("none", "attitude")
+    }
+    deep = np.array([0.0, D * 2.0, 0.0, D * 9.0, 0.0, D * -175.0, D * -75.0])
+    shallow = deep.copy()
+    shallow[6] = D * -60.0
+    a, b = ctrl["none"].command(shallow, 7.0), ctrl["attitude"].command(shallow, 7.0)
+    np.testing.assert_array_equal(a.u, b.u)
+    a, b = ctrl["none"].command(deep, 7.0), ctrl["attitude"].command(deep, 7.0)
+    assert b.u[2] - a.u[2] != 0.0 and np.all(b.xi_dot == 0.0) and np.any(a.xi_dot != 0.0)
+    theta_task = InversionController(ep.design, "phi_theta_beta", ep.reference, saturation="attitude")
+    plain = InversionController(ep.design, "phi_theta_beta", ep.reference)
+    np.testing.assert_array_equal(theta_task.command(deep, 7.0).u, plain.command(deep, 7.0).u)

@@ -42,6 +42,8 @@ LABELS = {
     "allocation": "prioritized allocation (saturation-aware law)",
     "anti_windup+allocation": "anti-windup + allocation (saturation-aware law)",
     "anti_windup+governor+allocation": "anti-windup + governor + allocation (saturation-aware law)",
+    "attitude": "pitch-attitude protection (saturation-aware law)",
+    "anti_windup+governor+attitude": "anti-windup + governor + attitude protection (saturation-aware law)",
     "incremental": "incremental expert (teacher)",
     "sac_residual_phi_alpha_beta": "SAC residual (shipped)",
     "sac_direct_phi_alpha_beta": "SAC direct, pure RL (shipped)",
@@ -364,6 +366,50 @@ def ensembles_table() -> str:
     return "\n".join(lines)
 
 
+def floating_elevator_table() -> str:
+    """bench/floating_elevator.py: the draws that depart under the floating elevator, their pitch stability
+    with the elevator trailing, and the sampling oracle's flights on them."""
+    r = _load(BENCH / "floating_elevator_ideal.json")
+    lines = [
+        "| draw | pitch eigenvalue 1/s | paper's law | combined law | sampling oracle's flights |",
+        "|---|---|---|---|---|",
+    ]
+
+    def end(f: dict) -> str:
+        return "to the end" if f["termination"] == "time_limit" else f"{f['termination']} {f['t_s']:g} s"
+
+    for d in r["draws"]:
+        if "oracle" not in d:
+            continue
+        flights = "; ".join(
+            end(f) + (f" ({f['rms_error_deg']:.2f} deg)" if f["termination"] == "time_limit" else "")
+            for f in d["oracle"]
+        )
+        lines.append(
+            f"| {d['seed']:,} | {d['pitch_eigenvalue_per_s']:.2f} | {end(d['inversion'])} | "
+            f"{end(d['anti_windup+governor'])} | {flights} |"
+        )
+    s, o = r["settings"], r["settings"]["oracle"]
+    lo, hi = r["departed_eigenvalue_range_per_s"]
+    flo, fhi = r["finished_eigenvalue_range_per_s"]
+    lines += [
+        "",
+        f"{s['episodes']} draws from seed {s['seed']:,}, {s['actuators']} actuators, fault {s['fault']}. "
+        f"Departures: paper's law {r['departures']['inversion']}, combined law "
+        f"{r['departures']['anti_windup+governor']}"
+        f"{', the same draws' if r['same_draws_depart'] else ''}; their pitch eigenvalues with the elevator "
+        f"trailing are {lo:.2f} to {hi:.2f} /s, those of the draws flown to the end {flo:.2f} to {fhi:.2f} /s. "
+        f"Largest aileron or rudder entry of the alpha and q rows of B at trim: "
+        f"{r['max_abs_lateral_entries_of_pitch_rows']:g}. The oracle ({o['samples']} samples, "
+        f"{o['horizon']:g} s horizon, {o['iterations']} rounds, replanning every {o['replan']:g} s, knots "
+        f"{' and '.join(f'{k:g}' for k in o['knots'])} s, at most {o['attempts']} flights a draw) flew "
+        f"{r['oracle_flew_to_the_end']} of the {r['oracle_flown_draws']} draws to the end, in "
+        f"{r['oracle_flights']} flights and {r['oracle_wall_s'] / 60:.0f} min on two workers; the RMS in "
+        "brackets is against the commanded maneuver.",
+    ]
+    return "\n".join(lines)
+
+
 def sampled_table() -> str:
     rows = _load(BENCH / "sampled_data.json")
     cols = ["continuous", "1000 Hz", "400 Hz", "200 Hz", "100 Hz", "50 Hz"]
@@ -539,6 +585,7 @@ RENDER = {
         "distill_mpc_fast.json", narrowed="distill_mpc_fast_narrowed_validation.json"
     ),
     "saturation-distill-ensembles": ensembles_table,
+    "floating-elevator": floating_elevator_table,
     "quickstart": quickstart,
     "turbulence": turbulence_table,
     "turbulence-phi-theta-beta": lambda: turbulence_table("turbulence_phi_theta_beta"),

@@ -39,11 +39,12 @@ from ..dynamics import (
     xdot_air_kernel,
     xdot_kernel,
 )
-from ..inversion import FIRST_TRACKED, control_given_trig, integrate_over_rk4_step, z_tilde
+from ..inversion import FIRST_TRACKED, control_given_trig, integrate_over_rk4_step, protect_attitude, z_tilde
 from ..jit import kernel
 from ..reference import REF_LAMBDA, REF_TERMINAL, reference_from_phase, reference_kernel, reference_phase
 from ..saturation import (
     SAT_ANTI_WINDUP,
+    SAT_ATTITUDE,
     SAT_GOVERNOR,
     SAT_SIZE,
     advance_governor,
@@ -502,17 +503,23 @@ def evaluate_law(s, c, g, w):
     s[S_TRIG_AT], s[S_TRIG_AT + 1] = phi, theta
     x, xi, ref = s[sx : sx + NX], s[S_XI : S_XI + NXI], s[S_REF : S_REF + 9]
     sat = g[G_SAT : G_SAT + SAT_SIZE]
-    governed = sat[SAT_GOVERNOR] > 0.0
-    if governed:  # the law flies the governed reference; the commanded one (in ref) is what is scored
-        ref = s[S_LREF : S_LREF + 9]
-        governed_reference(c[C_REF : C_REF + R_SIZE], s[S_TAU], s[S_KAPPA], ref)
+    governed, protecting = sat[SAT_GOVERNOR] > 0.0, sat[SAT_ATTITUDE] > 0.0
     task = int(s[S_TASK])
+    if governed or protecting:  # the law flies its own reference; the commanded one (in ref) is scored
+        lref = s[S_LREF : S_LREF + 9]
+        if governed:
+            governed_reference(c[C_REF : C_REF + R_SIZE], s[S_TAU], s[S_KAPPA], lref)
+        else:
+            for i in range(9):
+                lref[i] = ref[i]
+        ref = lref
+    protected = protecting and protect_attitude(task, x, ref, sat)
     design, gains = c[C_DESIGN : C_DESIGN + P_SIZE], g[G_GAINS + 7 * task : G_GAINS + 7 * task + 7]
     ycd, xid, fd = w[W_YCD : W_YCD + 3], w[W_XID : W_XID + NXI], w[W_FD : W_FD + NX]
     status, _, _ = control_given_trig(task, x, xi, ref, design, gains, u, yc, ycd, xid, fd, sphi, cphi, sth, cth)
-    if governed or sat[SAT_ANTI_WINDUP] > 0.0:  # they see the law's command before the allocation
+    if governed or protecting or sat[SAT_ANTI_WINDUP] > 0.0:  # they see the law's command before the allocation
         _, held, s[S_KT] = saturation_response(u, sat)
-        s[S_HELD] = 1.0 if held else 0.0
+        s[S_HELD] = 1.0 if (held or protected) else 0.0
     prioritized_allocation(u, x, design, sat)
     for i in range(3):
         s[S_UINV + i] = u[i]
@@ -615,7 +622,7 @@ def write_observation(s, c, g, err, obs, w):
     ``observe_mismatch``) from w's mismatch; the commanded maneuver's (with ``observe_command``) from s's
     reference and c's terminal values and lambda_c. The reference entries are the law's (the governed one
     with the governor); the tracking errors are against the commanded maneuver."""
-    lref = S_LREF if g[G_SAT + SAT_GOVERNOR] > 0.0 else S_REF
+    lref = S_LREF if (g[G_SAT + SAT_GOVERNOR] > 0.0 or g[G_SAT + SAT_ATTITUDE] > 0.0) else S_REF
     sx = S_X
     task = int(s[S_TASK])
     sc = G_OSCALE + OBS_SIZE * task

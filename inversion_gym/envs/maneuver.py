@@ -217,8 +217,11 @@ class ManeuverEnv(gym.Env):
       ``"anti_windup"`` (the integrators hold while the law commands a surface beyond its position limit),
       ``"governor"`` (the Eq. (40) references run on their own time tau, slowed while the commands exceed the
       limits), ``"allocation"`` (an aileron beyond its limit is set to it and the rudder re-solved from the
-      yaw row of the design model's D1, so that the sideslip keeps what the law asks), any of them joined by
-      "+" in that order (``"anti_windup+governor"``, ``"anti_windup+allocation"``, ...), a mapping of
+      yaw row of the design model's D1, so that the sideslip keeps what the law asks), ``"attitude"`` (beyond
+      |theta| = 70 deg the law's alpha reference moves, 3 deg per deg of theta, in the direction that turns
+      theta away from its limit, and the integrators hold; not for the (phi, theta, beta) task), any of
+      them joined by "+" in that order (``"anti_windup+governor"``, ``"anti_windup+governor+attitude"``,
+      ...), a mapping of
       ``Saturation``'s fields or a ``Saturation``. The law knows the position limits and its design model,
       never the aircraft. The maneuver is scored against the commanded
       references z_c(t) in any case: the tracking errors in the reward, the info and observation entries

@@ -22,9 +22,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ..inversion import OUTPUT_INDEX, TASKS, XI_SLOT, control_given_ref, task_index, tracked_slots
+from ..inversion import OUTPUT_INDEX, TASKS, XI_SLOT, control_given_ref, protect_attitude, task_index, tracked_slots
 from ..reference import ROLL_RATE, Reference, reference_from_phase, reference_phase
-from ..saturation import governed_reference
+from ..saturation import SAT_ATTITUDE, SAT_GOVERNOR, governed_reference
 from ..validation import choice, integer, number, numbers
 from .layout import NTASK, C, G, S
 
@@ -195,7 +195,7 @@ def switch_row(s: np.ndarray, c: np.ndarray, g: np.ndarray, phase: Phase, half: 
     x = s[S["measured"]] if sensed else s[S["x"]]  # the selector and the law see the sensors
     x = np.ascontiguousarray(x, dtype=np.float64)
     yc_old = s[S["yc"]].copy()
-    governed = g[G["saturation"]][1] > 0.0
+    governed = g[G["saturation"]][SAT_GOVERNOR] > 0.0
     t0 = float(s[S.tau]) if governed else float(s[S.t])  # the law's reference runs on tau under the governor
     ref = phase_reference(phase, x[OUTPUT_INDEX[task]], float(yc_old[0]), t0)
     packed = ref.packed
@@ -210,6 +210,10 @@ def switch_row(s: np.ndarray, c: np.ndarray, g: np.ndarray, phase: Phase, half: 
     if governed:
         law_ref = np.empty(9)
         governed_reference(packed, t0, float(s[S.kappa]), law_ref)
+        s[S["law_ref"]] = law_ref
+    if g[G["saturation"]][SAT_ATTITUDE] > 0.0:  # the attitude protection's reference, as the kernel flies it
+        law_ref = law_ref.copy()
+        protect_attitude(task, x, law_ref, g[G["saturation"]])
         s[S["law_ref"]] = law_ref
     s[S["xi"]] = bumpless_integrators(task, x, law_ref, c[C["design"]], g, yc_old)
 
