@@ -266,6 +266,9 @@ def test_the_continuous_simulation_and_the_controller_carry_the_attitude_protect
     np.testing.assert_array_equal(a.u, b.u)
     a, b = ctrl["none"].command(deep, 7.0), ctrl["attitude"].command(deep, 7.0)
     assert b.u[2] - a.u[2] != 0.0 and np.all(b.xi_dot == 0.0) and np.any(a.xi_dot != 0.0)
+    for bad, name in (({"theta_on_deg": 95.0}, "theta_on_deg"), ({"attitude_gain": -1.0}, "attitude_gain")):
+        with pytest.raises(ValueError, match=f"Saturation.{name}"):
+            ManeuverEnv(saturation={"attitude": True, **bad})
     theta_task = InversionController(ep.design, "phi_theta_beta", ep.reference, saturation="attitude")
     plain = InversionController(ep.design, "phi_theta_beta", ep.reference)
     np.testing.assert_array_equal(theta_task.command(deep, 7.0).u, plain.command(deep, 7.0).u)

@@ -55,6 +55,7 @@ def fly(env, policy=None, **reset):
         {},
         {"uncertainty": "uniform", "actuators": "realistic"},
         {"uncertainty": "uniform", "actuators": "realistic", "saturation": "anti_windup+governor"},
+        {"uncertainty": "uniform", "actuators": "realistic", "saturation": "anti_windup+governor+attitude"},
         {"uncertainty": "uniform", "sensor_noise": "typical", "turbulence": "light"},
     ],
 )
@@ -67,6 +68,20 @@ def test_every_switch_is_bumpless_in_the_env(kwargs):
     assert [(a, b) for _, a, b, _ in seen] == [(0, 1), (1, 2)]  # roll -> pull-up -> roll-rate hold
     assert all(task == tasks.index(p.task) for task, p in zip((0, 1, 2), (ROLL, PULL, HOLD), strict=True))
     assert max(j for *_, j in seen) < 1e-9
+
+
+def test_the_attitude_protection_changes_nothing_while_theta_stays_within_its_threshold():
+    """Through the switches of random sequences that never pitch past 70 deg, the attitude option flies the
+    combined law bit for bit (observations, states, errors)."""
+    kwargs = {"uncertainty": "uniform", "actuators": "realistic"}
+    for seed in (3, 4):
+        plain, _ = fly(ManeuverEnv(sequence="random", saturation="anti_windup+governor", **kwargs), seed=seed)
+        aware, _ = fly(ManeuverEnv(sequence="random", saturation="anti_windup+governor+attitude", **kwargs), seed=seed)
+        assert max(abs(r[2][6]) for r in plain) < np.radians(70.0)
+        for a, b in zip(plain, aware, strict=True):
+            np.testing.assert_array_equal(a[0], b[0])
+            np.testing.assert_array_equal(a[2], b[2])
+            assert a[3] == b[3]
 
 
 def test_switches_of_random_sequences_are_bumpless_in_the_vector_env():
