@@ -44,6 +44,11 @@ from .dynamics import (
     N_DA,
     N_DR,
     SIN_ALPHA0,
+    X_P,
+    X_PHI,
+    X_Q,
+    X_R,
+    X_THETA,
     Y_BETA,
     Z_ALPHA,
     control_derivatives,
@@ -293,6 +298,10 @@ def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
     return STATUS_OK, nearness
 
 
+#: The alpha tasks' alpha in a reference (9,: values 0-2, rates 3-5, second derivatives 6-8).
+REF_ALPHA, REF_ALPHA_RATE = 1, 4
+
+
 @kernel
 def protect_attitude(task, x, ref, sat):
     """The attitude option (``inversion_gym.saturation``) on the law's reference ``ref`` (9,), in place, at
@@ -301,17 +310,17 @@ def protect_attitude(task, x, ref, sat):
     (never without the option, within theta_on, or for the (phi, theta, beta) task, which commands theta)."""
     if not sat[SAT_ATTITUDE] > 0.0 or task == TASK_PHI_THETA_BETA:
         return False
-    theta = x[6]
+    theta = x[X_THETA]
     excess = abs(theta) - sat[SAT_THETA_ON]
     if not excess > 0.0:
         return False
     sign = 1.0 if theta > 0.0 else -1.0
-    sphi, cphi, sth, cth = math.sin(x[5]), math.cos(x[5]), math.sin(theta), math.cos(theta)
-    thetad = x[1] * cphi - x[2] * sphi
-    phid = x[0] + sth / cth * (x[1] * sphi + x[2] * cphi)
+    sphi, cphi, sth, cth = math.sin(x[X_PHI]), math.cos(x[X_PHI]), math.sin(theta), math.cos(theta)
+    thetad = x[X_Q] * cphi - x[X_R] * sphi  # Eq. (1)
+    phid = x[X_P] + sth / cth * (x[X_Q] * sphi + x[X_R] * cphi)
     k = sat[SAT_ATTITUDE_GAIN]
-    ref[1] -= k * sign * cphi * excess
-    ref[4] -= k * sign * (cphi * sign * thetad - sphi * phid * excess)
+    ref[REF_ALPHA] -= k * sign * cphi * excess
+    ref[REF_ALPHA_RATE] -= k * sign * (cphi * sign * thetad - sphi * phid * excess)
     return True
 
 

@@ -29,9 +29,8 @@ aircraft than the law's own design model:
   ``dalpha_c = -k sgn(theta) cos(phi) (|theta| - theta_on)``, with its rate from Eq. (1)'s kinematics,
   the direction in which alpha turns theta' = q cos phi - r sin phi away from the limit (an inverted dive
   pushes, an upright one pulls), and the integrators hold. The outer loop tracks the moved reference
-  with its own feedback, so theta settles short of the limit whatever the aircraft's derivatives; within
-  theta_on (``theta_on_deg`` = 70 deg) nothing changes. ``attitude_gain`` k = 3 (deg of alpha per deg of
-  theta). The maneuver is still scored against the commanded alpha.
+  with its own feedback; within theta_on (``theta_on_deg`` = 70 deg) nothing changes. ``attitude_gain``
+  k = 3 (deg of alpha per deg of theta). The maneuver is still scored against the commanded alpha.
 
 The kernels below are the one implementation that ``InversionController``, the continuous simulation and
 the env kernel share.
