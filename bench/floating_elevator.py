@@ -102,6 +102,7 @@ def oracle_env_kwargs(actuators: str) -> dict:
 def rollout_cost(batch, rows_state, plans, obs, out, limits) -> np.ndarray:
     """Fly rows 1.. of ``batch`` from the kernel row ``rows_state`` with ``plans`` (n, H, 3) and return each
     plan's cost (see the module docstring). Row 0 (the flight) is stepped with zero action and restored."""
+    from inversion_gym.dynamics import X_ALPHA, X_BETA, X_THETA
     from inversion_gym.envs import kernel as K
     from inversion_gym.envs.layout import OUT, S
 
@@ -115,9 +116,9 @@ def rollout_cost(batch, rows_state, plans, obs, out, limits) -> np.ndarray:
         batch.step(action, obs, out, True)
         x = batch.S[1:, S["x"]]
         over = (
-            np.maximum(np.abs(x[:, 3]) - MARGINS["alpha"] * limits["alpha"], 0.0) ** 2
-            + np.maximum(np.abs(x[:, 4]) - MARGINS["beta"] * limits["beta"], 0.0) ** 2
-            + np.maximum(np.abs(x[:, 6]) - MARGINS["theta"] * limits["theta"], 0.0) ** 2
+            np.maximum(np.abs(x[:, X_ALPHA]) - MARGINS["alpha"] * limits["alpha"], 0.0) ** 2
+            + np.maximum(np.abs(x[:, X_BETA]) - MARGINS["beta"] * limits["beta"], 0.0) ** 2
+            + np.maximum(np.abs(x[:, X_THETA]) - MARGINS["theta"] * limits["theta"], 0.0) ** 2
         )
         step_cost = COST["envelope"] * over + COST["tracking"] * np.sum(np.square(out[1:, OUT["error"]]), axis=1)
         departed = alive & (out[1:, K.O_TERM] > 0)
@@ -218,8 +219,11 @@ def oracle_attempts(seed: int, options: dict) -> list[dict]:
 def law_flights(law: str, settings: dict, seeds: list[int]) -> list[dict]:
     from inversion_gym.agents.suite import baseline_method, parse_faults, run_method
 
+    from inversion_gym.envs import EnvConfig
+
+    dt = EnvConfig().control_dt  # the suite's control step: one sample each
     records = run_method(baseline_method(law), settings, seeds, options={"fault": parse_faults([FAULT])[0]})
-    return [{"termination": r.termination, "t_s": round(r.samples * 0.005, 3)} for r in records]
+    return [{"termination": r.termination, "t_s": round(r.samples * dt, 3)} for r in records]
 
 
 def _range(values: list[float]) -> list[float] | None:
