@@ -44,6 +44,8 @@ from .dynamics import (
     N_DA,
     N_DR,
     SIN_ALPHA0,
+    X_ALPHA,
+    X_BETA,
     X_P,
     X_PHI,
     X_Q,
@@ -57,8 +59,16 @@ from .dynamics import (
 from .jit import kernel
 from .reference import Reference, reference_kernel
 from .saturation import (
+    BETA_FLOOR_DEG,
+    SAT_ALPHA_BAND,
+    SAT_ALPHA_RATE,
     SAT_ATTITUDE,
     SAT_ATTITUDE_GAIN,
+    SAT_BETA_HOLD,
+    SAT_RECONFIGURE,
+    SAT_RECONFIGURE_GAIN,
+    SAT_RECONFIGURE_RATE_GAIN,
+    SAT_ROLL_RATE_MAX,
     SAT_THETA_ON,
     Saturation,
     governed_reference,
@@ -66,7 +76,7 @@ from .saturation import (
     prioritized_allocation,
     saturation_response,
 )
-from .validation import number
+from .validation import flag, number
 
 __all__ = [
     "TASKS",
@@ -81,6 +91,7 @@ __all__ = [
     "InversionController",
     "ControlOutput",
     "control_given_ref",
+    "elevator_out_law",
     "protect_attitude",
     "task_index",
     "tracked_slots",
@@ -324,6 +335,77 @@ def protect_attitude(task, x, ref, sat):
     return True
 
 
+#: The elevator's slot in a surface vector (da, dr, de).
+U_DE = 2
+_BETA_FLOOR = math.radians(BETA_FLOOR_DEG)
+
+
+@kernel
+def reconfigures(task, sat):
+    """Whether the reconfiguration option applies to the task: the tasks that track alpha."""
+    return sat[SAT_RECONFIGURE] > 0.0 and task != TASK_PHI_THETA_BETA
+
+
+@kernel
+def elevator_out_law(x, ref, P, gains, sat, surfaces, u, yc, ycd, fd):
+    """The reconfiguration option's law once the elevator has stopped answering (``inversion_gym.saturation``):
+    the surfaces u (elevator commanded to 0), the rate command yc (q_c = q: pitch is not commanded) and
+    its rate ycd at state x, with the measured surface positions ``surfaces`` (3,). Returns (status,
+    nearness of D1's lateral rows).
+
+    Outer loop, from Eq. (1)'s alpha and beta rows along the design model:
+    ``alpha' = q - p beta + z_alpha dalpha + grav`` is flown with p: ``p_c = (q + z_alpha dalpha + grav -
+    v_alpha) / beta``, ``v_alpha = -k (alpha - alpha_r)`` clipped to the alpha rate, alpha_r the commanded
+    alpha clipped to the band (|beta| kept at least ``BETA_FLOOR_DEG`` on the hold's side, p_c clipped to
+    the roll-rate limit); ``beta' = y_beta beta + p (sin alpha0 + dalpha) - r cos alpha0 + (g/V) cos theta
+    sin phi`` with r: ``r_c = (y_beta beta + p_c (sin alpha0 + dalpha) + (g/V) cos theta sin phi + k (beta -
+    beta_hold)) / cos alpha0``. Their rates are analytic, with x' of the design model at the measured
+    surfaces (the elevator's position enters q'). Inner loop: Eq. (6)'s (p, r) rows,
+    ``(da, dr) = D1_lat^-1 [-c1 + yc' - lambda (y - yc)]``. Without the elevator the design model's alpha
+    and beta errors then decay as exp(-k t) and the rate errors as exp(-lambda t) exactly."""
+    ca, gv, k, lam = P[COS_ALPHA0], P[G_OVER_V], sat[SAT_RECONFIGURE_GAIN], sat[SAT_RECONFIGURE_RATE_GAIN]
+    q, alpha, beta, phi, theta = x[X_Q], x[X_ALPHA], x[X_BETA], x[X_PHI], x[X_THETA]
+    sphi, cphi, sth, cth = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
+    drift_trig_kernel(x, P, fd, sphi, cphi, sth, cth)
+    b_pa, b_pr, b_qe, b_ra, b_rr, _, _, _ = control_derivatives(x, P)
+    qd = fd[X_Q] + b_qe * surfaces[U_DE]  # the design model's q' at the measured elevator
+    alphad, betad, phid, thetad = fd[X_ALPHA], fd[X_BETA], fd[X_PHI], fd[X_THETA]
+    dalpha = alpha - P[ALPHA0]
+    sa = P[SIN_ALPHA0] + dalpha
+    band = sat[SAT_ALPHA_BAND]
+    alpha_r = min(max(ref[REF_ALPHA], -band), band)
+    v_a, v_ad = -k * (alpha - alpha_r), -k * alphad
+    if abs(v_a) > sat[SAT_ALPHA_RATE]:
+        v_a, v_ad = math.copysign(sat[SAT_ALPHA_RATE], v_a), 0.0
+    grav = gv * (cth * cphi - P[COS_THETA0])
+    num = q + P[Z_ALPHA] * dalpha + grav - v_a
+    numd = qd + P[Z_ALPHA] * alphad - gv * (sth * cphi * thetad + cth * sphi * phid) - v_ad
+    hold = sat[SAT_BETA_HOLD]
+    if beta * hold > 0.0 and abs(beta) >= _BETA_FLOOR:
+        pc, pcd = num / beta, (numd * beta - num * betad) / (beta * beta)
+    else:
+        floor = math.copysign(_BETA_FLOOR, hold)
+        pc, pcd = num / floor, numd / floor
+    if abs(pc) > sat[SAT_ROLL_RATE_MAX]:
+        pc, pcd = math.copysign(sat[SAT_ROLL_RATE_MAX], pc), 0.0
+    side = P[Y_BETA] * beta + gv * cth * sphi
+    rc = (side + pc * sa + k * (beta - hold)) / ca
+    rcd = (P[Y_BETA] * betad + gv * (cth * cphi * phid - sth * sphi * thetad) + pcd * sa + pc * alphad + k * betad) / ca
+    yc[0], yc[1], yc[2] = pc, q, rc
+    ycd[0], ycd[1], ycd[2] = pcd, qd, rcd
+    det_lateral = b_pa * b_rr - b_pr * b_ra
+    nearness = abs(det_lateral / (P[L_DA] * P[N_DR] - P[N_DA] * P[L_DR]))
+    u[U_DE] = 0.0
+    if not nearness >= gains[6]:
+        u[0] = u[1] = 0.0
+        return STATUS_M, nearness
+    w0 = -fd[X_P] + pcd - lam * (x[X_P] - pc)
+    w2 = -fd[X_R] + rcd - lam * (x[X_R] - rc)
+    u[0] = (b_rr * w0 - b_pr * w2) / det_lateral
+    u[1] = (b_pa * w2 - b_ra * w0) / det_lateral
+    return STATUS_OK, nearness
+
+
 @kernel
 def control_given_ref(task, x, xi, ref, P, gains, u, yc, ycd, xid, fd):
     """Outer then inner loop with the reference evaluated into ``ref`` (9,: values, first, second derivatives);
@@ -367,9 +449,10 @@ class InversionController:
     the plant (``xi_dot`` is returned), and can be read, set and reset. ``switch`` changes the outer loop
     in flight without a jump in the rate command (bumpless transfer).
 
-    ``saturation`` (``inversion_gym.saturation``): anti-windup and/or the reference governor; default the
-    paper's law. With the governor the controller also holds the references' time and rate
-    ``governor_state = (tau, kappa)``, advanced like xi by whoever integrates (``governor_dot``).
+    ``saturation`` (``inversion_gym.saturation``): the saturation-aware options; default the paper's law.
+    With the reconfiguration option, ``elevator_out`` switches to the elevator-out law. With the governor
+    the controller also holds the references' time and rate ``governor_state = (tau, kappa)``, advanced
+    like xi by whoever integrates (``governor_dot``).
     """
 
     def __init__(
@@ -387,6 +470,7 @@ class InversionController:
         self.design_params = design_params
         self.saturation = Saturation.parse(saturation)
         self._sat = self.saturation.packed
+        self._elevator_out = False
         self._xi = np.zeros(4)
         self._set_task(task, reference, gains)
 
@@ -435,8 +519,19 @@ class InversionController:
         tau, kappa = (number(f"governor_state[{i}]", v) for i, v in enumerate(value))
         self._governor = (tau, number("governor_state[1] (kappa)", kappa, low=0.0, high=1.0))
 
+    @property
+    def elevator_out(self) -> bool:
+        """Whether the elevator has stopped answering. With the reconfiguration option and a task that
+        tracks alpha, the law is then ``elevator_out_law``; the env's surface monitor sets this itself,
+        a user of the controller sets it from their own monitor."""
+        return self._elevator_out
+
+    @elevator_out.setter
+    def elevator_out(self, value) -> None:
+        self._elevator_out = flag("elevator_out", value)
+
     # evaluation ---------------------------------------------------------------------------------
-    def _evaluate(self, x, ref, xi):
+    def _evaluate(self, x, ref, xi, surfaces=None):
         """The law at state x with the reference values ``ref`` (9,): (status, ControlOutput)."""
         x = np.asarray(x, dtype=np.float64)
         if x.shape != (7,) or not np.all(np.isfinite(x)):
@@ -445,10 +540,21 @@ class InversionController:
         ref = np.array(ref, dtype=np.float64)
         protected = protect_attitude(self.task_id, x, ref, self._sat)
         u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
-        status, near_d, near_g = control_given_ref(
-            self.task_id, x, xi, ref, self.design_params.array, self._gains, u, yc, ycd, xid, np.empty(7)
-        )
         g_name = {0: "M1", 1: "M2", 2: "G3"}[self.task_id]
+        if self.elevator_out and reconfigures(self.task_id, self._sat):
+            surfaces = np.zeros(3) if surfaces is None else np.asarray(surfaces, dtype=np.float64)
+            if surfaces.shape != (3,) or not np.all(np.isfinite(surfaces)):
+                raise ValueError(f"surfaces must be a finite array of shape (3,), got {surfaces!r}")
+            status, near_d = elevator_out_law(
+                x, ref, self.design_params.array, self._gains, self._sat, surfaces, u, yc, ycd, np.empty(7)
+            )
+            xid[:] = 0.0
+            nearness = {"M": near_d}
+        else:
+            status, near_d, near_g = control_given_ref(
+                self.task_id, x, xi, ref, self.design_params.array, self._gains, u, yc, ycd, xid, np.empty(7)
+            )
+            nearness = {"M": near_d, g_name: near_g}
         excess, held, target = saturation_response(u, self._sat)
         prioritized_allocation(u, x, self.design_params.array, self._sat)
         if held or protected:
@@ -457,7 +563,7 @@ class InversionController:
         if self.saturation.governor:
             kappa = self._governor[1]
             governor_dot = (kappa, governor_rate(kappa, target, self._sat))
-        return status, ControlOutput(u, yc, ycd, xid, {"M": near_d, g_name: near_g}, excess, governor_dot)
+        return status, ControlOutput(u, yc, ycd, xid, nearness, excess, governor_dot)
 
     def _reference_at(self, t: float) -> np.ndarray:
         """The reference the law flies at t: the commanded one, or the governed one at (tau, kappa)."""
@@ -475,12 +581,13 @@ class InversionController:
             raise SingularSetError(name, out.nearness.get(name, out.nearness["M"]), t)
         return out
 
-    def command(self, x, t: float, xi=None) -> ControlOutput:
-        """Evaluate the law at state x, time t (integrators ``xi`` or the held ones).
+    def command(self, x, t: float, xi=None, surfaces=None) -> ControlOutput:
+        """Evaluate the law at state x, time t (integrators ``xi`` or the held ones). ``surfaces``: the
+        measured surface positions (rad), which the elevator-out law reads (``elevator_out``).
 
         Raises ``SingularSetError`` naming the set when D1, G1 or G2 is (near) singular.
         """
-        return self._checked(*self._evaluate(x, self._reference_at(t), xi), t)
+        return self._checked(*self._evaluate(x, self._reference_at(t), xi, surfaces), t)
 
     def command_with_reference(self, x, reference_values, xi=None) -> ControlOutput:
         """Evaluate the law with the reference given as values: a (3, 3) array of the outputs'

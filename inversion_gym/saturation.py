@@ -30,7 +30,22 @@ aircraft than the law's own design model:
   the direction in which alpha turns theta' = q cos phi - r sin phi away from the limit (an inverted dive
   pushes, an upright one pulls), and the integrators hold. The outer loop tracks the moved reference
   with its own feedback; within theta_on (``theta_on_deg`` = 70 deg) nothing changes. ``attitude_gain``
-  k = 3 (deg of alpha per deg of theta). The maneuver is still scored against the commanded alpha.
+  k = 3 (deg of alpha per deg of theta). The maneuver is still scored against the commanded alpha;
+* **elevator-out reconfiguration** (``reconfigure``) for the tasks that track alpha: a surface monitor
+  predicts the elevator's position one control step ahead from its last measured position and the new
+  command, with the actuator model (position and rate limits, lag); where the measured position misses
+  the prediction by more than ``monitor_tol_deg`` on ``monitor_samples`` samples in a row, the elevator
+  has stopped answering (it floats or sticks) and the law latches to ``inversion.elevator_out_law``. That
+  law gives up the roll angle and uses the roll rate as its pitch control through the kinematic coupling
+  -p beta of alpha' (Eq. 1): it holds the sideslip at ``beta_hold_deg`` and flies alpha toward the
+  commanded alpha clipped to +-``alpha_band_deg``, near zero, where the inertial coupling i2 p r of q'
+  (r = p tan alpha in a coordinated roll) vanishes. Its gains are ``reconfigure_gain`` (alpha and beta,
+  1/s) and ``reconfigure_rate_gain`` (the roll- and yaw-rate loop, 1/s); the commanded alpha rate is
+  clipped to ``alpha_rate_deg_s`` and the roll rate to ``roll_rate_max_deg_s``. The integrators hold and
+  the maneuver is still scored against the commanded one. The monitor knows the actuator model and
+  measures the surface positions, which is what hedging needs too; it never knows the aircraft. With
+  healthy actuators the prediction is exact, the monitor never trips and the law is the one without
+  the option, bit for bit.
 
 The kernels below are the one implementation that ``InversionController``, the continuous simulation and
 the env kernel share.
@@ -59,10 +74,12 @@ __all__ = [
     "governor_rate",
     "governed_reference",
     "saturation_response",
+    "elevator_monitor",
+    "elevator_out",
 ]
 
 #: The options a mode name joins with "+", in this order.
-SATURATION_OPTIONS = ("anti_windup", "governor", "allocation", "attitude")
+SATURATION_OPTIONS = ("anti_windup", "governor", "allocation", "attitude", "reconfigure")
 #: The named modes (``Saturation.parse`` takes any "+"-joined subset of ``SATURATION_OPTIONS`` in order).
 SATURATION_MODES = (
     "none",
@@ -74,10 +91,16 @@ SATURATION_MODES = (
     "anti_windup+governor+allocation",
     "attitude",
     "anti_windup+governor+attitude",
+    "reconfigure",
+    "anti_windup+governor+attitude+reconfigure",
 )
 #: Layout of ``Saturation.packed``.
 SAT_ANTI_WINDUP, SAT_GOVERNOR, SAT_LIMITS, SAT_GAIN, SAT_TIME_CONSTANT, SAT_ALLOCATION = 0, 1, 2, 5, 6, 7
-SAT_ATTITUDE, SAT_THETA_ON, SAT_ATTITUDE_GAIN, SAT_SIZE = 8, 9, 10, 11
+SAT_ATTITUDE, SAT_THETA_ON, SAT_ATTITUDE_GAIN = 8, 9, 10
+SAT_RECONFIGURE, SAT_BETA_HOLD, SAT_ALPHA_BAND, SAT_ALPHA_RATE, SAT_ROLL_RATE_MAX = 11, 12, 13, 14, 15
+SAT_RECONFIGURE_GAIN, SAT_RECONFIGURE_RATE_GAIN, SAT_MONITOR_TOL, SAT_MONITOR_SAMPLES, SAT_SIZE = 16, 17, 18, 19, 20
+#: The elevator-out law keeps |beta| at least this far from zero where it divides by beta (deg).
+BETA_FLOOR_DEG = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,12 +116,44 @@ class Saturation:
     attitude: bool = False
     theta_on_deg: float = 70.0
     attitude_gain: float = 3.0
+    reconfigure: bool = False
+    beta_hold_deg: float = -12.0
+    alpha_band_deg: float = 1.0
+    alpha_rate_deg_s: float = 10.0
+    roll_rate_max_deg_s: float = 220.0
+    reconfigure_gain: float = 4.0
+    reconfigure_rate_gain: float = 10.0
+    monitor_tol_deg: float = 0.1
+    monitor_samples: int = 4
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "anti_windup", flag("Saturation.anti_windup", self.anti_windup))
         object.__setattr__(self, "governor", flag("Saturation.governor", self.governor))
         object.__setattr__(self, "allocation", flag("Saturation.allocation", self.allocation))
         object.__setattr__(self, "attitude", flag("Saturation.attitude", self.attitude))
+        object.__setattr__(self, "reconfigure", flag("Saturation.reconfigure", self.reconfigure))
+        hold = number("Saturation.beta_hold_deg", self.beta_hold_deg, low=-30.0, high=30.0)
+        if abs(hold) < 2.0 * BETA_FLOOR_DEG:
+            raise ValueError(
+                f"Saturation.beta_hold_deg must be at least {2.0 * BETA_FLOOR_DEG:g} deg from zero, got {hold!r}"
+            )
+        object.__setattr__(self, "beta_hold_deg", hold)
+        positive = {
+            "alpha_rate_deg_s": 100.0,
+            "roll_rate_max_deg_s": 1000.0,
+            "reconfigure_gain": 100.0,
+            "reconfigure_rate_gain": 1000.0,
+            "monitor_tol_deg": 10.0,
+        }
+        for name, high in positive.items():
+            value = number(f"Saturation.{name}", getattr(self, name), low=0.0, low_open=True, high=high)
+            object.__setattr__(self, name, value)
+        band = number("Saturation.alpha_band_deg", self.alpha_band_deg, low=0.0, high=20.0)
+        object.__setattr__(self, "alpha_band_deg", band)
+        samples = number("Saturation.monitor_samples", self.monitor_samples, low=1.0, high=1000.0)
+        if samples != int(samples):
+            raise ValueError(f"Saturation.monitor_samples must be a whole number, got {self.monitor_samples!r}")
+        object.__setattr__(self, "monitor_samples", int(samples))
         theta_on = number("Saturation.theta_on_deg", self.theta_on_deg, low=0.0, high=89.0)
         object.__setattr__(self, "theta_on_deg", theta_on)
         gain = number("Saturation.attitude_gain", self.attitude_gain, low=0.0, low_open=True, high=1e3)
@@ -117,7 +172,7 @@ class Saturation:
 
     @property
     def active(self) -> bool:
-        return self.anti_windup or self.governor or self.allocation or self.attitude
+        return self.anti_windup or self.governor or self.allocation or self.attitude or self.reconfigure
 
     @property
     def name(self) -> str:
@@ -137,6 +192,15 @@ class Saturation:
                 float(self.attitude),
                 math.radians(self.theta_on_deg),
                 self.attitude_gain,
+                float(self.reconfigure),
+                math.radians(self.beta_hold_deg),
+                math.radians(self.alpha_band_deg),
+                math.radians(self.alpha_rate_deg_s),
+                math.radians(self.roll_rate_max_deg_s),
+                self.reconfigure_gain,
+                self.reconfigure_rate_gain,
+                math.radians(self.monitor_tol_deg),
+                float(self.monitor_samples),
             ]
         )
 
@@ -206,6 +270,22 @@ def prioritized_allocation(u, x, P, sat):
     da = math.copysign(limit, u[0])
     u[1] += b_ra * (u[0] - da) / b_rr
     u[0] = da
+
+
+@kernel
+def elevator_monitor(count, predicted, measured, sat):
+    """The reconfiguration's surface monitor at one control sample: the number of samples in a row on
+    which the measured elevator position has missed the actuator model's one-step prediction by more than
+    the tolerance (0 without the option). The elevator is out once it reaches ``monitor_samples``."""
+    if not (sat[SAT_RECONFIGURE] > 0.0 and abs(measured - predicted) > sat[SAT_MONITOR_TOL]):
+        return 0.0
+    return count + 1.0
+
+
+@kernel
+def elevator_out(count, sat):
+    """Whether the monitor's count says the elevator has stopped answering."""
+    return sat[SAT_RECONFIGURE] > 0.0 and count >= sat[SAT_MONITOR_SAMPLES]
 
 
 @kernel

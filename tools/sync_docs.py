@@ -410,6 +410,62 @@ def floating_elevator_table() -> str:
     return "\n".join(lines)
 
 
+def reconfiguration_table() -> str:
+    """bench/reconfiguration.py: the settings tried on the validation draws, then the chosen one on the
+    validation and test draws."""
+    r = _load(BENCH / "reconfiguration.json")
+    s = r["settings"]
+    lines = [
+        "| settings tried (changes from the first) | departures, ideal | departures, realistic | sum |",
+        "|---|---|---|---|",
+    ]
+    for row in r["sweep"]:
+        name = ", ".join(f"{k} {v:g}" for k, v in row["overrides"].items()) or "the first settings"
+        d = row["departures"]
+        lines.append(f"| {name} | {d['ideal']} | {d['realistic']} | {row['total']} |")
+    first = ", ".join(f"{k} {v:g}" for k, v in s["first"].items())
+    chosen = ", ".join(f"{k} {v:g}" for k, v in s["chosen"].items())
+    lines += [
+        "",
+        f"{s['episodes']} validation draws from seed {s['validation_seed']:,}, fault {s['fault']}, on the "
+        f"combined law with attitude protection; the first settings had {first}, the fewest departures "
+        f"summed over both actuator models came with {chosen}"
+        f"{', the option' + chr(39) + 's defaults' if s['chosen_is_the_default'] else ''}.",
+        "",
+        "| draws | actuators | law | departures | how they ended | mean episode RMS deg | median | range |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    names = {
+        "inversion": "paper's law",
+        "combined": "combined law + attitude",
+        "combined+reconfigure": "combined law + attitude + reconfigure",
+    }
+    for split, per in r["report"].items():
+        seed = s["validation_seed"] if split == "validation" else s["test_seed"]
+        for actuators, laws in per.items():
+            for law, row in laws.items():
+                ends = ", ".join(f"{k} {v}" for k, v in row["terminations"].items() if k != "time_limit") or "-"
+                lo, hi = row["episode_rms_range_deg"]
+                lines.append(
+                    f"| {split} ({seed:,}) | {actuators} | {names[law]} | {row['departures']} / {s['episodes']} | "
+                    f"{ends} | {row['mean_episode_rms_deg']:.3g} | {row['median_episode_rms_deg']:.3g} | "
+                    f"{lo:.3g} to {hi:.3g} |"
+                )
+    betas = [
+        d["max_abs_beta_deg"]
+        for per in r["report"].values()
+        for laws in per.values()
+        for d in laws["combined+reconfigure"]["draws"]
+        if d["termination"] == "time_limit"
+    ]
+    lines += [
+        "",
+        f"Largest |beta| of a reconfigured flight that reached the end: {max(betas):.2f} deg (the env's limit is "
+        f"15). The RMS is against the commanded maneuver. {r['wall_s']:.0f} s on one core.",
+    ]
+    return "\n".join(lines)
+
+
 def sampled_table() -> str:
     rows = _load(BENCH / "sampled_data.json")
     cols = ["continuous", "1000 Hz", "400 Hz", "200 Hz", "100 Hz", "50 Hz"]
@@ -586,6 +642,7 @@ RENDER = {
     ),
     "saturation-distill-ensembles": ensembles_table,
     "floating-elevator": floating_elevator_table,
+    "reconfiguration": reconfiguration_table,
     "quickstart": quickstart,
     "turbulence": turbulence_table,
     "turbulence-phi-theta-beta": lambda: turbulence_table("turbulence_phi_theta_beta"),

@@ -6,7 +6,8 @@ One agent step is ``action_repeat`` control steps of ``dt``; each control step r
    agent's residual times the gate, or the agent's direct command; optionally clipped;
 2. ``transport_delay``: a FIFO of ``delay_steps`` control steps;
 3. ``actuate``: ideal, or position limit, first-order lag and rate limit;
-4. ``apply_fault``: a stuck, weakened or floating surface;
+4. ``apply_fault``: a stuck, weakened or floating surface; with the reconfiguration option the surface
+   monitor (``watch_elevator``) then compares the elevator's position with the healthy actuator's;
 5. ``integrate``: the plant of Eq. (1) (``dynamics.rk4_air_trig_kernel``, in still or moving air) with the
    controller's integrators (``inversion.integrate_over_rk4_step``) over ``substeps`` RK4 substeps, the
    surfaces held;
@@ -39,15 +40,26 @@ from ..dynamics import (
     xdot_air_kernel,
     xdot_kernel,
 )
-from ..inversion import FIRST_TRACKED, control_given_trig, integrate_over_rk4_step, protect_attitude, z_tilde
+from ..inversion import (
+    FIRST_TRACKED,
+    control_given_trig,
+    elevator_out_law,
+    integrate_over_rk4_step,
+    protect_attitude,
+    reconfigures,
+    z_tilde,
+)
 from ..jit import kernel
 from ..reference import REF_LAMBDA, REF_TERMINAL, reference_from_phase, reference_kernel, reference_phase
 from ..saturation import (
     SAT_ANTI_WINDUP,
     SAT_ATTITUDE,
     SAT_GOVERNOR,
+    SAT_RECONFIGURE,
     SAT_SIZE,
     advance_governor,
+    elevator_monitor,
+    elevator_out,
     governed_reference,
     prioritized_allocation,
     saturation_response,
@@ -82,6 +94,7 @@ S_USQ, S_UMAX, S_SSE, S_SAE, S_N, S_RMIN, S_RMAX = (
 S_HEAD, S_STUCK, S_LATCHED, S_GATE, S_FIFO = S.fifo_head, S.stuck_position, S.fault_latched, S.gate, S.fifo
 S_TRIG, S_TRIG_AT = S.trig, S.trig_at
 S_TAU, S_KAPPA, S_KT, S_HELD, S_LREF = S.tau, S.kappa, S.kappa_target, S.held, S.law_ref
+S_MONITOR, S_ELEV_OUT = S.monitor_count, S.elevator_out
 S_TASK, S_SSQT, S_NT, S_SEQP = S.task, S.sum_sq_tracked, S.n_tracked, S.sequence_phase
 O_NTRACKED = OUT.tracked_errors
 S_GSTATE, S_GUST = S.gust_state, S.gust
@@ -289,6 +302,17 @@ def apply_fault(s, c, g, applied, effective):
         s[S_ACT + j] = prev + (c[C_FVAL] * flow - prev) * g[G_LAG]
         applied[j] = s[S_ACT + j]
         effective[j] = applied[j]
+
+
+@kernel
+def watch_elevator(s, g, predicted, measured):
+    """The reconfiguration's surface monitor (``saturation.elevator_monitor``) on the elevator's position
+    ``measured`` against ``predicted``, what the healthy actuator made of the command from the surface's
+    last position; latches ``elevator_out``."""
+    sat = g[G_SAT : G_SAT + SAT_SIZE]
+    s[S_MONITOR] = elevator_monitor(s[S_MONITOR], predicted, measured, sat)
+    if elevator_out(s[S_MONITOR], sat):
+        s[S_ELEV_OUT] = 1.0
 
 
 # ---- stage 5: plant and integrators ------------------------------------------------------------------
@@ -516,10 +540,16 @@ def evaluate_law(s, c, g, w):
     protected = protecting and protect_attitude(task, x, ref, sat)
     design, gains = c[C_DESIGN : C_DESIGN + P_SIZE], g[G_GAINS + 7 * task : G_GAINS + 7 * task + 7]
     ycd, xid, fd = w[W_YCD : W_YCD + 3], w[W_XID : W_XID + NXI], w[W_FD : W_FD + NX]
-    status, _, _ = control_given_trig(task, x, xi, ref, design, gains, u, yc, ycd, xid, fd, sphi, cphi, sth, cth)
-    if governed or protecting or sat[SAT_ANTI_WINDUP] > 0.0:  # they see the law's command before the allocation
-        _, held, s[S_KT] = saturation_response(u, sat)
-        s[S_HELD] = 1.0 if (held or protected) else 0.0
+    reconfigured = s[S_ELEV_OUT] > 0.0 and reconfigures(task, sat)
+    if reconfigured:  # the elevator has stopped answering: pitch through the roll coupling, xi held
+        status, _ = elevator_out_law(x, ref, design, gains, sat, s[S_APPLIED : S_APPLIED + NU], u, yc, ycd, fd)
+        for i in range(NXI):
+            xid[i] = 0.0
+    else:
+        status, _, _ = control_given_trig(task, x, xi, ref, design, gains, u, yc, ycd, xid, fd, sphi, cphi, sth, cth)
+    if governed or protecting or sat[SAT_ANTI_WINDUP] > 0.0 or sat[SAT_RECONFIGURE] > 0.0:
+        _, held, s[S_KT] = saturation_response(u, sat)  # they see the law's command before the allocation
+        s[S_HELD] = 1.0 if (held or protected or reconfigured) else 0.0
     prioritized_allocation(u, x, design, sat)
     for i in range(3):
         s[S_UINV + i] = u[i]
@@ -712,7 +742,10 @@ def step_one(s, c, g, a_in, obs, out, w):
         surface_command(s, g, a, gate, out, ucmd)
         transport_delay(s, g, ucmd)
         actuate(s, g, ucmd, applied)
+        predicted = applied[DE]  # the healthy actuator's elevator, for the surface monitor
         apply_fault(s, c, g, applied, effective)
+        if g[G_SAT + SAT_RECONFIGURE] > 0.0:
+            watch_elevator(s, g, predicted, applied[DE])
         for i in range(NX):
             w[W_XOLD + i] = s[S_X + i]
         for i in range(NXI):

@@ -103,6 +103,8 @@ S = Layout(
         ("kappa_target", 1, "the governor's target rate, from the last sample's command"),
         ("held", 1, "1 while the anti-windup holds the integrators (from the last sample's command)"),
         ("law_ref", 9, "the reference the governed law flies at the present sample"),
+        ("monitor_count", 1, "samples in a row the elevator has missed the surface monitor's prediction"),
+        ("elevator_out", 1, "1 once the surface monitor has found the elevator not answering (latched)"),
         ("gust_state", NG_STATE, "the Dryden filters' state (turbulence.py)"),
         ("gust", NG_OUT, "the gust at the present sample: u_g, v_g, w_g ft/s; p_g, q_g, r_g rad/s"),
         ("measured", NX, "the state as the sensors measure it at the present sample (sensors.py)"),

@@ -219,11 +219,16 @@ class ManeuverEnv(gym.Env):
       limits), ``"allocation"`` (an aileron beyond its limit is set to it and the rudder re-solved from the
       yaw row of the design model's D1, so that the sideslip keeps what the law asks), ``"attitude"`` (beyond
       |theta| = 70 deg the law's alpha reference moves, 3 deg per deg of theta, in the direction that turns
-      theta away from its limit, and the integrators hold; not for the (phi, theta, beta) task), any of
-      them joined by "+" in that order (``"anti_windup+governor"``, ``"anti_windup+governor+attitude"``,
-      ...), a mapping of
-      ``Saturation``'s fields or a ``Saturation``. The law knows the position limits and its design model,
-      never the aircraft. The maneuver is scored against the commanded
+      theta away from its limit, and the integrators hold; not for the (phi, theta, beta) task),
+      ``"reconfigure"`` (a surface monitor compares the elevator's measured position with the actuator
+      model's one-step prediction; once it has missed by more than 0.1 deg on 4 samples in a row, the
+      elevator floats or sticks and the law latches to one that gives up the roll angle, holds the sideslip
+      at -12 deg and flies alpha toward the commanded alpha clipped to +-1 deg with the roll rate, through
+      the -p beta term of alpha'; not for the (phi, theta, beta) task), any of them joined by "+" in that
+      order (``"anti_windup+governor"``, ``"anti_windup+governor+attitude"``,
+      ``"anti_windup+governor+attitude+reconfigure"``, ...), a mapping of ``Saturation``'s fields or a
+      ``Saturation``. The law knows the position limits, the actuator model and its design model and
+      measures the surface positions, never knows the aircraft. The maneuver is scored against the commanded
       references z_c(t) in any case: the tracking errors in the reward, the info and observation entries
       0-2 are against them, while entries 17-25 hold the reference the law flies (the governed one).
     * ``turbulence`` (``"none"``): Dryden turbulence of MIL-F-8785C at condition I's airspeed and altitude
