@@ -11,7 +11,6 @@ from inversion_gym import InversionController, Reference
 from inversion_gym.aircraft import load_condition
 from inversion_gym.dynamics import state_derivative
 from inversion_gym.envs import ManeuverEnv
-from inversion_gym.envs.layout import S
 from inversion_gym.saturation import Saturation
 
 D = math.pi / 180
@@ -91,7 +90,7 @@ def _flight(seed, saturation, fault="floating:elevator:2", actuators="ideal"):
     rows = []
     while True:
         _, _, term, trunc, info = env.step(np.zeros(3))
-        rows.append((env.state, info, float(env._s[S.elevator_out])))
+        rows.append((env.state, info, float(info["elevator_out"])))
         if term or trunc:
             return rows
 

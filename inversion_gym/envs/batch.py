@@ -197,7 +197,7 @@ class EpisodeBatch:
         return self.S[:, S["yc"]].copy()
 
 
-_TAU = OUT.reference_time
+_TAU, _ELEV_OUT = OUT.reference_time, OUT.elevator_out
 _T, _REASON, _RMS, _NMAE, _GATE, _TERM, _TRUNC, _N = (
     OUT.t,
     OUT.reason,
@@ -224,6 +224,7 @@ def info_from_out(out: np.ndarray, ep: Episode) -> dict:
         "nmae": v[_NMAE],
         "residual_gate": v[_GATE],
         "reference_time": v[_TAU],
+        "elevator_out": bool(v[_ELEV_OUT]),
         "plant_params": ep.plant,
         "design_params": ep.design,
         "scenario": ep.scenario,

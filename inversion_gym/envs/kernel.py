@@ -176,7 +176,7 @@ W_ERR, W_ACTION, W_CMD, W_APPLIED, W_EFFECTIVE, W_XOLD, W_XIOLD = (
 )
 W_MEASURED, W_PREDICTED, W_MISMATCH, WORK = W.measured, W.predicted, W.mismatch, W.size
 W_LREF0, W_LREF_MID, W_LREF_END = W.law_ref_start, W.law_ref_mid, W.law_ref_end
-O_TAU, O_GUST = OUT.reference_time, OUT.gust
+O_TAU, O_GUST, O_ELEV_OUT = OUT.reference_time, OUT.gust, OUT.elevator_out
 W_GAIR, W_GNOISE, W_GOLD, W_ERRM = W.gust_air, W.gust_noise, W.gust_old, W.error_measured
 OB_ERR, OB_XI, OB_RATE_ERR, OB_X, OB_REF = OBS.tracking_error, OBS.integrators, OBS.rate_error, OBS.state, OBS.reference
 OB_REFD, OB_REFDD, OB_UINV, OB_UPREV, OB_YC, OB_TIME, OB_MISMATCH = (
@@ -703,6 +703,7 @@ def finish_step(s, c, g, obs, out, w, track, pen, reps, reason):
     out[O_T] = s[S_T]
     out[O_GATE] = s[S_GATE]
     out[O_TAU] = s[S_TAU] if g[G_SAT + SAT_GOVERNOR] > 0.0 else s[S_T]
+    out[O_ELEV_OUT] = s[S_ELEV_OUT]
     for i in range(NG_OUT):
         out[O_GUST + i] = s[S_GUST + i]
     if g[G_OBSERVE] > 0.0 and not g[G_GATE + 1] > 0.0:  # the gate has it from the last control step

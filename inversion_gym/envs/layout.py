@@ -279,6 +279,7 @@ OUT = Layout(
         ("tracked_errors", 1, "tracked-angle errors the episode's RMS pools (last step only)"),
         ("gate", 1, "residual gate"),
         ("reference_time", 1, "tau: the references' time (t without the governor), s"),
+        ("elevator_out", 1, "1 once the reconfiguration's surface monitor has found the elevator not answering"),
         ("gust", NG_OUT, "the gust at the present sample (zeros in still air)"),
     ),
 )

@@ -280,6 +280,8 @@ class ManeuverEnv(gym.Env):
     absolute error of each tracked angle divided by the range its reference has covered, at least 1
     deg, averaged), ``residual_gate`` (the residual's present authority, 1 without a gate),
     ``reference_time`` (tau, the time of the references the law flies: t unless the governor slows them),
+    ``elevator_out`` (True once the reconfiguration option's surface monitor has found the elevator not
+    answering and the law flies the elevator-out law; False without the option),
     ``gust`` (u_g, v_g, w_g in ft/s, p_g, q_g, r_g in rad/s at the present sample; zeros in still air),
     ``plant_params``, ``design_params`` and ``scenario``; on the episode's last step
     also ``rms_error_deg_per_output``, ``max_abs_u_deg``, ``rms_u_deg`` (per output or surface, over

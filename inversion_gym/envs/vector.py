@@ -231,6 +231,7 @@ class ManeuverVectorEnv(VectorEnv):
             "nmae": out[:, OUT.nmae],
             "residual_gate": out[:, OUT.gate],
             "reference_time": out[:, OUT.reference_time],
+            "elevator_out": out[:, OUT.elevator_out] > 0.0,
             "samples": out[:, OUT.samples].astype(np.int64),
             "tracked_errors": out[:, OUT.tracked_errors].astype(np.int64),
         }
