@@ -157,13 +157,18 @@ def test_a_study_name_taken_with_another_direction(tmp_path, capsys):
     assert "--study-name taken" in err and len(err.strip().splitlines()) == 1
 
 
-def _wait_for_running_trial(study_name, storage, timeout=120.0):
+def _wait_for_running_trial(study_name, storage, worker, timeout=600.0):
     """Wait until a trial runs with all its hyperparameters sampled (its ``hyperparams`` attribute is set
-    after the last suggestion)."""
+    after the last suggestion). A worker that exits first fails the wait with its stderr; the timeout is
+    generous because a fresh install compiles the kernels in the worker on a shared, possibly slow machine."""
     import time
 
     deadline = time.time() + timeout
     while time.time() < deadline:
+        if worker.poll() is not None:
+            raise AssertionError(
+                f"the worker exited ({worker.returncode}) before a trial ran: {worker.stderr.read()[-2000:]}"
+            )
         try:
             trials = optuna.load_study(study_name=study_name, storage=storage).trials
         except Exception:  # the study (or the embedded default's folder) is not created yet
@@ -187,7 +192,7 @@ def test_a_killed_workers_trial_is_failed_by_heartbeat_and_retried_by_another(tm
     flags = ["--study-name", "killed", "--optimization-log-path", str(folder)]
     flags += ["--storage", storage] if where == "postgresql" else []
     doomed = _run(*[a if a != "200" else "1000000" for a in TINY], "--n-trials", "1", *flags)  # a long trial
-    _wait_for_running_trial("killed", storage)
+    _wait_for_running_trial("killed", storage, doomed)
     doomed.send_signal(signal.SIGKILL)
     doomed.communicate(timeout=60)
     time.sleep(GRACE_PERIOD + 2)  # its heartbeats have stopped for longer than the grace period
