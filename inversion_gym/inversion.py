@@ -287,13 +287,28 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, 
 
 
 @kernel
+def lateral_nearness(b_pa, b_pr, b_ra, b_rr, P):
+    """Nearness of D1's lateral rows to singular: their determinant over its trim value (set M, Eq. 5,
+    without the elevator's factor)."""
+    return abs((b_pa * b_rr - b_pr * b_ra) / (P[L_DA] * P[N_DR] - P[N_DA] * P[L_DR]))
+
+
+@kernel
+def solve_lateral(b_pa, b_pr, b_ra, b_rr, w0, w2, u):
+    """Eq. (6)'s (p, r) rows: (aileron, rudder) into u[0], u[1] from the wanted roll and yaw accelerations
+    (w0, w2) less the drift, ``D1_lat^-1 (w0, w2)``."""
+    inv_det = 1.0 / (b_pa * b_rr - b_pr * b_ra)
+    u[0] = (b_rr * w0 - b_pr * w2) * inv_det
+    u[1] = (b_pa * w2 - b_ra * w0) * inv_det
+
+
+@kernel
 def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
     """Inner loop, Eq. (6) (Eq. 31 for the p task): u into ``u``; returns (status, nearness of D1).
 
     D1 (Eq. 4) is the (p, q, r) rows of the design model's B(x) (``dynamics.control_derivatives``)."""
     b_pa, b_pr, b_qe, b_ra, b_rr, _, _, _ = control_derivatives(x, P)
-    det_lateral = b_pa * b_rr - b_pr * b_ra
-    nearness = abs(det_lateral / (P[L_DA] * P[N_DR] - P[N_DA] * P[L_DR]))
+    nearness = lateral_nearness(b_pa, b_pr, b_ra, b_rr, P)
     if not nearness >= gains[6]:
         u[0] = u[1] = u[2] = 0.0
         return STATUS_M, nearness
@@ -302,9 +317,7 @@ def inner_kernel(task, x, xi, yc, ycd, P, gains, fd, u):
         w0 -= gains[3] * xi[XI_SLOT[task, 0]]
     w1 = -fd[1] + ycd[1] - gains[1] * (x[1] - yc[1])
     w2 = -fd[2] + ycd[2] - gains[2] * (x[2] - yc[2])
-    inv_det = 1.0 / det_lateral
-    u[0] = (b_rr * w0 - b_pr * w2) * inv_det
-    u[1] = (b_pa * w2 - b_ra * w0) * inv_det
+    solve_lateral(b_pa, b_pr, b_ra, b_rr, w0, w2, u)
     u[2] = w1 / b_qe
     return STATUS_OK, nearness
 
@@ -393,16 +406,14 @@ def elevator_out_law(x, ref, P, gains, sat, surfaces, u, yc, ycd, fd):
     rcd = (P[Y_BETA] * betad + gv * (cth * cphi * phid - sth * sphi * thetad) + pcd * sa + pc * alphad + k * betad) / ca
     yc[0], yc[1], yc[2] = pc, q, rc
     ycd[0], ycd[1], ycd[2] = pcd, qd, rcd
-    det_lateral = b_pa * b_rr - b_pr * b_ra
-    nearness = abs(det_lateral / (P[L_DA] * P[N_DR] - P[N_DA] * P[L_DR]))
+    nearness = lateral_nearness(b_pa, b_pr, b_ra, b_rr, P)
     u[U_DE] = 0.0
     if not nearness >= gains[6]:
         u[0] = u[1] = 0.0
         return STATUS_M, nearness
     w0 = -fd[X_P] + pcd - lam * (x[X_P] - pc)
     w2 = -fd[X_R] + rcd - lam * (x[X_R] - rc)
-    u[0] = (b_rr * w0 - b_pr * w2) / det_lateral
-    u[1] = (b_pa * w2 - b_ra * w0) / det_lateral
+    solve_lateral(b_pa, b_pr, b_ra, b_rr, w0, w2, u)
     return STATUS_OK, nearness
 
 
