@@ -172,7 +172,7 @@ class Saturation:
 
     @property
     def active(self) -> bool:
-        return self.anti_windup or self.governor or self.allocation or self.attitude or self.reconfigure
+        return any(getattr(self, n) for n in SATURATION_OPTIONS)
 
     @property
     def name(self) -> str:
