@@ -1,13 +1,19 @@
-"""Agents: the inversion expert, residual SB3 learning and behaviour cloning."""
+"""Agents: the inversion expert and the incremental expert, residual SB3 learning, the MPC teacher, the
+held-out suite and the benchmark. ``load`` needs the ``train`` extra (Stable-Baselines3 and torch); the
+experts need only the core install."""
 
 from .expert import IncrementalExpert, InversionExpert
 
 
 def load(path, render_mode=None, **env_overrides):
     """(agent, env): a saved agent and a fresh env with the settings it was trained with (see
-    ``agents.io.load``; SB3 zips hold pickled data, so load only files you trust)."""
-    from .io import load as _load
-
+    ``agents.loading.load``; SB3 zips hold pickled data, so load only files you trust)."""
+    try:  # SB3 and torch are the train extra's: imported only when an agent is loaded
+        from .loading import load as _load
+    except ModuleNotFoundError as exc:
+        raise ModuleNotFoundError(
+            f"loading an agent needs Stable-Baselines3 and torch ({exc}); pip install -e '.[train]'"
+        ) from None
     return _load(path, render_mode=render_mode, **env_overrides)
 
 

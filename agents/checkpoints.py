@@ -1,9 +1,5 @@
-"""Saves that are never left half-written, signals that cannot cut a save short, and an evaluation
-history that a resumed run continues.
+"""Signals that cannot cut a save short, and an evaluation history that a resumed run continues.
 
-* ``atomic_file(path)``: a temporary file beside ``path`` that replaces it only once complete;
-* ``AtomicSaves``: SB3 algorithms whose ``save`` and ``save_replay_buffer`` write that way (``ALGOS`` in
-  ``agents.residual`` are built on it, so SB3's own callbacks write atomically too);
 * ``deferred_signals()``: SIGINT and SIGTERM are noted, not acted on, while a save runs;
 * ``ResumableEvalCallback``: SB3's ``EvalCallback`` scoring the project's measures (RMS tracking error,
   departures, the nominal scenario's error), ``evaluations.npz`` written atomically, and on ``--resume``
@@ -13,52 +9,19 @@ history that a resumed run continues.
 from __future__ import annotations
 
 import contextlib
-import os
 import signal
 from pathlib import Path
 
 import numpy as np
 from stable_baselines3.common.callbacks import EvalCallback
 
-__all__ = ["atomic_file", "AtomicSaves", "deferred_signals", "ResumableEvalCallback", "EVALUATIONS", "HISTORY_KEYS"]
+from .files import atomic_file
+from .suite import fly_episode
+
+__all__ = ["deferred_signals", "ResumableEvalCallback", "EVALUATIONS", "HISTORY_KEYS", "load_history"]
 
 #: The evaluation history of a run (SB3's EvalCallback's file name).
 EVALUATIONS = "evaluations.npz"
-
-
-@contextlib.contextmanager
-def atomic_file(path: str | Path):
-    """Yield a temporary path (same folder and suffix) to write; on success it replaces ``path``, on any
-    failure it is removed and ``path`` keeps what it held."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _with_suffix(path, suffix: str) -> Path:
-    """SB3's rule: a path without a suffix gets ``suffix``."""
-    path = Path(path)
-    return path if path.suffix else path.with_suffix(suffix)
-
-
-class AtomicSaves:
-    """Mixin for SB3 algorithms: ``save`` and ``save_replay_buffer`` write atomically (``atomic_file``)."""
-
-    def save(self, path, *args, **kwargs) -> None:
-        if not isinstance(path, (str, os.PathLike)):  # a file object: the caller owns it
-            return super().save(path, *args, **kwargs)
-        with atomic_file(_with_suffix(path, ".zip")) as tmp:
-            super().save(tmp, *args, **kwargs)
-
-    def save_replay_buffer(self, path) -> None:
-        if not isinstance(path, (str, os.PathLike)):
-            return super().save_replay_buffer(path)
-        with atomic_file(_with_suffix(path, ".pkl")) as tmp:
-            super().save_replay_buffer(tmp)
 
 
 @contextlib.contextmanager
@@ -138,8 +101,6 @@ class ResumableEvalCallback(EvalCallback):
     def _nominal_error(self) -> float:
         if getattr(self, "_nominal_at", None) == self.num_timesteps:
             return self._nominal
-        from .suite import fly_episode
-
         info = fly_episode(self.model, self.nominal_env, options={"scenario": "nominal"})
         self._nominal_at, self._nominal = self.num_timesteps, float(info["rms_error_deg"])
         return self._nominal

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from inversion_gym.aircraft import load_condition
-from inversion_gym.dynamics import X_ALPHA, B
+from inversion_gym.dynamics import B, X
 from inversion_gym.envs.config import OBS_WIDTHS, SEQUENCE_OBS
 from inversion_gym.envs.layout import OBS, OBS_COMMAND_SIZE, OBS_DIM_MISMATCH, OBS_SCALE
 
-__all__ = ["InversionExpert", "IncrementalExpert", "AgentExpert", "EXPERTS", "is_saved_agent", "make_expert"]
+__all__ = ["InversionExpert", "IncrementalExpert", "EXPERTS"]
 
 _UINV = OBS["u_inv"]  # the inversion command / position limits (see ManeuverEnv's card)
-_ALPHA = OBS.state + X_ALPHA
+_ALPHA = OBS.state + X.alpha
 _MISMATCH = OBS["mismatch"]
 _SCALE = OBS_SCALE[0]  # alpha and the mismatch have the same scale in every task
 
@@ -77,7 +77,7 @@ class IncrementalExpert:
     def correction(self, obs: np.ndarray) -> np.ndarray:
         """The surface correction (rad), shape (N, 3), from observations (N, 39)."""
         x = np.zeros((len(obs), 7))
-        x[:, X_ALPHA] = obs[:, _ALPHA].astype(float) * _SCALE[_ALPHA]  # B(x) depends on alpha alone
+        x[:, X.alpha] = obs[:, _ALPHA].astype(float) * _SCALE[_ALPHA]  # B(x) depends on alpha alone
         b = B(x, self._p)[:, :3, :]  # the (p, q, r) rows: D1 of Eq. (4)
         mismatch = obs[:, _MISMATCH].astype(float) * _SCALE[_MISMATCH]
         return -np.linalg.solve(b, mismatch[:, :, None])[:, :, 0]
@@ -94,42 +94,5 @@ class IncrementalExpert:
         return act.reshape(obs.shape[:-1] + (3,)), state
 
 
-class AgentExpert:
-    """A saved agent (an SB3 zip of this package) as an expert: its deterministic action. Used to start a
-    new run from an agent trained on another profile: ``train.py`` copies its actor (an exact clone) and
-    the ``ExpertAnchor`` keeps the new actor near it. SB3 zips hold pickled data: load only files you trust.
-    """
-
-    def __init__(self, path, obs_dim: int | None = None):
-        from .io import load_agent  # SB3 and torch load only when an agent is the expert
-
-        self.path = str(path)
-        self.model, self.meta = load_agent(path)
-        shape = self.model.observation_space.shape
-        if obs_dim is not None and shape != (obs_dim,):
-            raise ValueError(f"expert {self.path} observes {shape[0]} entries, the env gives {obs_dim}")
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        return self.model.predict(np.asarray(observation, np.float32), deterministic=True)[0], state
-
-
+#: The experts by name (``agents.loading.make_expert`` also takes a saved agent's zip).
 EXPERTS = ("inversion", "incremental")
-
-
-def is_saved_agent(name) -> bool:
-    """Does the expert name ``name`` give a saved agent's zip (``AgentExpert``) rather than one of ``EXPERTS``?"""
-    return str(name).endswith(".zip")
-
-
-def make_expert(name: str, config):
-    """The expert ``name`` for an env of ``config`` (an ``EnvConfig``): one of ``EXPERTS``, or the path of a
-    saved agent's zip (``AgentExpert``)."""
-    if is_saved_agent(name):
-        return AgentExpert(name, config.obs_dim)
-    if name == "inversion":
-        return InversionExpert(config.action_mode)
-    if name == "incremental":
-        if config.action_mode != "residual" or not config.observe_mismatch:
-            raise ValueError("the incremental expert needs action_mode='residual' and observe_mismatch=True")
-        return IncrementalExpert(config.residual_scale_deg, config.design_condition)
-    raise ValueError(f"unknown expert {name!r}; valid choices are {list(EXPERTS)} or an agent's .zip")

@@ -14,7 +14,8 @@ import numpy as np
 import yaml
 
 from .checkpoints import ResumableEvalCallback
-from .io import CLIError, write_text_atomic
+from .errors import CLIError
+from .files import write_text_atomic
 
 __all__ = ["SAMPLER_NAMES", "PRUNER_NAMES", "masked", "make_storage", "make_study", "TrialEvalCallback", "report"]
 

@@ -17,8 +17,8 @@ from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
-from .checkpoints import AtomicSaves
-from .io import ALGO_CLASSES
+from .files import AtomicSaves
+from .zips import ALGO_CLASSES
 
 __all__ = ["ALGOS", "actor_modules", "zero_init_actor", "ActorWarmup"]
 

@@ -1,7 +1,7 @@
 """A SAC policy whose actor outputs surface commands, flown as a residual on the law: the law skip.
 
 In residual mode (``clip_inversion``) the env flies ``clip(u_inv) + residual_scale * a``. An actor that
-imitates or learns a controller which sets the surfaces itself (the MPC of ``bench/oracle_mpc.py``, say)
+imitates or learns a controller which sets the surfaces itself (the MPC of ``agents.mpc``, say)
 must then output ``(u - clip(u_inv)) / residual_scale``, which jumps wherever the saturated law's command
 jumps. This actor outputs the normalised surface command ``d = tanh(mu) = u / limits`` instead, and the
 policy subtracts the law's clipped command, which the observation carries (``u_inv``, divided by the
@@ -16,7 +16,7 @@ law's command moves under the held action in the later ones. The map from d to a
 log-probability only shifts by ``-sum(log skip_gain)``.
 
 ``LawSkipEnsembleSACPolicy`` flies the mean action of several such actors (``members``), for example the
-students of successive DAgger iterations (``bench/ensemble_students.py``). It is for flying, not for
+students of successive DAgger iterations (``agents.ensemble``). It is for flying, not for
 training: a mean of deterministic actions has no log-probability.
 """
 

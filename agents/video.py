@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from inversion_gym.envs import ManeuverEnv
+from inversion_gym.inversion import tracked_slots
 
 from .suite import Method
 
@@ -84,8 +85,6 @@ def write_mp4(path: Path, frames: list[np.ndarray], fps: float) -> None:
 def suite_video(methods: list[Method], suite_kwargs: dict, seeds: list[int], folder: Path, fps: float) -> list[dict]:
     """One MP4 per seed in ``folder``, every method side by side; per video its path, frame count and each
     method's episode RMS and termination."""
-    from inversion_gym.inversion import tracked_slots
-
     folder.mkdir(parents=True, exist_ok=True)
     tracked = tracked_slots(suite_kwargs["task"])
     written = []

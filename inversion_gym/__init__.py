@@ -1,7 +1,8 @@
 """inversion_gym: the nonlinear-inversion flight controller of a roll-coupled fighter as an RL benchmark."""
 
 from .aircraft import AircraftParams, load_condition
-from .inversion import TASKS, Gains, InversionController, SingularSetError
+from .inversion import TASKS, Gains, SingularSetError
+from .law import InversionController
 from .reference import Reference
 
 __version__ = "0.1.0"

@@ -19,9 +19,11 @@ from importlib import resources
 
 import numpy as np
 
+from .packing import Layout
 from .validation import number
 
 __all__ = [
+    "AP",
     "AircraftParams",
     "CONDITIONS",
     "PARAM_NAMES",
@@ -89,8 +91,8 @@ class AircraftParams:
     # -- views --------------------------------------------------------------------------------------
     @functools.cached_property
     def array(self) -> np.ndarray:
-        """The parameters as a read-only float64 vector for the kernels: the fields in ``PARAM_NAMES``
-        order, then sin(alpha0), cos(alpha0), cos(theta0) (``PARAM_SIZE`` entries)."""
+        """The parameters as a read-only float64 vector for the kernels, laid out as ``AP``: the fields in
+        ``PARAM_NAMES`` order, then sin(alpha0), cos(alpha0), cos(theta0)."""
         values = [getattr(self, n) for n in PARAM_NAMES]
         values += [math.sin(self.alpha0), math.cos(self.alpha0), math.cos(self.theta0)]
         arr = np.array(values, dtype=np.float64)
@@ -160,8 +162,18 @@ class AircraftParams:
 
 
 PARAM_NAMES: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(AircraftParams))
-#: Length of ``AircraftParams.array``: the fields and sin(alpha0), cos(alpha0), cos(theta0).
-PARAM_SIZE = len(PARAM_NAMES) + 3
+#: Layout of ``AircraftParams.array`` (``packing.Layout``): the kernels read ``P[AP.l_beta]``, ...
+AP = Layout(
+    "AircraftParams.array",
+    (
+        *((name, 1, f"the field {name}") for name in PARAM_NAMES),
+        ("sin_alpha0", 1, "sin(alpha0), derived"),
+        ("cos_alpha0", 1, "cos(alpha0), derived"),
+        ("cos_theta0", 1, "cos(theta0), derived"),
+    ),
+)
+#: Length of ``AircraftParams.array``.
+PARAM_SIZE = AP.size
 
 #: The derivatives that ``perturbed`` (and the env's ``uncertainty="uniform"``) scale by default.
 UNCERTAIN_DERIVATIVES: tuple[str, ...] = (

@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from .aircraft import AircraftParams, load_condition
-from .dynamics import INPUT_NAMES, STATE_NAMES, X_ALPHA, X_BETA, X_P, X_PHI, X_THETA, state_derivative
+from .dynamics import INPUT_NAMES, STATE_NAMES, U, X, state_derivative
 from .reference import ROLL_RATE, Reference
 from .simulation import SimResult, simulate
 
@@ -57,7 +57,6 @@ PSEUDO_STEADY_NAMES = STATE_NAMES[:5]
 N_Z = len(PSEUDO_STEADY_NAMES)
 #: Index of the aileron in the continuation vector w = (z, da).
 W_AILERON = N_Z
-U_DA, U_DR, U_DE = (INPUT_NAMES.index(n) for n in ("da", "dr", "de"))
 #: The elevator settings (rad) of PITCON's aircraft stability runs.
 PITCON_ELEVATORS = (-0.05, -0.008, 0.0, 0.05, 0.1)
 #: Central-difference step of the Jacobian (exact for F's quadratic terms; only rounding remains).
@@ -81,18 +80,18 @@ class PseudoSteady:
 
     def _states_inputs(self, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         W = np.atleast_2d(W)
-        X = np.zeros((len(W), len(STATE_NAMES)))
-        X[:, :N_Z] = W[:, :N_Z]
-        X[:, X_PHI], X[:, X_THETA] = self.phi, self.theta
-        U = np.zeros((len(W), len(INPUT_NAMES)))
-        U[:, U_DA], U[:, U_DR], U[:, U_DE] = W[:, W_AILERON], self.rudder, self.elevator
-        return X, U
+        states = np.zeros((len(W), len(STATE_NAMES)))
+        states[:, :N_Z] = W[:, :N_Z]
+        states[:, X.phi], states[:, X.theta] = self.phi, self.theta
+        inputs = np.zeros((len(W), len(INPUT_NAMES)))
+        inputs[:, U.da], inputs[:, U.dr], inputs[:, U.de] = W[:, W_AILERON], self.rudder, self.elevator
+        return states, inputs
 
     def residual(self, w) -> np.ndarray:
         """F at w = (p, q, r, alpha, beta, da): shape (5,), or (N, 5) for w of shape (N, 6)."""
         w = np.asarray(w, dtype=np.float64)
-        X, U = self._states_inputs(w)
-        out = state_derivative(X, U, self.params)[:, :N_Z]
+        states, inputs = self._states_inputs(w)
+        out = state_derivative(states, inputs, self.params)[:, :N_Z]
         return out[0] if w.ndim == 1 else out
 
     def jacobian(self, w) -> np.ndarray:
@@ -174,7 +173,7 @@ def trim(system: PseudoSteady, aileron: float = 0.0, z0=None, tol=1e-13) -> np.n
     returns w (6,)."""
     if z0 is None:
         z0 = np.zeros(N_Z)
-        z0[X_ALPHA] = system.params.alpha0
+        z0[X.alpha] = system.params.alpha0
     z = np.array(z0, dtype=np.float64)
     for _ in range(50):
         w = np.append(z, aileron)
@@ -320,7 +319,7 @@ def law_roll(
     w0 = np.asarray(start, dtype=np.float64)
     x0 = np.zeros(len(STATE_NAMES))
     x0[:N_Z] = w0[:N_Z]
-    held = (w0[X_P], w0[X_ALPHA], w0[X_BETA])
+    held = (w0[X.p], w0[X.alpha], w0[X.beta])
     reference = Reference(initial=held, terminal=(roll_rate_to, held[1], held[2]), lambda_c=1.0, roll_rate=ROLL_RATE)
     return simulate(
         params, params.design_model(), "p_alpha_beta", reference, duration=duration, sample_dt=sample_dt, x0=x0

@@ -14,30 +14,68 @@ import math
 import numpy as np
 from numba import njit
 
-from .aircraft import AircraftParams
+from .aircraft import AP, AircraftParams
 from .jit import kernel
+from .packing import Layout
 
-__all__ = ["f", "B", "state_derivative", "rk4_step", "STATE_NAMES", "INPUT_NAMES"]
+__all__ = [
+    "f",
+    "B",
+    "state_derivative",
+    "rk4_step",
+    "STATE_NAMES",
+    "INPUT_NAMES",
+    "SURFACES",
+    "X",
+    "U",
+    "GUST",
+    "RK4",
+    "trig",
+]
 
 STATE_NAMES = ("p", "q", "r", "alpha", "beta", "phi", "theta")
 INPUT_NAMES = ("da", "dr", "de")
-#: Indices into the state x.
-X_P, X_Q, X_R, X_ALPHA, X_BETA, X_PHI, X_THETA = range(7)
+#: The control surfaces, in the order of u.
+SURFACES = ("aileron", "rudder", "elevator")
+#: The state x of Eq. (1).
+X = Layout(
+    "x",
+    (
+        ("p", 1, "roll rate, rad/s"),
+        ("q", 1, "pitch rate, rad/s"),
+        ("r", 1, "yaw rate, rad/s"),
+        ("alpha", 1, "angle of attack, rad"),
+        ("beta", 1, "sideslip, rad"),
+        ("phi", 1, "bank angle, rad"),
+        ("theta", 1, "pitch angle, rad"),
+    ),
+)
+#: The surfaces u of Eq. (1): the one definition of the surface indices.
+U = Layout("u", tuple((name, 1, f"{surface}, rad") for name, surface in zip(INPUT_NAMES, SURFACES, strict=True)))
+NX, NU = X.size, U.size
+#: The gust as Eq. (1) reads it (``air_state_kernel``): the air's rotation and its velocity over V, body axes.
+GUST = Layout(
+    "gust",
+    (
+        ("p", 1, "p_g, rad/s"),
+        ("q", 1, "q_g, rad/s"),
+        ("r", 1, "r_g, rad/s"),
+        ("w", 1, "w_g / V, rad"),
+        ("v", 1, "v_g / V, rad"),
+    ),
+)
 
-# Indices into AircraftParams.array (the dataclass field order; tests check it).
-L_BETA, L_Q, L_R, L_BETAALPHA, L_RALPHA, L_P, I1 = 0, 1, 2, 3, 4, 5, 6
-MBAR_ALPHA, MBAR_Q, I2, M_ALPHADOT = 7, 8, 9, 10
-N_BETA, N_R, N_P, N_PALPHA, I3, N_Q = 11, 12, 13, 14, 15, 16
-Z_ALPHA, Y_BETA = 17, 18
-L_DA, L_ALPHADA, L_DR, MBAR_DE, N_DA, N_ALPHADA, N_DR = 19, 20, 21, 22, 23, 24, 25
-Z_DE, Y_DA, Y_DR, G_OVER_V, ALPHA0, THETA0 = 26, 27, 28, 29, 30, 31
-SIN_ALPHA0, COS_ALPHA0, COS_THETA0 = 32, 33, 34  # derived entries of AircraftParams.array
+
+@kernel
+def trig(x):
+    """(sin phi, cos phi, sin theta, cos theta) at x."""
+    return math.sin(x[X.phi]), math.cos(x[X.phi]), math.sin(x[X.theta]), math.cos(x[X.theta])
 
 
 @kernel
 def drift_kernel(x, P, out):
     """f(x) of Eq. (1) into ``out`` (7,)."""
-    drift_trig_kernel(x, P, out, math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6]))
+    drift_trig_kernel(x, P, out, *trig(x))
 
 
 @kernel
@@ -53,34 +91,41 @@ def drift_air_trig_kernel(x, xa, P, out, sphi, cphi, sth, cth):
     row's alpha-dot terms (mbar_q = m_q + m_alphadot, and -m_alphadot p beta) are kinematic: M_alphadot
     multiplies the kinematic alpha' = q - p beta + ...; the gust's own rate w_g'/V is left out. With
     ``xa`` x this is ``drift_trig_kernel``, bit for bit."""
-    p, q, r, alpha, beta = x[0], x[1], x[2], x[3], x[4]
-    pa, qa, ra, betaa = xa[0], xa[1], xa[2], xa[4]
-    dalpha = alpha - P[ALPHA0]
-    dalphaa = xa[3] - P[ALPHA0]
+    p, q, r, alpha, beta = x[X.p], x[X.q], x[X.r], x[X.alpha], x[X.beta]
+    pa, qa, ra, betaa = xa[X.p], xa[X.q], xa[X.r], xa[X.beta]
+    dalpha = alpha - P[AP.alpha0]
+    dalphaa = xa[X.alpha] - P[AP.alpha0]
     tth = sth / cth
-    gv = P[G_OVER_V]
-    grav = gv * (cth * cphi - P[COS_THETA0])
-    out[0] = (
-        P[L_BETA] * betaa
-        + P[L_Q] * qa
-        + P[L_R] * ra
-        + (P[L_BETAALPHA] * betaa + P[L_RALPHA] * ra) * dalphaa
-        + P[L_P] * pa
-        - P[I1] * q * r
+    gv = P[AP.g_over_V]
+    grav = gv * (cth * cphi - P[AP.cos_theta0])
+    out[X.p] = (
+        P[AP.l_beta] * betaa
+        + P[AP.l_q] * qa
+        + P[AP.l_r] * ra
+        + (P[AP.l_betaalpha] * betaa + P[AP.l_ralpha] * ra) * dalphaa
+        + P[AP.l_p] * pa
+        - P[AP.i1] * q * r
     )
-    out[1] = (
-        P[MBAR_ALPHA] * dalphaa
-        + P[MBAR_Q] * q
-        + P[I2] * p * r
-        - P[M_ALPHADOT] * p * beta
-        + P[M_ALPHADOT] * grav
-        + (P[MBAR_Q] - P[M_ALPHADOT]) * (qa - q)
+    out[X.q] = (
+        P[AP.mbar_alpha] * dalphaa
+        + P[AP.mbar_q] * q
+        + P[AP.i2] * p * r
+        - P[AP.m_alphadot] * p * beta
+        + P[AP.m_alphadot] * grav
+        + (P[AP.mbar_q] - P[AP.m_alphadot]) * (qa - q)
     )
-    out[2] = P[N_BETA] * betaa + P[N_R] * ra + P[N_P] * pa + P[N_PALPHA] * pa * dalphaa - P[I3] * p * q + P[N_Q] * qa
-    out[3] = q - p * beta + P[Z_ALPHA] * dalphaa + grav
-    out[4] = P[Y_BETA] * betaa + p * (P[SIN_ALPHA0] + dalpha) - r * P[COS_ALPHA0] + gv * cth * sphi
-    out[5] = p + q * tth * sphi + r * tth * cphi
-    out[6] = q * cphi - r * sphi
+    out[X.r] = (
+        P[AP.n_beta] * betaa
+        + P[AP.n_r] * ra
+        + P[AP.n_p] * pa
+        + P[AP.n_palpha] * pa * dalphaa
+        - P[AP.i3] * p * q
+        + P[AP.n_q] * qa
+    )
+    out[X.alpha] = q - p * beta + P[AP.z_alpha] * dalphaa + grav
+    out[X.beta] = P[AP.y_beta] * betaa + p * (P[AP.sin_alpha0] + dalpha) - r * P[AP.cos_alpha0] + gv * cth * sphi
+    out[X.phi] = p + q * tth * sphi + r * tth * cphi
+    out[X.theta] = q * cphi - r * sphi
 
 
 @kernel
@@ -88,12 +133,12 @@ def air_state_kernel(x, gust, xa):
     """The air-relative state into ``xa``: ``gust`` = (p_g, q_g, r_g, w_g / V, v_g / V) (rad/s, rad), the
     air's rotation and velocity in body axes; the aircraft moves relative to the air at p - p_g, ...,
     alpha - w_g / V, beta - v_g / V (small angles); phi and theta are copied."""
-    for i in range(3):
-        xa[i] = x[i] - gust[i]
-    xa[3] = x[3] - gust[3]
-    xa[4] = x[4] - gust[4]
-    xa[5] = x[5]
-    xa[6] = x[6]
+    for i in range(3):  # p, q, r
+        xa[X.p + i] = x[X.p + i] - gust[GUST.p + i]
+    xa[X.alpha] = x[X.alpha] - gust[GUST.w]
+    xa[X.beta] = x[X.beta] - gust[GUST.v]
+    xa[X.phi] = x[X.phi]
+    xa[X.theta] = x[X.theta]
 
 
 @kernel
@@ -101,16 +146,16 @@ def control_derivatives(x, P):
     """The entries of B(x) that Eq. (1) makes nonzero, as a tuple: (B_p,da, B_p,dr, B_q,de, B_r,da, B_r,dr,
     B_alpha,de, B_beta,da, B_beta,dr). Rows (p, q, r) are the decoupling matrix D1 of Eq. (4); only the
     aileron entries depend on the state (through dalpha)."""
-    dalpha = x[3] - P[ALPHA0]
+    dalpha = x[X.alpha] - P[AP.alpha0]
     return (
-        P[L_DA] + P[L_ALPHADA] * dalpha,
-        P[L_DR],
-        P[MBAR_DE],
-        P[N_DA] + P[N_ALPHADA] * dalpha,
-        P[N_DR],
-        P[Z_DE],
-        P[Y_DA],
-        P[Y_DR],
+        P[AP.l_da] + P[AP.l_alphada] * dalpha,
+        P[AP.l_dr],
+        P[AP.mbar_de],
+        P[AP.n_da] + P[AP.n_alphada] * dalpha,
+        P[AP.n_dr],
+        P[AP.z_de],
+        P[AP.y_da],
+        P[AP.y_dr],
     )
 
 
@@ -119,11 +164,11 @@ def input_matrix_kernel(x, P, out):
     """B(x) of Eq. (1) into ``out`` (7, 3)."""
     b_pa, b_pr, b_qe, b_ra, b_rr, b_ae, b_ba, b_br = control_derivatives(x, P)
     out[:] = 0.0
-    out[0, 0], out[0, 1] = b_pa, b_pr
-    out[1, 2] = b_qe
-    out[2, 0], out[2, 1] = b_ra, b_rr
-    out[3, 2] = b_ae
-    out[4, 0], out[4, 1] = b_ba, b_br
+    out[X.p, U.da], out[X.p, U.dr] = b_pa, b_pr
+    out[X.q, U.de] = b_qe
+    out[X.r, U.da], out[X.r, U.dr] = b_ra, b_rr
+    out[X.alpha, U.de] = b_ae
+    out[X.beta, U.da], out[X.beta, U.dr] = b_ba, b_br
 
 
 @kernel
@@ -138,11 +183,11 @@ def xdot_air_trig_kernel(x, xa, u, P, out, sphi, cphi, sth, cth):
     alpha."""
     drift_air_trig_kernel(x, xa, P, out, sphi, cphi, sth, cth)
     b_pa, b_pr, b_qe, b_ra, b_rr, b_ae, b_ba, b_br = control_derivatives(xa, P)
-    out[0] += b_pa * u[0] + b_pr * u[1]
-    out[1] += b_qe * u[2]
-    out[2] += b_ra * u[0] + b_rr * u[1]
-    out[3] += b_ae * u[2]
-    out[4] += b_ba * u[0] + b_br * u[1]
+    out[X.p] += b_pa * u[U.da] + b_pr * u[U.dr]
+    out[X.q] += b_qe * u[U.de]
+    out[X.r] += b_ra * u[U.da] + b_rr * u[U.dr]
+    out[X.alpha] += b_ae * u[U.de]
+    out[X.beta] += b_ba * u[U.da] + b_br * u[U.dr]
 
 
 @kernel
@@ -150,30 +195,36 @@ def xdot_air_kernel(x, u, gust, P, out, xa):
     """x' = f + B u in moving air into ``out`` (7,); ``gust`` as ``air_state_kernel`` reads it, ``xa``
     (7,) scratch for the air-relative state."""
     air_state_kernel(x, gust, xa)
-    xdot_air_trig_kernel(x, xa, u, P, out, math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6]))
+    xdot_air_trig_kernel(x, xa, u, P, out, *trig(x))
 
 
 @kernel
 def xdot_kernel(x, u, P, out):
     """x' = f(x) + B(x) u into ``out`` (7,)."""
-    xdot_trig_kernel(x, u, P, out, math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6]))
+    xdot_trig_kernel(x, u, P, out, *trig(x))
 
 
-#: Layout of the flat RK4 scratch (``rk4_kernel``): the four stage states, then the four slopes, 7 each,
-#: then the air-relative state (moving air only).
-RK4_STAGES, RK4_SLOPES, RK4_AIR, RK4_SIZE = 0, 28, 56, 63
+#: The flat RK4 scratch of ``rk4_kernel``.
+RK4 = Layout(
+    "RK4 scratch",
+    (
+        ("stages", 4 * NX, "the four stage states at which the slopes are taken (t, t + h/2, t + h/2, t + h)"),
+        ("slopes", 4 * NX, "the four slopes"),
+        ("air", NX, "the air-relative state (moving air only)"),
+    ),
+)
 
 
 @kernel
 def rk4_kernel(x, u, h, P, W):
     """One classical RK4 step of Eq. (1) with u held, advancing x (7,) in place.
 
-    ``W`` (``RK4_SIZE``,) is scratch; on return ``W[RK4_STAGES + 7 k : ... + 7]`` holds the state at which
-    slope k was taken (at t, t + h/2, t + h/2, t + h) and ``W[RK4_SLOPES + 7 k : ... + 7]`` the slope, so
+    ``W`` (``RK4.size``,) is scratch; on return ``W[RK4.stages + 7 k : ... + 7]`` holds the state at which
+    slope k was taken (at t, t + h/2, t + h/2, t + h) and ``W[RK4.slopes + 7 k : ... + 7]`` the slope, so
     that a caller can integrate quantities driven by the state (the controller's integrators) with the
     same stages.
     """
-    rk4_trig_kernel(x, u, h, P, W, math.sin(x[5]), math.cos(x[5]), math.sin(x[6]), math.cos(x[6]))
+    rk4_trig_kernel(x, u, h, P, W, *trig(x))
 
 
 @kernel
@@ -186,26 +237,27 @@ def rk4_trig_kernel(x, u, h, P, W, sphi, cphi, sth, cth):
 def rk4_air_trig_kernel(x, u, gust, h, P, W, sphi, cphi, sth, cth, moving):
     """``rk4_trig_kernel`` in moving air (``moving``): the gust (as ``air_state_kernel`` reads it) held over
     the step; in still air ``gust`` is not read."""
-    x1, x2, x3, x4 = W[0:7], W[7:14], W[14:21], W[21:28]
-    k1, k2, k3, k4 = W[28:35], W[35:42], W[42:49], W[49:56]
-    xa = W[RK4_AIR : RK4_AIR + 7]
-    for i in range(7):
+    st, sl = RK4.stages, RK4.slopes
+    x1, x2, x3, x4 = W[st : st + NX], W[st + NX : st + 2 * NX], W[st + 2 * NX : st + 3 * NX], W[st + 3 * NX : sl]
+    k1, k2, k3, k4 = W[sl : sl + NX], W[sl + NX : sl + 2 * NX], W[sl + 2 * NX : sl + 3 * NX], W[sl + 3 * NX : RK4.air]
+    xa = W[RK4.air : RK4.air + NX]
+    for i in range(NX):
         x1[i] = x[i]
     if moving:
         air_state_kernel(x1, gust, xa)
         xdot_air_trig_kernel(x1, xa, u, P, k1, sphi, cphi, sth, cth)
     else:
         xdot_trig_kernel(x1, u, P, k1, sphi, cphi, sth, cth)
-    for i in range(7):
+    for i in range(NX):
         x2[i] = x[i] + 0.5 * h * k1[i]
     _slope(x2, u, gust, P, k2, xa, moving)
-    for i in range(7):
+    for i in range(NX):
         x3[i] = x[i] + 0.5 * h * k2[i]
     _slope(x3, u, gust, P, k3, xa, moving)
-    for i in range(7):
+    for i in range(NX):
         x4[i] = x[i] + h * k3[i]
     _slope(x4, u, gust, P, k4, xa, moving)
-    for i in range(7):
+    for i in range(NX):
         x[i] = x1[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
@@ -238,7 +290,7 @@ def _batched_B(X, P, out):
 @njit(cache=True, error_model="numpy")
 def _batched_rk4(X, U, dt, P, substeps, out):
     h = dt / substeps
-    W = np.empty(RK4_SIZE)
+    W = np.empty(RK4.size)
     for n in range(X.shape[0]):
         out[n] = X[n]
         for _ in range(substeps):

@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from .jit import kernel
+from .packing import Layout
 from .validation import number
 
 __all__ = [
@@ -30,7 +31,9 @@ __all__ = [
     "reference_kernel",
     "reference_phase",
     "reference_from_phase",
-    "REF_SIZE",
+    "REF",
+    "RV",
+    "PHASE",
     "ZETA_C",
     "ROLL_RATE",
 ]
@@ -38,11 +41,41 @@ __all__ = [
 ZETA_C = 0.707
 ROLL_RATE = 1.5
 
-# Layout of the packed reference vector (``Reference.packed``) read by the kernels: the initial and terminal
-# values of the three slots, lambda_c, zeta_c, t0, the roll-rate constant, then the filter constants derived
-# from lambda_c and zeta_c (wd, C = lambda_c / wd and k = C^2 of the closed form above).
-REF_INITIAL, REF_TERMINAL, REF_LAMBDA, REF_ZETA, REF_T0, REF_ROLL, REF_WD, REF_C, REF_K = 0, 3, 6, 7, 8, 9, 10, 11, 12
-REF_SIZE = 13
+#: The packed reference (``Reference.packed``) the kernels read.
+REF = Layout(
+    "Reference.packed",
+    (
+        ("initial", 3, "initial values of the three slots"),
+        ("terminal", 3, "terminal values gamma*"),
+        ("lambda_c", 1, "lambda_c, 1/s"),
+        ("zeta_c", 1, "zeta_c"),
+        ("t0", 1, "start time, s"),
+        ("roll_rate", 1, "the roll-rate profile's constant, 1/s (0: slot 0 is an Eq. (40) filter)"),
+        ("wd", 1, "wd = wn_c sqrt(1 - zeta_c^2), derived"),
+        ("c", 1, "C = lambda_c / wd of the closed form, derived"),
+        ("k", 1, "k = C^2, derived"),
+    ),
+)
+#: The phase of a reference at tau = t - t0 (``reference_phase``), from which ``reference_from_phase`` evaluates it.
+PHASE = Layout(
+    "reference phase",
+    (
+        ("decay", 1, "exp(-lambda_c tau)"),
+        ("cos", 1, "cos(wd tau)"),
+        ("sin", 1, "sin(wd tau)"),
+        ("roll_decay", 1, "exp(-roll_rate tau)"),
+    ),
+)
+#: A reference evaluated at one time (``reference_kernel``'s output): the three slots' values, first and
+#: second derivatives.
+RV = Layout(
+    "reference values",
+    (
+        ("value", 3, "gamma_c of the three slots"),
+        ("rate", 3, "their first derivatives"),
+        ("accel", 3, "their second derivatives"),
+    ),
+)
 
 
 def damped_frequency(lambda_c: float, zeta_c: float) -> float:
@@ -56,7 +89,7 @@ def reference_from_phase(refp, ex, cs, sn, er, out):
     tau)`` and, for the roll-rate slot, ``er = exp(-roll_rate tau)``; into the flat ``out`` (9,):
     values of the three slots, then first derivatives, then second derivatives. The three filters share
     lambda_c, so one phase serves all of them."""
-    lam, rate, wd, c, k = refp[REF_LAMBDA], refp[REF_ROLL], refp[REF_WD], refp[REF_C], refp[REF_K]
+    lam, rate, wd, c, k = refp[REF.lambda_c], refp[REF.roll_rate], refp[REF.wd], refp[REF.c], refp[REF.k]
     g = 1.0 + k - k * cs + c * sn  # A + B cos + C sin with A = 1 + k, B = -k, C = lambda_c / wd
     g1 = wd * (k * sn + c * cs)
     g2 = -wd * wd * (-k * cs + c * sn)
@@ -64,39 +97,39 @@ def reference_from_phase(refp, ex, cs, sn, er, out):
     f1 = ex * (g1 - lam * g)
     f2 = ex * (g2 - 2.0 * lam * g1 + lam * lam * g)
     for j in range(3):
-        e0 = refp[REF_INITIAL + j] - refp[REF_TERMINAL + j]
-        out[j] = refp[REF_TERMINAL + j] + e0 * f0
-        out[3 + j] = e0 * f1
-        out[6 + j] = e0 * f2
+        e0 = refp[REF.initial + j] - refp[REF.terminal + j]
+        out[RV.value + j] = refp[REF.terminal + j] + e0 * f0
+        out[RV.rate + j] = e0 * f1
+        out[RV.accel + j] = e0 * f2
     if rate > 0.0:
-        e0 = refp[REF_INITIAL] - refp[REF_TERMINAL]
-        out[0] = refp[REF_TERMINAL] + e0 * er
-        out[3] = -rate * e0 * er
-        out[6] = rate * rate * e0 * er
+        e0 = refp[REF.initial] - refp[REF.terminal]
+        out[RV.value] = refp[REF.terminal] + e0 * er
+        out[RV.rate] = -rate * e0 * er
+        out[RV.accel] = rate * rate * e0 * er
 
 
 @kernel
 def reference_phase(refp, tau, out):
     """(exp(-lambda_c tau), cos(wd tau), sin(wd tau), exp(-roll_rate tau)) into ``out`` (4,)."""
-    wd = refp[REF_WD]
-    out[0] = math.exp(-refp[REF_LAMBDA] * tau)
-    out[1] = math.cos(wd * tau)
-    out[2] = math.sin(wd * tau)
-    out[3] = math.exp(-refp[REF_ROLL] * tau)
+    wd = refp[REF.wd]
+    out[PHASE.decay] = math.exp(-refp[REF.lambda_c] * tau)
+    out[PHASE.cos] = math.cos(wd * tau)
+    out[PHASE.sin] = math.sin(wd * tau)
+    out[PHASE.roll_decay] = math.exp(-refp[REF.roll_rate] * tau)
 
 
 @kernel
 def reference_kernel(refp, t, out):
     """Evaluate a packed reference at time t into the flat ``out`` (9,) (see ``reference_from_phase``).
     Before ``t0`` it rests at its initial value."""
-    tau = max(t - refp[REF_T0], 0.0)
-    wd = refp[REF_WD]
+    tau = max(t - refp[REF.t0], 0.0)
+    wd = refp[REF.wd]
     reference_from_phase(
         refp,
-        math.exp(-refp[REF_LAMBDA] * tau),
+        math.exp(-refp[REF.lambda_c] * tau),
         math.cos(wd * tau),
         math.sin(wd * tau),
-        math.exp(-refp[REF_ROLL] * tau),
+        math.exp(-refp[REF.roll_rate] * tau),
         out,
     )
 
@@ -150,7 +183,7 @@ class Reference:
         """(value, first, second derivative) at t: shape (3, 3), or (len(t), 3, 3) for an array of times."""
         packed = self.packed
         times = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        out = np.empty((times.size, 9))
+        out = np.empty((times.size, RV.size))
         for i, ti in enumerate(times):
             reference_kernel(packed, ti, out[i])
         out = out.reshape(times.size, 3, 3)

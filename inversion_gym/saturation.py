@@ -59,15 +59,18 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .dynamics import control_derivatives
+from .dynamics import U, control_derivatives
 from .jit import kernel
-from .reference import reference_kernel
+from .packing import Layout
+from .reference import RV, reference_kernel
 from .validation import flag, number, numbers
 
 __all__ = [
     "Saturation",
     "SATURATION_MODES",
     "SATURATION_OPTIONS",
+    "LAW_NAMES",
+    "SAT",
     "prioritized_allocation",
     "command_excess",
     "governor_target",
@@ -94,11 +97,46 @@ SATURATION_MODES = (
     "reconfigure",
     "anti_windup+governor+attitude+reconfigure",
 )
-#: Layout of ``Saturation.packed``.
-SAT_ANTI_WINDUP, SAT_GOVERNOR, SAT_LIMITS, SAT_GAIN, SAT_TIME_CONSTANT, SAT_ALLOCATION = 0, 1, 2, 5, 6, 7
-SAT_ATTITUDE, SAT_THETA_ON, SAT_ATTITUDE_GAIN = 8, 9, 10
-SAT_RECONFIGURE, SAT_BETA_HOLD, SAT_ALPHA_BAND, SAT_ALPHA_RATE, SAT_ROLL_RATE_MAX = 11, 12, 13, 14, 15
-SAT_RECONFIGURE_GAIN, SAT_RECONFIGURE_RATE_GAIN, SAT_MONITOR_TOL, SAT_MONITOR_SAMPLES, SAT_SIZE = 16, 17, 18, 19, 20
+#: The laws by their mode names, named once: the docs, the reports and the benchmark call each law so.
+LAW_NAMES = {
+    "none": "the paper's law",
+    "anti_windup": "the anti-windup law",
+    "governor": "the governed law",
+    "anti_windup+governor": "the hedged law",
+    "allocation": "the allocation law",
+    "anti_windup+allocation": "the anti-windup + allocation law",
+    "anti_windup+governor+allocation": "the hedged law with allocation",
+    "attitude": "the attitude-protected law",
+    "anti_windup+governor+attitude": "the hedged law with attitude protection",
+    "reconfigure": "the reconfigured law",
+    "anti_windup+governor+attitude+reconfigure": "the hedged law with attitude protection and reconfiguration",
+}
+#: Layout of ``Saturation.packed`` (angles in rad, rates in rad/s).
+SAT = Layout(
+    "Saturation.packed",
+    (
+        ("anti_windup", 1, "1 with the anti-windup, else 0"),
+        ("governor", 1, "1 with the reference governor"),
+        ("limits", 3, "the surfaces' position limits, rad"),
+        ("governor_gain", 1, "the governor's gain"),
+        ("governor_time_constant", 1, "its time constant T, s"),
+        ("allocation", 1, "1 with the prioritized allocation"),
+        ("attitude", 1, "1 with the pitch-attitude protection"),
+        ("theta_on", 1, "theta_on, rad"),
+        ("attitude_gain", 1, "k, rad of alpha per rad of theta"),
+        ("reconfigure", 1, "1 with the elevator-out reconfiguration"),
+        ("beta_hold", 1, "the elevator-out law's sideslip hold, rad"),
+        ("alpha_band", 1, "its alpha band, rad"),
+        ("alpha_rate", 1, "its alpha rate limit, rad/s"),
+        ("roll_rate_max", 1, "its roll-rate limit, rad/s"),
+        ("reconfigure_gain", 1, "its alpha and beta gain, 1/s"),
+        ("reconfigure_rate_gain", 1, "its rate-loop gain, 1/s"),
+        ("monitor_tol", 1, "the surface monitor's tolerance, rad"),
+        ("monitor_samples", 1, "its samples in a row"),
+    ),
+)
+#: The fields given in deg/s (the others' angles in deg).
+RATES = ("alpha_rate", "roll_rate_max")
 #: The elevator-out law keeps |beta| at least this far from zero where it divides by beta (deg).
 BETA_FLOOR_DEG = 1.0
 
@@ -180,29 +218,21 @@ class Saturation:
 
     @property
     def packed(self) -> np.ndarray:
-        """The vector the kernels read."""
-        return np.array(
-            [
-                float(self.anti_windup),
-                float(self.governor),
-                *np.radians(self.limits_deg),
-                self.governor_gain,
-                self.governor_time_constant,
-                float(self.allocation),
-                float(self.attitude),
-                math.radians(self.theta_on_deg),
-                self.attitude_gain,
-                float(self.reconfigure),
-                math.radians(self.beta_hold_deg),
-                math.radians(self.alpha_band_deg),
-                math.radians(self.alpha_rate_deg_s),
-                math.radians(self.roll_rate_max_deg_s),
-                self.reconfigure_gain,
-                self.reconfigure_rate_gain,
-                math.radians(self.monitor_tol_deg),
-                float(self.monitor_samples),
-            ]
-        )
+        """The vector the kernels read (``SAT``)."""
+        out = np.empty(SAT.size)
+        for name in SATURATION_OPTIONS:
+            out[SAT[name]] = float(getattr(self, name))
+        out[SAT["limits"]] = np.radians(self.limits_deg)
+        out[SAT.governor_gain] = self.governor_gain
+        out[SAT.governor_time_constant] = self.governor_time_constant
+        out[SAT.theta_on] = math.radians(self.theta_on_deg)
+        out[SAT.attitude_gain] = self.attitude_gain
+        for name in ("beta_hold", "alpha_band", "alpha_rate", "roll_rate_max", "monitor_tol"):
+            out[SAT[name]] = math.radians(getattr(self, name + ("_deg_s" if name in RATES else "_deg")))
+        out[SAT.reconfigure_gain] = self.reconfigure_gain
+        out[SAT.reconfigure_rate_gain] = self.reconfigure_rate_gain
+        out[SAT.monitor_samples] = float(self.monitor_samples)
+        return out
 
     @classmethod
     def parse(cls, spec, limits_deg=(21.5, 30.0, 25.0)) -> Saturation:
@@ -236,8 +266,8 @@ class Saturation:
 def command_excess(u, sat):
     """e = max_i |u_i| / limit_i: above 1 the law asks a surface for more than it has."""
     e = 0.0
-    for i in range(3):
-        e = max(e, abs(u[i]) / sat[SAT_LIMITS + i])
+    for i in range(U.size):
+        e = max(e, abs(u[i]) / sat[SAT.limits + i])
     return e
 
 
@@ -246,7 +276,7 @@ def governor_target(excess, sat):
     """kappa* = clip(1 - gain (e - 1), 0, 1): 1 within the limits, 0 at e >= 1 + 1 / gain."""
     if not excess > 1.0:
         return 1.0
-    return max(1.0 - sat[SAT_GAIN] * (excess - 1.0), 0.0)
+    return max(1.0 - sat[SAT.governor_gain] * (excess - 1.0), 0.0)
 
 
 @kernel
@@ -254,7 +284,7 @@ def saturation_response(u, sat):
     """What the options make of the law's command u: (e, hold the integrators?, kappa*). The hold is the
     anti-windup's (e > 1); kappa* is the governor's target (``governor_target``)."""
     e = command_excess(u, sat)
-    return e, sat[SAT_ANTI_WINDUP] > 0.0 and e > 1.0, governor_target(e, sat)
+    return e, sat[SAT.anti_windup] > 0.0 and e > 1.0, governor_target(e, sat)
 
 
 @kernel
@@ -263,13 +293,13 @@ def prioritized_allocation(u, x, P, sat):
     is set to it and the rudder re-solved from the yaw row of D1 (Eq. 4 of the design model ``P``),
     ``dr += B_r,da (da - da_lim) / B_r,dr``, so that B_r,da da + B_r,dr dr is unchanged. A no-op without
     the option or within the limit."""
-    limit = sat[SAT_LIMITS]
-    if not (sat[SAT_ALLOCATION] > 0.0 and abs(u[0]) > limit):
+    limit = sat[SAT.limits + U.da]
+    if not (sat[SAT.allocation] > 0.0 and abs(u[U.da]) > limit):
         return
     _, _, _, b_ra, b_rr, _, _, _ = control_derivatives(x, P)
-    da = math.copysign(limit, u[0])
-    u[1] += b_ra * (u[0] - da) / b_rr
-    u[0] = da
+    da = math.copysign(limit, u[U.da])
+    u[U.dr] += b_ra * (u[U.da] - da) / b_rr
+    u[U.da] = da
 
 
 @kernel
@@ -277,7 +307,7 @@ def elevator_monitor(count, predicted, measured, sat):
     """The reconfiguration's surface monitor at one control sample: the number of samples in a row on
     which the measured elevator position has missed the actuator model's one-step prediction by more than
     the tolerance (0 without the option). The elevator is out once it reaches ``monitor_samples``."""
-    if not (sat[SAT_RECONFIGURE] > 0.0 and abs(measured - predicted) > sat[SAT_MONITOR_TOL]):
+    if not (sat[SAT.reconfigure] > 0.0 and abs(measured - predicted) > sat[SAT.monitor_tol]):
         return 0.0
     return count + 1.0
 
@@ -285,19 +315,19 @@ def elevator_monitor(count, predicted, measured, sat):
 @kernel
 def elevator_out(count, sat):
     """Whether the monitor's count says the elevator has stopped answering."""
-    return sat[SAT_RECONFIGURE] > 0.0 and count >= sat[SAT_MONITOR_SAMPLES]
+    return sat[SAT.reconfigure] > 0.0 and count >= sat[SAT.monitor_samples]
 
 
 @kernel
 def governor_rate(kappa, target, sat):
     """kappa' = (kappa* - kappa) / T."""
-    return (target - kappa) / sat[SAT_TIME_CONSTANT]
+    return (target - kappa) / sat[SAT.governor_time_constant]
 
 
 @kernel
 def advance_governor(tau, kappa, target, dt, sat):
     """(tau, kappa) after dt with the target held: kappa relaxes to it exponentially and tau integrates it."""
-    tc = sat[SAT_TIME_CONSTANT]
+    tc = sat[SAT.governor_time_constant]
     decay = math.exp(-dt / tc)
     return tau + target * dt + (kappa - target) * tc * (1.0 - decay), target + (kappa - target) * decay
 
@@ -307,5 +337,5 @@ def governed_reference(refp, tau, kappa, out):
     """The reference the governed law flies, into ``out`` (9,): z_c(tau), kappa z_c'(tau), kappa^2 z_c''(tau)."""
     reference_kernel(refp, tau, out)
     for j in range(3):
-        out[3 + j] *= kappa
-        out[6 + j] *= kappa * kappa
+        out[RV.rate + j] *= kappa
+        out[RV.accel + j] *= kappa * kappa

@@ -14,26 +14,12 @@ from numba import njit
 from scipy.integrate import solve_ivp
 
 from .aircraft import AircraftParams
-from .dynamics import xdot_kernel
-from .inversion import (
-    OUTPUT_INDEX,
-    SINGULAR_SETS,
-    Gains,
-    SingularSetError,
-    control_given_ref,
-    protect_attitude,
-    task_index,
-    tracked_slots,
-)
+from .dynamics import trig, xdot_kernel
+from .inversion import OUTPUT_INDEX, SINGULAR_SETS, Gains, SingularSetError, task_index, tracked_slots
+from .law import law_at_sample
+from .packing import Layout
 from .reference import Reference, reference_kernel
-from .saturation import (
-    SAT_GOVERNOR,
-    Saturation,
-    governed_reference,
-    governor_rate,
-    prioritized_allocation,
-    saturation_response,
-)
+from .saturation import SAT, Saturation, governor_rate
 from .scenarios import Scenario, initial_state
 
 __all__ = ["SimResult", "simulate", "simulate_scenario"]
@@ -42,22 +28,52 @@ __all__ = ["SimResult", "simulate", "simulate_scenario"]
 # ---------------------------------------------------------------------------------------------------
 # Continuous-time closed loop
 # ---------------------------------------------------------------------------------------------------
+#: The closed loop's state s: the aircraft's x, the integrators and, with the governor, (tau, kappa).
+SIM = Layout(
+    "closed-loop state",
+    (
+        ("x", 7, "the aircraft state"),
+        ("xi", 4, "the law's integrators"),
+        ("tau", 1, "the references' time (with the governor only)"),
+        ("kappa", 1, "its rate (with the governor only)"),
+    ),
+)
+
+
 @njit(cache=True, error_model="numpy")
 def _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid):
-    """The law at the closed-loop state s = (x, xi[, tau, kappa]): the commanded reference at t, or the
-    governed one at (tau, kappa); the integrators held by the anti-windup. Returns (status, nearness,
-    command excess)."""
-    ref, fd = np.empty(9), np.empty(7)
-    if sat[SAT_GOVERNOR] > 0.0:
-        governed_reference(refp, s[11], s[12], ref)
-    else:
-        reference_kernel(refp, t, ref)
-    protected = protect_attitude(task, s[:7], ref, sat)
-    status, near_d, near_g = control_given_ref(task, s[:7], s[7:11], ref, Pdesign, gains, u, yc, ycd, xid, fd)
-    _, held, target = saturation_response(u, sat)
-    prioritized_allocation(u, s[:7], Pdesign, sat)
-    if held or protected:
-        xid[:] = 0.0
+    """The law (``law.law_at_sample``) at the closed-loop state s (``SIM``) and time t; the governor, if on,
+    at s's (tau, kappa). Returns (status, nearness of the set reached, kappa*)."""
+    commanded, law_ref, fd, surfaces = np.empty(9), np.empty(9), np.empty(7), np.zeros(3)
+    reference_kernel(refp, t, commanded)
+    x, xi = s[SIM.x : SIM.x + 7], s[SIM.xi : SIM.xi + 4]
+    tau, kappa = (s[SIM.tau], s[SIM.kappa]) if sat[SAT.governor] > 0.0 else (t, 1.0)
+    sphi, cphi, sth, cth = trig(x)
+    status, near_d, near_g, _, _, target = law_at_sample(
+        task,
+        x,
+        xi,
+        commanded,
+        refp,
+        tau,
+        kappa,
+        True,
+        Pdesign,
+        gains,
+        sat,
+        False,
+        surfaces,
+        sphi,
+        cphi,
+        sth,
+        cth,
+        law_ref,
+        u,
+        yc,
+        ycd,
+        xid,
+        fd,
+    )  # no surface faults here: the elevator is never out
     return status, near_d if status == 1 else near_g, target
 
 
@@ -67,12 +83,12 @@ def _rhs_kernel(task, t, s, refp, Pplant, Pdesign, gains, sat, out):
     u, yc, ycd, xid = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
     status, nearness, target = _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid)
     xd = np.empty(7)
-    xdot_kernel(s[:7], u, Pplant, xd)
-    out[:7] = xd
-    out[7:11] = xid
-    if sat[SAT_GOVERNOR] > 0.0:
-        out[11] = s[12]
-        out[12] = governor_rate(s[12], target, sat)
+    xdot_kernel(s[SIM.x : SIM.x + 7], u, Pplant, xd)
+    out[SIM.x : SIM.x + 7] = xd
+    out[SIM.xi : SIM.xi + 4] = xid
+    if sat[SAT.governor] > 0.0:
+        out[SIM.tau] = s[SIM.kappa]
+        out[SIM.kappa] = governor_rate(s[SIM.kappa], target, sat)
     return status, nearness
 
 
@@ -153,7 +169,7 @@ def simulate(
     sat = Saturation.parse(saturation)
     tid = task_index(task)
     gains = Gains.paper(task) if gains is None else gains
-    g = np.append(gains.array, singular_tol)
+    g = gains.packed(singular_tol)
     refp, satp = reference.packed, sat.packed
     parts = [
         initial_state(plant.alpha0) if x0 is None else np.asarray(x0, float),
@@ -179,8 +195,8 @@ def simulate(
     m = len(ts)
     U, YC, YCD, REF = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 9))
     _samples_kernel(tid, ts, S, refp, Pd, g, satp, U, YC, YCD, REF)
-    tau = S[:, 11].copy() if sat.governor else None
-    return SimResult(task, ts, S[:, :7], S[:, 7:11], U, YC, YCD, REF.reshape(m, 3, 3), tau)
+    tau = S[:, SIM.tau].copy() if sat.governor else None
+    return SimResult(task, ts, S[:, SIM["x"]], S[:, SIM["xi"]], U, YC, YCD, REF.reshape(m, 3, 3), tau)
 
 
 def simulate_scenario(sc: Scenario, **kwargs) -> SimResult:

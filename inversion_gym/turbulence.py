@@ -36,6 +36,7 @@ import scipy.linalg
 from numba import njit
 
 from .jit import kernel
+from .packing import Layout
 from .validation import choice, number
 
 __all__ = [
@@ -48,12 +49,19 @@ __all__ = [
     "stationary_covariance",
     "gust_record",
     "GUST_NAMES",
+    "GUST_OUT",
+    "PACKED",
 ]
 
 #: info["gust"] entries: ft/s, then rad/s.
 GUST_NAMES = ("u_g", "v_g", "w_g", "p_g", "q_g", "r_g")
+#: The gust the filters give (``gust_output``, info["gust"]).
+GUST_OUT = Layout(
+    "gust",
+    tuple((name, 1, "ft/s" if name in ("u_g", "v_g", "w_g") else "rad/s") for name in GUST_NAMES),
+)
 #: Filter states: u (1), v (2), w (2), p (1), q (1), r (1); white-noise channels u, v, w, p.
-NG_STATE, NG_NOISE, NG_OUT = 8, 4, 6
+NG_STATE, NG_NOISE, NG_OUT = 8, 4, GUST_OUT.size
 #: Intensity of the unit white noises: with the one-sided spectra above, |H(j omega)|^2 = Phi(omega)
 #: needs noise of two-sided intensity pi (variance = (1 / pi) * pi * integral_0^inf Phi).
 NOISE_INTENSITY = math.pi
@@ -333,12 +341,21 @@ def gust_output(xg, c, out):
         out[i] = acc
 
 
+#: The sampled filters as the env kernel reads them (``packed``), each matrix flattened row-major.
+PACKED = Layout(
+    "turbulence.packed",
+    (
+        ("ad", NG_STATE * NG_STATE, "Ad: the filters' state transition over a control step"),
+        ("ld", NG_STATE * NG_STATE, "Ld: the step's noise factor (Ld Ld^T its covariance)"),
+        ("c", NG_OUT * NG_STATE, "C: the gust from the filters' state"),
+        ("lp", NG_STATE * NG_STATE, "Lp: a square root of the stationary covariance"),
+    ),
+)
+
+
 def packed(turb: Turbulence, dt: float) -> np.ndarray:
-    """(Ad, Ld, C, Lp) flattened row-major, the env kernel's turbulence constants (``PACKED_SIZE``)."""
+    """(Ad, Ld, C, Lp) flattened row-major, the env kernel's turbulence constants (``PACKED``)."""
     return np.concatenate([m.ravel() for m in discretize(turb, dt)])
-
-
-PACKED_SIZE = 3 * NG_STATE * NG_STATE + NG_OUT * NG_STATE
 
 
 def gust_record(turb: Turbulence, dt: float, n: int, key: int) -> np.ndarray:

@@ -13,9 +13,11 @@ import pytest
 import torch
 from inversion_gym.agents import IncrementalExpert, InversionExpert
 from inversion_gym.agents.bc import ExpertAnchor, behaviour_clone, collect_expert_data
-from inversion_gym.agents.expert import make_expert
-from inversion_gym.agents.io import CLIError, algo_of, load_agent, parse_kv
+from inversion_gym.agents.errors import CLIError
+from inversion_gym.agents.loading import load_agent, make_expert
 from inversion_gym.agents.residual import ALGOS, ActorWarmup, actor_modules, zero_init_actor
+from inversion_gym.agents.yaml12 import parse_kv
+from inversion_gym.agents.zips import algo_of
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecMonitor
 
@@ -401,8 +403,7 @@ def test_train_cli_saves_run_and_resume_continues_the_count(tmp_path):
 def test_runs_started_together_get_their_own_folders(tmp_path, monkeypatch):
     """Two runs that scanned for the next number before either made its folder still get two folders: the
     second finds N taken at mkdir and moves on (a scan that is stale by then is what a race gives)."""
-    sys.path.insert(0, str(ROOT))
-    import train
+    from inversion_gym.agents import experiment as train
 
     monkeypatch.setattr(train, "highest_run", lambda base, name: 0)  # both scans saw no run
     first = train.next_run_dir(tmp_path, "sac", "InversionGym/PhiAlphaBeta-v0")
@@ -418,7 +419,7 @@ def test_hyperparameter_files_have_defaults_and_named_recipes():
         table = yaml.safe_load((HYPERPARAMS / f"{algo}.yml").read_text())
         assert "default" in table
         assert not any(entry.get("env_kwargs") for entry in table.values())  # a plain id flies gym.make's env
-    for recipe in ("sac_residual_phi_alpha_beta", "td3_phi_alpha_beta", "ppo_phi_alpha_beta", "sac_direct"):
+    for recipe in ("sac_residual_phi_alpha_beta", "sac_direct"):
         table = yaml.safe_load((HYPERPARAMS / f"{recipe}.yml").read_text())
         assert table["InversionGym/PhiAlphaBeta-v0"]["env_kwargs"]["uncertainty"] == "uniform"
     shipped = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta.zip")[1]["env_kwargs"]

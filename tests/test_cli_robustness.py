@@ -4,24 +4,25 @@ output paths checked before any folder is made, foreign zips, interrupted CLIs."
 import json
 import os
 import signal
-import sys
 import zipfile
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from inversion_gym.agents.checkpoints import ResumableEvalCallback, atomic_file, deferred_signals, load_history
-from inversion_gym.agents.io import CLIError, check_agent_zip, load_agent, parse_kv, yaml_load
+from inversion_gym.agents import cli, evaluation, experiment
+from inversion_gym.agents.checkpoints import ResumableEvalCallback, deferred_signals, load_history
+from inversion_gym.agents.errors import CLIError
+from inversion_gym.agents.files import atomic_file
+from inversion_gym.agents.loading import load_agent
 from inversion_gym.agents.residual import ALGOS
 from inversion_gym.agents.suite import fly_episode
+from inversion_gym.agents.yaml12 import parse_kv, yaml_load
+from inversion_gym.agents.zips import check_agent_zip
 
 import inversion_gym  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-import evaluate  # noqa: E402
-import train  # noqa: E402
 
 
 def _small_sac(env_id="InversionGym/PhiAlphaBeta-v0", **env_kwargs):
@@ -178,7 +179,7 @@ BASE = ["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0", "-n", "10", "-
     ],
 )
 def test_train_rejects_bad_input_in_one_line_without_a_folder(tmp_path, capsys, extra, culprit):
-    code = train.main([*BASE, "--log-folder", str(tmp_path / "logs"), *extra])
+    code = cli.train_main([*BASE, "--log-folder", str(tmp_path / "logs"), *extra])
     err = capsys.readouterr().err
     assert code == 2 and culprit in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "logs" / "sac").exists() or not any((tmp_path / "logs" / "sac").iterdir())
@@ -188,7 +189,7 @@ def test_train_checks_its_output_folders(tmp_path, capsys):
     afile = tmp_path / "f"
     afile.write_text("")
     for flag in ("--log-folder", "-tb"):
-        assert train.main([*BASE, flag, str(afile)]) == 2
+        assert cli.train_main([*BASE, flag, str(afile)]) == 2
         assert f"{flag}: {afile} is a file" in capsys.readouterr().err
 
 
@@ -196,9 +197,9 @@ def test_an_interrupted_cloning_leaves_no_folder(tmp_path, capsys, monkeypatch):
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(train, "pretrain", interrupt)
+    monkeypatch.setattr(experiment, "pretrain", interrupt)
     recipe = str(ROOT / "agents" / "hyperparams" / "sac_residual_phi_alpha_beta.yml")
-    code = train.main([*BASE, "--log-folder", str(tmp_path), "--conf-file", recipe])
+    code = cli.train_main([*BASE, "--log-folder", str(tmp_path), "--conf-file", recipe])
     assert code == 130 and "nothing was saved" in capsys.readouterr().err
     assert not any(tmp_path.rglob("*"))
 
@@ -210,9 +211,9 @@ def test_resume_refuses_another_env_and_changed_hyperparameters(tmp_path, capsys
     run.mkdir()
     model.save(run / "m.zip")
     (run / "config.yml").write_text("batch_size: 32\nn_envs: 1\n")
-    assert train.main([*BASE[:2], "--env", "InversionGym/PAlphaBeta-v0", "--resume", str(run / "m.zip")]) == 2
+    assert cli.train_main([*BASE[:2], "--env", "InversionGym/PAlphaBeta-v0", "--resume", str(run / "m.zip")]) == 2
     assert "was trained on InversionGym/PhiAlphaBeta-v0" in capsys.readouterr().err
-    assert train.main([*BASE, "--resume", str(run / "m.zip"), "--hyperparams", "batch_size:64"]) == 2
+    assert cli.train_main([*BASE, "--resume", str(run / "m.zip"), "--hyperparams", "batch_size:64"]) == 2
     assert "would change the resumed run" in capsys.readouterr().err
 
 
@@ -225,7 +226,7 @@ def test_resume_from_a_truncated_replay_buffer_is_one_line(tmp_path, capsys):
     (run / "config.yml").write_text("n_envs: 1\nenv_kwargs: {}\nbuffer_size: 200\nlearning_starts: 10\n")
     data = (run / "rl_model_replay_buffer_5_steps.pkl").read_bytes()
     (run / "rl_model_replay_buffer_5_steps.pkl").write_bytes(data[: len(data) // 2])
-    code = train.main([*BASE, "--resume", str(run / "rl_model_5_steps.zip")])
+    code = cli.train_main([*BASE, "--resume", str(run / "rl_model_5_steps.zip")])
     err = capsys.readouterr().err
     assert code == 2 and "replay buffer" in err and "unreadable" in err and len(err.strip().splitlines()) == 1
 
@@ -265,7 +266,7 @@ def test_foreign_and_damaged_zips_are_refused_before_any_flying(tmp_path):
     ],
 )
 def test_evaluate_checks_its_outputs_before_flying(argv, culprit, capsys):
-    assert evaluate.main(argv) == 2
+    assert cli.evaluate_main(argv) == 2
     captured = capsys.readouterr()
     assert culprit in captured.err and len(captured.err.strip().splitlines()) == 1
     assert captured.out == ""  # nothing was flown
@@ -273,7 +274,7 @@ def test_evaluate_checks_its_outputs_before_flying(argv, culprit, capsys):
 
 def test_evaluate_writes_missing_folders_and_strict_json(tmp_path):
     path = tmp_path / "new" / "deeper" / "suite.json"
-    assert evaluate.main(["suite", "--episodes", "1", "--json", str(path), "--no-plots"]) == 0
+    assert cli.evaluate_main(["suite", "--episodes", "1", "--json", str(path), "--no-plots"]) == 0
     assert '"departures"' in path.read_text() and "NaN" not in path.read_text()
 
 
@@ -281,8 +282,8 @@ def test_an_interrupted_evaluate_is_one_line(monkeypatch, capsys):
     def interrupt(args):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(evaluate, "run_suite", interrupt)  # build_parser binds the name when main runs
-    assert evaluate.main(["suite"]) == 130
+    monkeypatch.setattr(evaluation, "run_suite", interrupt)  # evaluate_main looks the command up when it runs
+    assert cli.evaluate_main(["suite"]) == 130
     assert "interrupted" in capsys.readouterr().err
 
 
@@ -297,10 +298,10 @@ def test_agents_of_different_tasks_are_refused():
         ("b", None, {"env_id": "InversionGym/PAlphaBeta-v0", "env_kwargs": {}}),
     ]
     with pytest.raises(CLIError, match="trained on different tasks"):
-        evaluate._suite_settings(Args(), metas)
+        evaluation._suite_settings(Args(), metas)
     Args.task = "p_alpha_beta"
     with pytest.raises(CLIError, match="--task p_alpha_beta"):
-        evaluate._suite_settings(Args(), metas[:1])
+        evaluation._suite_settings(Args(), metas[:1])
 
 
 def test_a_copied_or_pickled_vector_env_flies_its_own_episodes():
@@ -331,9 +332,9 @@ def test_the_sb3_adapter_stepped_before_reset_raises():
 def test_the_laws_row_is_the_same_with_and_without_an_agent(tmp_path):
     agent = str(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
     common = ["suite", "--episodes", "3", "--no-plots"]
-    assert evaluate.main([*common, "--json", str(tmp_path / "a.json")]) == 0
-    assert evaluate.main([*common, "--agent", agent, "--json", str(tmp_path / "b.json")]) == 0
-    assert evaluate.main([*common, "--agent", agent, "--agent-envelope", "--json", str(tmp_path / "c.json")]) == 0
+    assert cli.evaluate_main([*common, "--json", str(tmp_path / "a.json")]) == 0
+    assert cli.evaluate_main([*common, "--agent", agent, "--json", str(tmp_path / "b.json")]) == 0
+    assert cli.evaluate_main([*common, "--agent", agent, "--agent-envelope", "--json", str(tmp_path / "c.json")]) == 0
     a, b, c = (json.loads((tmp_path / f"{n}.json").read_text()) for n in "abc")
     assert a["methods"]["inversion"] == b["methods"]["inversion"]
     assert a["settings"]["flown_envelope"] == b["settings"]["flown_envelope"]
@@ -343,7 +344,7 @@ def test_the_laws_row_is_the_same_with_and_without_an_agent(tmp_path):
 
 def test_enjoy_flies_an_agent_beside_the_law(capsys):
     agent = str(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
-    assert evaluate.main(["enjoy", "--agent", agent, "--episodes", "1"]) == 0
+    assert cli.evaluate_main(["enjoy", "--agent", agent, "--episodes", "1"]) == 0
     row = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| 0 |")][0]
     law, flown = (float(v) for v in row.split("|")[3:5])
     assert flown < law  # the shipped agent beats the law on its own profile, seed 1,000,000
@@ -353,7 +354,7 @@ def test_enjoy_flies_an_agent_beside_the_law(capsys):
 def test_enjoy_writes_a_video(tmp_path):
     agent = str(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
     argv = ["enjoy", "--agent", agent, "--episodes", "1", "--video", str(tmp_path), "--frame-interval", "4"]
-    assert evaluate.main(argv) == 0
+    assert cli.evaluate_main(argv) == 0
     from PIL import Image
 
     (gif,) = tmp_path.glob("*.gif")
@@ -364,29 +365,29 @@ def test_suite_rows_take_the_names_given(tmp_path, capsys):
     agent = str(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
     path = tmp_path / "s.json"
     argv = ["suite", "--episodes", "1", "--no-plots", "--agent", agent, "--name", "shipped", "--json", str(path)]
-    assert evaluate.main(argv) == 0
+    assert cli.evaluate_main(argv) == 0
     assert list(json.loads(path.read_text())["methods"]) == ["inversion", "shipped"]
-    assert evaluate.main(["suite", "--episodes", "1", "--agent", agent, "--name", "a", "b"]) == 2
+    assert cli.evaluate_main(["suite", "--episodes", "1", "--agent", agent, "--name", "a", "b"]) == 2
     assert "--name: 2 name(s) for 1 agent(s)" in capsys.readouterr().err
-    assert evaluate.main(["suite", "--episodes", "1", "--agent", agent, "--name", "inversion"]) == 2
+    assert cli.evaluate_main(["suite", "--episodes", "1", "--agent", agent, "--name", "inversion"]) == 2
 
 
 def test_a_plain_id_trains_on_the_env_gym_make_gives_and_the_run_is_described():
-    args = train.build_parser().parse_args(["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0"])
-    hyper = train.setup_hyperparams(args, None)
+    args = cli.build_train_parser().parse_args(["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0"])
+    hyper = experiment.setup_hyperparams(args, None)
     assert hyper["env_kwargs"] == {} and "pretrain" not in hyper
-    text = train.describe_run(args, hyper, None)
+    text = experiment.describe_run(args, hyper, None)
     assert "as gym.make makes it" in text and "sac.yml (its default entry)" in text
     recipe = str(ROOT / "agents" / "hyperparams" / "sac_residual_phi_alpha_beta.yml")
-    args = train.build_parser().parse_args(["--env", "InversionGym/PhiAlphaBeta-v0", "--conf-file", recipe])
-    text = train.describe_run(args, train.setup_hyperparams(args, None), None)
+    args = cli.build_train_parser().parse_args(["--env", "InversionGym/PhiAlphaBeta-v0", "--conf-file", recipe])
+    text = experiment.describe_run(args, experiment.setup_hyperparams(args, None), None)
     assert "cloning: the actor first imitates the incremental expert on 200000 samples" in text
     assert "warm-up: the actor is held for the first 20000 steps" in text
 
 
 def test_cloning_reports_its_progress():
     from inversion_gym.agents.bc import behaviour_clone, collect_expert_data
-    from inversion_gym.agents.expert import make_expert
+    from inversion_gym.agents.loading import make_expert
 
     from inversion_gym.envs.sb3 import make_sb3_vec_env
 

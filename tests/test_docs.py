@@ -1,66 +1,133 @@
-"""The README and docs: their generated blocks agree with the results files and the env's docstring."""
+"""The README and docs: their generated blocks agree with the results files and the env's docstring, every
+results file is rendered, every page is short, and the ledger follows its schema."""
 
+import json
+import re
+import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from inversion_gym.agents import ledger, report
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tools"))
-import sync_docs  # noqa: E402
+PAGES = ["README.md", *(str(p.relative_to(ROOT)) for p in sorted((ROOT / "docs").glob("*.md")))]
+BLOCK = re.compile(
+    r"<!-- generated: (?P<name>[\w-]+) \(tools/sync_docs.py\) -->\n(?P<body>.*?)<!-- end: (?P=name) -->", re.S
+)
 
 
-@pytest.mark.parametrize("name", sync_docs.FILES)
-def test_generated_blocks_are_current(name):
-    text = (ROOT / name).read_text()
-    assert sync_docs.BLOCK.search(text) or name == "docs/model.md"
-    assert sync_docs.synced(text) == text, f"{name} is stale: run python tools/sync_docs.py"
+def _sync(*flags) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "sync_docs.py"), *flags], capture_output=True, text=True, timeout=300
+    )
 
 
-def test_every_block_has_a_renderer_and_the_env_card_is_the_docstring():
-    import inspect
+def test_generated_blocks_are_current_and_every_block_has_a_renderer():
+    proc = _sync("--check")
+    assert proc.returncode == 0, proc.stderr
 
-    from inversion_gym.envs import ManeuverEnv
 
-    env_md = (ROOT / "docs" / "env.md").read_text()
-    assert inspect.cleandoc(ManeuverEnv.__doc__).replace("## ", "### ") in env_md
-    for name in sync_docs.FILES:
-        for m in sync_docs.BLOCK.finditer((ROOT / name).read_text()):
-            assert m.group("name") in sync_docs.RENDER
+def test_every_results_file_is_rendered():
+    """docs/results holds only what the docs render: each of its files is read by a block, or (a figure)
+    shown by a page."""
+    proc = _sync("--sources")
+    assert proc.returncode == 0, proc.stderr
+    read = set(proc.stdout.split())
+    pages = "".join((ROOT / p).read_text() for p in PAGES)
+    for path in sorted((ROOT / "docs" / "results").iterdir()):
+        name = str(path.relative_to(ROOT))
+        assert name in read or path.name in pages, f"{name} is rendered nowhere"
+    assert all((ROOT / name).is_file() for name in read)
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_every_page_is_short(page):
+    limit = 15_000 if page == "README.md" else 25_000
+    assert len((ROOT / page).read_bytes()) <= limit
+
+
+def test_the_env_card_is_the_docstring():
+    assert report.env_card() in (ROOT / "docs" / "env.md").read_text()
 
 
 def test_the_headline_table_reads_the_suite_json():
-    import json
-
     suite = json.loads((ROOT / "docs" / "results" / "suite.json").read_text())
     readme = (ROOT / "README.md").read_text()
     for method, r in suite["methods"].items():
-        assert f"| {sync_docs.LABELS.get(method, method)} | {r['rms_error_deg']:.4g} " in readme
+        assert f"| {report.label(method)} | {r['rms_error_deg']:.4g} " in readme
 
 
 def test_readme_is_a_short_front_door():
-    readme = (ROOT / "README.md").read_bytes()
-    assert len(readme) <= 15_000, len(readme)
-    text = readme.decode()
-    for phrase in ("issue", "previous stop", "this stop", "MODEL.md"):
-        assert phrase not in text.lower() if phrase != "MODEL.md" else phrase not in text
-    for link in (
-        "docs/model.md",
-        "docs/env.md",
-        "docs/results.md",
-        "docs/paper.md",
-        "docs/robustness.md",
-        "docs/speed.md",
-        "docs/saturation.md",
-    ):
+    text = (ROOT / "README.md").read_text()
+    for phrase in ("issue", "previous stop", "this stop"):
+        assert phrase not in text.lower()
+    assert "MODEL.md" not in text
+    for link in ("docs/model.md", "docs/env.md", "docs/results.md", "docs/paper.md", "docs/robustness.md"):
+        assert link in text and (ROOT / link).is_file()
+    for link in ("docs/speed.md", "docs/saturation.md", "docs/tried.md"):
         assert link in text and (ROOT / link).is_file()
 
 
 def test_the_readme_snippets_run():
-    import re
-
     text = (ROOT / "README.md").read_text()
     code = "\n".join(re.findall(r"```python\n(.*?)```", text, re.S))
     namespace: dict = {}
     exec(compile(code, "README.md", "exec"), namespace)
     assert namespace["summary"]["episodes"] == 20 and namespace["action"].shape == (3,)
+
+
+def test_the_ledger_follows_its_schema_and_the_tried_table_is_drawn_from_it():
+    entries = ledger.read(ROOT / "docs" / "ledger.jsonl")
+    assert len(entries) > 40
+    assert {e["verdict"] for e in entries} <= set(ledger.VERDICTS)
+    shipped = [e for e in entries if e["verdict"] == "shipped"]
+    assert len(shipped) >= 5
+    tried = (ROOT / "docs" / "tried.md").read_text()
+    for e in entries:
+        assert f"| {e['id']} | {e['area']} |" in tried
+
+
+GOOD = {"id": "a", "date": "2026-01-02", "area": "ceiling", "what": "w", "numbers": {"x": 1.5}}
+GOOD = {**GOOD, "verdict": "tried", "reason": "r"}
+
+
+@pytest.mark.parametrize(
+    "line, culprit",
+    [
+        ("[1, 2]", "JSON object"),
+        ('{"id": "a"}', "missing"),
+        (json.dumps({**GOOD, "date": "2026-1-2"}), "date"),
+        (json.dumps({**GOOD, "area": "moon"}), "area"),
+        (json.dumps({**GOOD, "numbers": {}}), "numbers"),
+        (json.dumps({**GOOD, "numbers": {"x": [1]}}), "numbers.x"),
+        (json.dumps({**GOOD, "verdict": "won"}), "verdict"),
+        (json.dumps({**GOOD, "colour": 1}), "colour"),
+        ("not json", "not JSON"),
+    ],
+)
+def test_a_bad_ledger_line_is_one_line_naming_it(tmp_path, line, culprit):
+    path = tmp_path / "ledger.jsonl"
+    path.write_text(line + "\n")
+    with pytest.raises(ValueError) as exc:
+        ledger.read(path)
+    assert "ledger.jsonl line 1" in str(exc.value) and culprit in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_append_adds_a_checked_entry_and_refuses_a_repeated_id(tmp_path):
+    path = tmp_path / "ledger.jsonl"
+    entry = {
+        "id": "a",
+        "date": "2026-01-02",
+        "area": "ceiling",
+        "what": "w",
+        "numbers": {"x": 1.5},
+        "verdict": "tried",
+        "reason": "r",
+    }
+    ledger.append(path, entry)
+    ledger.append(path, {**entry, "id": "b"})
+    assert [e["id"] for e in ledger.read(path)] == ["a", "b"]
+    with pytest.raises(ValueError, match="used already"):
+        ledger.append(path, entry)
+    assert [e["id"] for e in ledger.read(path)] == ["a", "b"]

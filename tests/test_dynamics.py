@@ -5,28 +5,37 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve
 
-from inversion_gym import dynamics
-from inversion_gym.aircraft import PARAM_NAMES
+from inversion_gym.aircraft import AP, PARAM_NAMES
 from inversion_gym.dynamics import B, f, rk4_step, state_derivative
 
 from .conftest import random_states
 
 
-def test_kernel_indices_match_field_order():
+def test_kernel_indices_match_field_order(cond_I):
+    """The kernels' offsets (aircraft.AP) pick each field out of AircraftParams.array, and the derived
+    entries are the trim angles' sines and cosines."""
+    values = cond_I.replace(**{n: float(k + 1) / 7.0 for k, n in enumerate(PARAM_NAMES)})
     for const, name in [
-        ("L_BETA", "l_beta"),
-        ("MBAR_ALPHA", "mbar_alpha"),
-        ("N_Q", "n_q"),
-        ("L_DA", "l_da"),
-        ("Z_DE", "z_de"),
-        ("Y_DR", "y_dr"),
-        ("G_OVER_V", "g_over_V"),
-        ("ALPHA0", "alpha0"),
-        ("THETA0", "theta0"),
-        ("I3", "i3"),
-        ("N_ALPHADA", "n_alphada"),
+        ("l_beta", "l_beta"),
+        ("mbar_alpha", "mbar_alpha"),
+        ("n_q", "n_q"),
+        ("l_da", "l_da"),
+        ("z_de", "z_de"),
+        ("y_dr", "y_dr"),
+        ("g_over_V", "g_over_V"),
+        ("alpha0", "alpha0"),
+        ("theta0", "theta0"),
+        ("i3", "i3"),
+        ("n_alphada", "n_alphada"),
     ]:
-        assert PARAM_NAMES[getattr(dynamics, const)] == name
+        assert PARAM_NAMES[getattr(AP, const)] == name
+        assert values.array[getattr(AP, const)] == getattr(values, name)
+    for name in PARAM_NAMES:
+        assert values.array[getattr(AP, name)] == getattr(values, name)
+    assert values.array[AP.sin_alpha0] == math.sin(values.alpha0)
+    assert values.array[AP.cos_alpha0] == math.cos(values.alpha0)
+    assert values.array[AP.cos_theta0] == math.cos(values.theta0)
+    assert AP.size == len(values.array)
 
 
 def test_steady_state_check_value(cond_I):

@@ -14,7 +14,7 @@ from inversion_gym.envs import TERMINATION_REASONS, ManeuverEnv, ManeuverVectorE
 from inversion_gym.envs.config import PARAM_BOUND
 from inversion_gym.envs.layout import OBS, OBS_DIM, OBS_SCALE, S
 from inversion_gym.envs.sb3 import SB3VecEnv, make_sb3_vec_env
-from inversion_gym.inversion import InversionController
+from inversion_gym.law import InversionController
 from inversion_gym.reference import Reference
 from inversion_gym.scenarios import paper_reference
 

@@ -17,19 +17,33 @@ from inversion_gym.scenarios import paper_reference
 from inversion_gym.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The layers, lowest first: a module may import only modules of its own layer or below.
+#: The layers, lowest first: a module may import only modules of its own layer or below. ``agents`` installs
+#: as ``inversion_gym.agents``; its own modules are layered too (``AGENT_LAYERS``).
 LAYERS = [
-    {"validation", "jit"},
+    {"validation", "jit", "packing"},
     {"aircraft", "turbulence", "sensors"},
     {"dynamics"},
     {"reference"},
     {"saturation"},
     {"inversion"},
+    {"law"},
     {"scenarios"},
     {"simulation", "plotting"},
     {"analysis"},
     {"envs"},
     {"agents"},
+]
+AGENT_LAYERS = [
+    {"errors", "seeds", "hyperparams_opt"},
+    {"files", "yaml12", "zips"},
+    {"expert", "skip"},
+    {"residual"},
+    {"loading"},
+    {"suite"},
+    {"checkpoints", "bc", "mpc", "seeds_study", "video", "report", "hyperparams", "ledger"},
+    {"optimize", "dagger", "selection", "ensemble"},
+    {"evaluation", "experiment"},
+    {"cli"},
 ]
 
 
@@ -38,37 +52,85 @@ def _layer(module: str) -> int:
     return next(i for i, names in enumerate(LAYERS) if part in names)
 
 
+def _agent_layer(module: str) -> int:
+    name = module.split(".")[2]
+    return next(i for i, names in enumerate(AGENT_LAYERS) if name in names)
+
+
 def _package_imports(path: Path, package: str) -> set[str]:
-    """inversion_gym modules imported by a file (relative imports resolved)."""
+    """inversion_gym modules imported by a file, at its top and inside its functions alike (relative imports
+    resolved; ``from . import kernel`` names the module kernel)."""
     found = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom):
             if node.level:
-                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = package.split(".")[: len(package.split(".")) - node.level]
                 mod = ".".join(base + ([node.module] if node.module else []))
             else:
                 mod = node.module or ""
-            if mod.startswith("inversion_gym.") or mod == "inversion_gym":
+            if mod.startswith("inversion_gym"):
                 found.add(mod)
+                found |= {f"{mod}.{a.name}" for a in node.names if _is_module(f"{mod}.{a.name}")}
         elif isinstance(node, ast.Import):
             found |= {a.name for a in node.names if a.name.startswith("inversion_gym.")}
-    return {m for m in found if m != "inversion_gym"}
+    return {m for m in found if m not in ("inversion_gym", "inversion_gym.envs", "inversion_gym.agents")}
+
+
+def _is_module(name: str) -> bool:
+    return name in _modules()
+
+
+def _modules() -> dict[str, Path]:
+    """Every module of the package (``__init__`` files are the packages' faces) and its file."""
+    found = {}
+    for p in (ROOT / "inversion_gym").rglob("*.py"):
+        if p.stem != "__init__":
+            found[("inversion_gym." if p.parent.name == "inversion_gym" else "inversion_gym.envs.") + p.stem] = p
+    for p in (ROOT / "agents").glob("*.py"):
+        if p.stem != "__init__":
+            found["inversion_gym.agents." + p.stem] = p
+    return found
+
+
+def _graph() -> dict[str, set[str]]:
+    graph = {}
+    for module, path in _modules().items():
+        package = module.rsplit(".", 1)[0]
+        graph[module] = {m for m in _package_imports(path, module) if m in _modules() and m != module}
+        assert package  # every module lives in a package
+    return graph
 
 
 def test_lower_layers_never_import_higher_ones():
-    files = [
-        (p, "inversion_gym." + p.stem if p.parent.name == "inversion_gym" else "inversion_gym.envs." + p.stem)
-        for p in (ROOT / "inversion_gym").rglob("*.py")
-        if p.stem != "__init__"
-    ]
-    files += [(p, "inversion_gym.agents." + p.stem) for p in (ROOT / "agents").glob("*.py") if p.stem != "__init__"]
     checked = 0
-    for path, module in files:
+    for module, imported in _graph().items():
         own = _layer(module)
-        for imported in _package_imports(path, module):
-            assert _layer(imported) <= own, f"{module} (layer {own}) imports {imported} (layer {_layer(imported)})"
+        for other in imported:
+            assert _layer(other) <= own, f"{module} (layer {own}) imports {other} (layer {_layer(other)})"
+            if module.startswith("inversion_gym.agents.") and other.startswith("inversion_gym.agents."):
+                assert _agent_layer(other) <= _agent_layer(module), f"{module} imports {other}, a higher layer"
             checked += 1
-    assert checked > 40
+    assert checked > 80
+
+
+def test_no_module_imports_itself_through_others():
+    """No import circle anywhere in the package, counting the imports made inside functions."""
+    graph = _graph()
+    state: dict[str, int] = {}
+
+    def visit(module, path):
+        state[module] = 1
+        for other in sorted(graph[module]):
+            if state.get(other) == 1:
+                raise AssertionError("import circle: " + " -> ".join([*path, module, other]))
+            if other not in state:
+                visit(other, [*path, module])
+        state[module] = 2
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module, [])
+    assert len(graph) > 40
 
 
 def test_nothing_installs_a_top_level_agents_module(tmp_path):

@@ -7,7 +7,8 @@ import pytest
 
 from inversion_gym.aircraft import load_condition
 from inversion_gym.dynamics import f
-from inversion_gym.inversion import TASKS, Gains, InversionController, SingularSetError
+from inversion_gym.inversion import TASKS, Gains, SingularSetError
+from inversion_gym.law import InversionController
 from inversion_gym.scenarios import paper_reference, scenario
 from inversion_gym.simulation import simulate, simulate_scenario
 

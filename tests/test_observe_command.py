@@ -114,7 +114,8 @@ def test_the_vector_env_writes_the_same_block():
 
 def test_a_saved_agent_may_observe_the_command_and_nothing_wider(tmp_path):
     import gymnasium as gym
-    from inversion_gym.agents.io import CLIError, check_agent_zip
+    from inversion_gym.agents.errors import CLIError
+    from inversion_gym.agents.zips import check_agent_zip
     from stable_baselines3 import SAC
 
     SAC("MlpPolicy", ManeuverEnv(observe_command=True, observe_mismatch=True), buffer_size=1, device="cpu").save(

@@ -12,10 +12,9 @@ from pathlib import Path
 import optuna
 import pytest
 import yaml
+from inversion_gym.agents import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-import train  # noqa: E402
 
 TINY = [
     "-optimize",
@@ -81,14 +80,14 @@ def postgres():
 
 @pytest.mark.slow
 def test_a_study_on_the_embedded_default_reports_a_usable_best(tmp_path, capsys):
-    assert train.main([*TINY, "--n-trials", "2", "--log-folder", str(tmp_path)]) == 0
+    assert cli.train_main([*TINY, "--n-trials", "2", "--log-folder", str(tmp_path)]) == 0
     folder = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_optimize"
     study = optuna.load_study(study_name="sac-InversionGym-PhiAlphaBeta-v0", storage=f"sqlite:///{folder / 'study.db'}")
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     assert len(done) == 2 and all(t.value is not None and t.params for t in done)
     best = yaml.safe_load((folder / "best_hyperparams.yml").read_text())["InversionGym/PhiAlphaBeta-v0"]
     assert best["learning_rate"] == study.best_trial.params["learning_rate"]
-    code = train.main(
+    code = cli.train_main(
         ["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0", "-n", "50", "--eval-freq", "-1", "--no-progress"]
         + ["--conf-file", str(folder / "best_hyperparams.yml"), "--log-folder", str(tmp_path / "runs")]
     )
@@ -98,7 +97,7 @@ def test_a_study_on_the_embedded_default_reports_a_usable_best(tmp_path, capsys)
 @pytest.mark.slow
 def test_a_journal_file_storage(tmp_path):
     journal = tmp_path / "study.log"
-    assert train.main([*TINY, "--n-trials", "1", "--log-folder", str(tmp_path), "--storage", str(journal)]) == 0
+    assert cli.train_main([*TINY, "--n-trials", "1", "--log-folder", str(tmp_path), "--storage", str(journal)]) == 0
     storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(journal)))
     study = optuna.load_study(study_name="sac-InversionGym-PhiAlphaBeta-v0", storage=storage)
     assert [t.state for t in study.trials] == [optuna.trial.TrialState.COMPLETE]
@@ -142,7 +141,7 @@ def test_two_workers_share_a_postgresql_study_and_the_password_is_never_shown(tm
     ],
 )
 def test_bad_optimize_input_is_one_line(tmp_path, capsys, extra, culprit):
-    assert train.main([*TINY, "--log-folder", str(tmp_path), *extra]) == 2
+    assert cli.train_main([*TINY, "--log-folder", str(tmp_path), *extra]) == 2
     err = capsys.readouterr().err
     assert culprit in err and len(err.strip().splitlines()) == 1 and PASSWORD not in err, err
 
@@ -152,7 +151,7 @@ def test_a_study_name_taken_with_another_direction(tmp_path, capsys):
     folder.mkdir()
     optuna.create_study(study_name="taken", storage=f"sqlite:///{folder / 'study.db'}", direction="maximize")
     argv = [*TINY, "--optimization-log-path", str(folder), "--study-name", "taken"]
-    assert train.main(argv) == 2
+    assert cli.train_main(argv) == 2
     err = capsys.readouterr().err
     assert "--study-name taken" in err and len(err.strip().splitlines()) == 1
 

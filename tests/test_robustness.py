@@ -313,7 +313,7 @@ def test_an_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, sig, cod
     assert proc.returncode == code, err
     assert "interrupted at" in out
     final = run / "InversionGym-PhiAlphaBeta-v0.zip"
-    from inversion_gym.agents.io import load_agent
+    from inversion_gym.agents.loading import load_agent
 
     stopped_at = load_agent(final)[0].num_timesteps
     ckpts = sorted(run.glob("rl_model_*_steps.zip"), key=lambda p: int(p.stem.split("_")[2]))

@@ -1,6 +1,6 @@
 # SAC, the recipe of the shipped residual agent on its hard profile (agents/pretrained/sac_residual_phi_alpha_beta.zip,
 # the 175k-step checkpoint of this configuration with --seed 25, chosen on validation draws by
-# bench/select_checkpoint.py): derivatives uncertain by +-30 %, realistic actuators, random
+# python -m inversion_gym.agents.selection): derivatives uncertain by +-30 %, realistic actuators, random
 # (phi, alpha, beta) maneuvers with |phi*| <= 180 deg and lambda_c in [1, 1.5] (rolls the weakest
 # aircraft can follow), agent at 50 Hz over the 200 Hz inversion, the model mismatch in the
 # observation, residual authority 5 deg per surface engaged by the mismatch (gate 1 to 5 deg/s^2:

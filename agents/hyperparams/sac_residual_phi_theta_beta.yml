@@ -5,7 +5,7 @@
 # agents.IncrementalExpert flies this task worse than the paper's law, so nothing is cloned: the actor's last
 # layer starts at zero (the law exactly), the critic learns during the warm-up, then SAC fine-tunes at a low
 # learning rate. The residual is engaged by the model mismatch (gate 1 to 5 deg/s^2). Shipped: seed 54, the
-# 50k checkpoint, chosen on 100 validation draws (bench/select_checkpoint.py --disturbed).
+# 50k checkpoint, chosen on 100 validation draws (python -m inversion_gym.agents.selection --disturbed).
 #   python train.py --algo sac --env InversionGym/PhiThetaBeta-v0 --seed 54 --conf-file agents/hyperparams/sac_residual_phi_theta_beta.yml --save-freq 25000
 InversionGym/PhiThetaBeta-v0:
   n_timesteps: 200000

@@ -7,14 +7,16 @@ import math
 import numba
 import numpy as np
 
+from ..dynamics import SURFACES
 from ..inversion import TASKS, Gains, task_index
 from ..reference import reference_phase
 from ..scenarios import initial_state
 from ..turbulence import packed as turbulence_packed
-from . import kernel as K
-from .config import FAULT_TYPES, SURFACES, EnvConfig, Episode
+from . import kernel
+from .config import FAULT_TYPES, EnvConfig, Episode
 from .layout import OBS_DIM, OBS_MISMATCH_SIZE, OBS_SCALE, OUT, TERMINATION_REASONS, C, G, S
 from .sequence import next_switch, sequence_features, switch_row
+from .stages import R_OF_STATUS, state_size
 
 __all__ = ["EpisodeBatch", "info_from_out", "INFO_ARRAYS"]
 
@@ -37,7 +39,7 @@ def shared_constants(cfg: EnvConfig) -> np.ndarray:
     """The G row of a config (see layout.G)."""
     d = math.radians
     g = np.zeros(G.size)
-    g[G["gains"]] = np.concatenate([(*Gains.paper(task).array, cfg.singular_tol) for task in TASKS])
+    g[G["gains"]] = np.concatenate([Gains.paper(task).packed(cfg.singular_tol) for task in TASKS])
     g[G.task] = task_index(cfg.task)
     g[G.dt] = cfg.control_dt
     g[G.substeps] = cfg.substeps
@@ -84,7 +86,7 @@ class EpisodeBatch:
     def __init__(self, cfg: EnvConfig, n: int):
         self.cfg = cfg
         self.n = n
-        self.S = np.zeros((n, K.state_size(cfg.delay_steps)))
+        self.S = np.zeros((n, state_size(cfg.delay_steps)))
         self.G = shared_constants(cfg)
         self.C = np.zeros((n, C.size))
         self.episodes: list[Episode | None] = [None] * n
@@ -119,11 +121,11 @@ class EpisodeBatch:
         """Start the loaded episodes of ``rows``: their observations (N, obs_dim) and outputs written."""
         status = np.zeros(len(rows), dtype=np.int64)
         kobs = self._kernel_obs(obs)
-        K.reset_rows(self.S, self.C, self.G, kobs, out, rows, status)
+        kernel.reset_rows(self.S, self.C, self.G, kobs, out, rows, status)
         bad = np.flatnonzero(status)
         if bad.size:
             i = int(rows[bad[0]])
-            reason = TERMINATION_REASONS[K.R_OF_STATUS[status[bad[0]]]]
+            reason = TERMINATION_REASONS[R_OF_STATUS[status[bad[0]]]]
             raise ValueError(f"reset: env {i}'s law is singular at the initial state ({reason}); check design_params")
         if self.cfg.sequence is not None:
             for i in rows:
@@ -135,11 +137,11 @@ class EpisodeBatch:
         is not finite (nothing done)."""
         kobs = self._kernel_obs(obs)
         if parallel:
-            bad = K.step_parallel(self.S, self.C, self.G, A, kobs, out, 8 * numba.get_num_threads())
+            bad = kernel.step_parallel(self.S, self.C, self.G, A, kobs, out, 8 * numba.get_num_threads())
         else:
-            bad = K.step_serial(self.S, self.C, self.G, A, kobs, out)
+            bad = kernel.step_serial(self.S, self.C, self.G, A, kobs, out)
         if bad < 0 and self.cfg.sequence is not None:
-            going = np.flatnonzero((out[:, K.O_TERM] == 0.0) & (out[:, K.O_TRUNC] == 0.0))
+            going = np.flatnonzero((out[:, OUT.terminated] == 0.0) & (out[:, OUT.truncated] == 0.0))
             self.switch_due(going, kobs, out)
             self.sequence_obs(np.arange(self.n), kobs, obs)
         return bad
@@ -180,12 +182,12 @@ class EpisodeBatch:
         kept = slice(OBS_DIM, OBS_DIM + OBS_MISMATCH_SIZE * self.cfg.observe_mismatch)
         mismatch = kobs[due, kept].copy()  # the model mismatch does not depend on the loop
         status = np.zeros(len(due), dtype=np.int64)
-        K.resample_rows(self.S, self.C, self.G, kobs, out, due, status)
+        kernel.resample_rows(self.S, self.C, self.G, kobs, out, due, status)
         kobs[due, kept] = mismatch
         for i, st in zip(due, status, strict=True):
             if st:
-                out[i, K.O_TERM], out[i, K.O_REASON] = 1.0, float(K.R_OF_STATUS[st])
-                out[i, K.O_REW] -= self.G[G.departure_penalty]
+                out[i, OUT.terminated], out[i, OUT.reason] = 1.0, float(R_OF_STATUS[st])
+                out[i, OUT.reward] -= self.G[G.departure_penalty]
 
     # public views of the rows ---------------------------------------------------------------------------
     def states(self) -> np.ndarray:

@@ -14,6 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..aircraft import CONDITIONS, UNCERTAIN_DERIVATIVES, AircraftParams, load_condition
+from ..dynamics import SURFACES
 from ..inversion import TASKS
 from ..reference import ROLL_RATE, Reference
 from ..saturation import Saturation
@@ -55,7 +56,6 @@ UNCERTAINTIES = ("none", "paper", "uniform")
 ACTION_MODES = ("residual", "direct")
 ACTUATORS = ("ideal", "realistic")
 FAULT_TYPES = ("stuck", "loss_of_effectiveness", "floating")
-SURFACES = ("aileron", "rudder", "elevator")
 RESET_OPTIONS = ("scenario", "plant_params", "design_params", "reference", "fault", "sequence")
 
 #: Random-maneuver envelope per task: terminal values (deg, or deg/s for p*) and lambda_c (1/s) ranges.

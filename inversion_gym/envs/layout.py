@@ -1,9 +1,9 @@
-"""Named layouts of the packed float64 rows that the env kernel reads and writes, and the observation's.
+"""Named layouts (``packing.Layout``) of the packed float64 rows that the env kernel reads and writes, and the
+observation's.
 
 Each env is a row of ``S`` (dynamic state), ``C`` (constants of its episode), ``OBS`` (float32 observation)
 and ``OUT`` (reward, flags and info values); ``G`` holds the constants all envs share (the config) and ``W``
-is a thread's scratch. A ``Layout`` keeps every field's name, offset and size; the kernel reads the offsets
-as module constants (``S_X = S.x``), Python code reads slices by name (``S["x"]``).
+is a thread's scratch. The kernel reads a field's offset as ``S.x``, Python code its slice as ``S["x"]``.
 """
 
 from __future__ import annotations
@@ -13,15 +13,15 @@ import math
 import numpy as np
 
 from ..aircraft import PARAM_SIZE
-from ..dynamics import RK4_SIZE
-from ..inversion import SINGULAR_SETS, TASKS
-from ..reference import REF_SIZE
-from ..saturation import SAT_SIZE
+from ..dynamics import GUST, NU, NX, RK4
+from ..inversion import GAINS, SINGULAR_SETS, TASKS
+from ..packing import Layout
+from ..reference import PHASE, REF, RV
+from ..saturation import SAT
 from ..turbulence import NG_OUT, NG_STATE
-from ..turbulence import PACKED_SIZE as TURB_SIZE
+from ..turbulence import PACKED as GUST_FILTER
 
 __all__ = [
-    "Layout",
     "OBS",
     "OBS_CLIP",
     "OBS_COMMAND_SIZE",
@@ -30,46 +30,19 @@ __all__ = [
     "OBS_MISMATCH_SIZE",
     "OBS_SCALE",
     "TERMINATION_REASONS",
+    "S",
+    "C",
+    "G",
+    "OUT",
+    "W",
+    "NX",
+    "NXI",
+    "NU",
+    "NTASK",
 ]
 
 
-class Layout:
-    """Consecutive named fields of a packed row: ``layout.name`` is a field's offset, ``layout["name"]`` its
-    slice, ``layout.size`` the row's length (the last field may be sized at run time, see ``S``)."""
-
-    def __init__(self, title: str, fields: tuple[tuple[str, int, str], ...]):
-        self.title = title
-        self.fields = fields
-        self._slices: dict[str, slice] = {}
-        at = 0
-        for name, size, _ in fields:
-            self._slices[name] = slice(at, at + size)
-            at += size
-        self.size = at
-
-    def __getattr__(self, name: str) -> int:
-        try:
-            return self.__dict__["_slices"][name].start
-        except KeyError:
-            raise AttributeError(f"layout {self.__dict__.get('title')!r} has no field {name!r}") from None
-
-    def __getitem__(self, name: str) -> slice:
-        return self._slices[name]
-
-    def __iter__(self):
-        return iter(self._slices)
-
-    def table(self) -> list[tuple[str, str, str]]:
-        """(index range, name, description) per field, for docs."""
-        rows = []
-        for name, _, doc in self.fields:
-            sl = self._slices[name]
-            span = f"{sl.start}" if sl.stop - sl.start == 1 else f"{sl.start}-{sl.stop - 1}"
-            rows.append((span, name, doc))
-        return rows
-
-
-NX, NXI, NU = 7, 4, 3  # state, integrators, surfaces
+NXI = 4  # the law's integrators
 NTASK = len(TASKS)
 
 #: Dynamic state of one env; the transport-delay FIFO (3 x delay_steps) comes last.
@@ -83,8 +56,8 @@ S = Layout(
         ("applied", NU, "surfaces applied in the last control step"),
         ("u_inv", NU, "inversion command at the present sample"),
         ("yc", 3, "rate command (p_c, q_c, r_c) at the present sample"),
-        ("ref", 9, "reference at t: values, first, second derivatives"),
-        ("phase", 4, "reference phase at t (see reference_from_phase)"),
+        ("ref", RV.size, "the commanded reference at t (RV: values, first, second derivatives)"),
+        ("phase", PHASE.size, "the commanded reference's phase at t (reference.PHASE)"),
         ("trig", 4, "sin, cos of phi and theta where the law last took them (the next RK4 step's first slope)"),
         ("trig_at", 2, "the (phi, theta) of trig"),
         ("sum_sq_u", NU, "sum of squared surfaces"),
@@ -102,7 +75,7 @@ S = Layout(
         ("kappa", 1, "its rate"),
         ("kappa_target", 1, "the governor's target rate, from the last sample's command"),
         ("held", 1, "1 while the anti-windup holds the integrators (from the last sample's command)"),
-        ("law_ref", 9, "the reference the governed law flies at the present sample"),
+        ("law_ref", RV.size, "the reference the law flies at the present sample (law.law_at_sample)"),
         ("monitor_count", 1, "samples in a row the elevator has missed the surface monitor's prediction"),
         ("elevator_out", 1, "1 once the surface monitor has found the elevator not answering (latched)"),
         ("gust_state", NG_STATE, "the Dryden filters' state (turbulence.py)"),
@@ -128,10 +101,10 @@ C = Layout(
     (
         ("plant", PARAM_SIZE, "the aircraft flown (AircraftParams.array)"),
         ("design", PARAM_SIZE, "the controller's design model"),
-        ("reference", REF_SIZE, "the packed reference (Reference.packed)"),
-        ("half_step", 4, "reference phase over half an RK4 substep"),
+        ("reference", REF.size, "the packed reference (reference.REF)"),
+        ("half_step", PHASE.size, "the reference's phase advance over half an RK4 substep"),
         ("fault_type", 1, "0 none, else 1 + FAULT_TYPES index"),
-        ("fault_surface", 1, "SURFACES index"),
+        ("fault_surface", 1, "the faulty surface's index in u (dynamics.U)"),
         ("fault_time", 1, "s"),
         ("fault_value", 1, "deflection (rad) or factor"),
         ("fault_has_value", 1, "1 if fault_value was given"),
@@ -223,7 +196,7 @@ OBS_SCALE = _observation_scales()
 G = Layout(
     "G",
     (
-        ("gains", 7 * NTASK, "per task (TASKS order): Gains.paper(task).array and singular_tol"),
+        ("gains", GAINS.size * NTASK, "per task (TASKS order): Gains.paper(task).packed(singular_tol)"),
         ("task", 1, "TASKS index of the config's task"),
         ("dt", 1, "control_dt"),
         ("substeps", 1, "RK4 substeps per control step"),
@@ -246,11 +219,11 @@ G = Layout(
         ("clip_command", 1, "0 or 1"),
         ("clip_inversion", 1, "0 or 1"),
         ("observe", 2, "observe_mismatch, observe_command: 0 or 1"),
-        ("saturation", SAT_SIZE, "Saturation.packed: the law's saturation-aware options"),
+        ("saturation", SAT.size, "Saturation.packed (saturation.SAT): the law's saturation-aware options"),
         ("obs_inverse_scale", OBS.size * NTASK, "per task: 1 / OBS_SCALE"),
         ("turbulence", 1, "1 with turbulence, else 0"),
         ("inverse_airspeed", 1, "1 / V of the turbulence field, s/ft"),
-        ("gust_filter", TURB_SIZE, "turbulence.packed: the sampled Dryden filters (Ad, Ld, C, Lp)"),
+        ("gust_filter", GUST_FILTER.size, "turbulence.packed: the sampled Dryden filters (turbulence.PACKED)"),
         ("sensor_noise", 1, "1 with sensor errors, else 0"),
         ("sensor_sigma", NX, "white-noise standard deviation per measured state, rad or rad/s"),
         ("bias_sigma", NX, "bias standard deviation per measured state"),
@@ -288,9 +261,9 @@ OUT = Layout(
 W = Layout(
     "W",
     (
-        ("rk4", RK4_SIZE, "dynamics.rk4_kernel's stages and slopes"),
-        ("ref_mid", 9, "reference at the middle of an RK4 substep"),
-        ("ref_end", 9, "reference at the end of an RK4 substep"),
+        ("rk4", RK4.size, "dynamics.rk4_kernel's scratch (dynamics.RK4)"),
+        ("ref_mid", RV.size, "reference at the middle of an RK4 substep"),
+        ("ref_end", RV.size, "reference at the end of an RK4 substep"),
         ("u", NU, "law: surfaces"),
         ("yc", 3, "law: rate command"),
         ("ycd", 3, "law: its derivative"),
@@ -306,10 +279,10 @@ W = Layout(
         ("measured", NX, "plant x' at the sample"),
         ("predicted", NX, "design model's x' at the sample"),
         ("mismatch", 3, "measured - predicted (p, q, r) accelerations"),
-        ("law_ref_start", 9, "governed reference at the start of an RK4 substep"),
-        ("law_ref_mid", 9, "... at its middle"),
-        ("law_ref_end", 9, "... at its end"),
-        ("gust_air", 5, "the gust as Eq. (1) reads it: p_g, q_g, r_g, w_g / V, v_g / V"),
+        ("law_ref_start", RV.size, "governed reference at the start of an RK4 substep"),
+        ("law_ref_mid", RV.size, "... at its middle"),
+        ("law_ref_end", RV.size, "... at its end"),
+        ("gust_air", GUST.size, "the gust as Eq. (1) reads it (dynamics.GUST)"),
         ("gust_noise", NG_STATE, "the filters' white noise of a step"),
         ("gust_old", NG_STATE, "the filters' state before a step"),
         ("error_measured", 3, "output errors of the measured state, rad"),

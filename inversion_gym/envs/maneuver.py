@@ -10,8 +10,8 @@ from .. import validation
 from ..inversion import tracked_slots
 from .batch import EpisodeBatch, info_from_out
 from .config import EnvConfig, draw_episode
-from .kernel import NOUT, O_REW, O_TERM, O_TRUNC, WORK, step_single
-from .layout import OBS, OBS_CLIP, OBS_SCALE_TEXT, OUT, S
+from .kernel import step_single
+from .layout import OBS, OBS_CLIP, OBS_SCALE_TEXT, OUT, S, W
 
 __all__ = ["ManeuverEnv", "check_action", "RENDER_HISTORY"]
 
@@ -311,7 +311,7 @@ class ManeuverEnv(gym.Env):
     def _bind_rows(self) -> None:
         """Views of the batch's row and a scratch array for the kernel (rebuilt after a copy)."""
         self._s, self._c, self._g = self._batch.S[0], self._batch.C[0], self._batch.G
-        self._w = np.empty(WORK)
+        self._w = np.empty(W.size)
 
     def _snapshot(self):
         rng = self._np_random
@@ -358,6 +358,29 @@ class ManeuverEnv(gym.Env):
         """A copy of the rate command y_c = (p_c, q_c, r_c) at the present sample."""
         return self._batch.rate_commands()[0]
 
+    @property
+    def measured_state(self) -> np.ndarray:
+        """A copy of the state as the sensors measure it at the present sample (the true state without
+        ``sensor_noise``): what the law and the agent see."""
+        if self.config.sensor_noise is None:
+            return self.state
+        return self._s[S["measured"]].copy()
+
+    @property
+    def law_command(self) -> np.ndarray:
+        """A copy of the law's surface command (da, dr, de) at the present sample, rad (the residual's base)."""
+        return self._s[S["u_inv"]].copy()
+
+    @property
+    def actuator_positions(self) -> np.ndarray:
+        """A copy of the actuators' positions (da, dr, de) at the present sample, rad."""
+        return self._s[S["actuators"]].copy()
+
+    @property
+    def time(self) -> float:
+        """The present sample's time, s."""
+        return float(self._s[S.t])
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._check_open()
         seed = validation.seed("reset seed", seed)
@@ -368,7 +391,7 @@ class ManeuverEnv(gym.Env):
             ep = draw_episode(self.config, self.np_random, options)
             self._batch.load(0, ep)
             obs = np.empty((1, self.config.obs_dim), np.float32)
-            out = np.zeros((1, NOUT))
+            out = np.zeros((1, OUT.size))
             self._batch.reset_rows(np.zeros(1, dtype=np.int64), obs, out)
         except Exception:  # a rejected reset leaves the env, its episode and its RNG as they were
             self._restore(saved)
@@ -389,18 +412,18 @@ class ManeuverEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         a = check_action(action, (3,))
         obs = np.empty(self.observation_space.shape, np.float32)
-        out = np.empty(NOUT)
+        out = np.empty(OUT.size)
         kobs = obs if self.config.sequence is None else np.empty(self.config.kernel_obs_dim, np.float32)
         if not step_single(self._s, self._c, self._g, a, kobs, out, self._w):
             raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
         if self.config.sequence is not None:  # the selector: a due switch, then the sequence's entries
-            if out[O_TERM] == 0.0 and out[O_TRUNC] == 0.0:
+            if out[OUT.terminated] == 0.0 and out[OUT.truncated] == 0.0:
                 self._batch.switch_due(np.zeros(1, np.int64), kobs[None], out[None])
             self._batch.sequence_obs(np.zeros(1, np.int64), kobs[None], obs[None])
         if self._history is not None:
             self._record(out)
         info = info_from_out(out, ep)
-        return obs, float(out[O_REW]), bool(out[O_TERM]), bool(out[O_TRUNC]), info
+        return obs, float(out[OUT.reward]), bool(out[OUT.terminated]), bool(out[OUT.truncated]), info
 
     # rendering --------------------------------------------------------------------------------------
     def _record(self, out) -> None:

@@ -22,9 +22,11 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ..inversion import OUTPUT_INDEX, TASKS, XI_SLOT, control_given_ref, protect_attitude, task_index, tracked_slots
-from ..reference import ROLL_RATE, Reference, reference_from_phase, reference_phase
-from ..saturation import SAT_ATTITUDE, SAT_GOVERNOR, governed_reference
+from ..dynamics import trig
+from ..inversion import GAINS, OUTPUT_INDEX, TASKS, task_index
+from ..law import bumpless_integrators, law_at_sample
+from ..reference import ROLL_RATE, RV, Reference, reference_from_phase, reference_phase
+from ..saturation import SAT
 from ..validation import choice, integer, number, numbers
 from .layout import NTASK, C, G, S
 
@@ -195,55 +197,67 @@ def switch_row(s: np.ndarray, c: np.ndarray, g: np.ndarray, phase: Phase, half: 
     x = s[S["measured"]] if sensed else s[S["x"]]  # the selector and the law see the sensors
     x = np.ascontiguousarray(x, dtype=np.float64)
     yc_old = s[S["yc"]].copy()
-    governed = g[G["saturation"]][SAT_GOVERNOR] > 0.0
+    governed = g[G["saturation"]][SAT.governor] > 0.0
     t0 = float(s[S.tau]) if governed else float(s[S.t])  # the law's reference runs on tau under the governor
     ref = phase_reference(phase, x[OUTPUT_INDEX[task]], float(yc_old[0]), t0)
     packed = ref.packed
     c[C["reference"]] = packed
     reference_phase(packed, half, c[C["half_step"]])
     s[S["phase"]] = (1.0, 1.0, 0.0, 1.0)  # tau = 0 of the new filters: the commanded maneuver starts now
-    commanded = np.empty(9)
+    commanded = np.empty(RV.size)
     reference_from_phase(packed, 1.0, 1.0, 0.0, 1.0, commanded)
     s[S["ref"]] = commanded
     s[S.task] = task
-    law_ref = commanded
-    if governed:
-        law_ref = np.empty(9)
-        governed_reference(packed, t0, float(s[S.kappa]), law_ref)
-        s[S["law_ref"]] = law_ref
-    if g[G["saturation"]][SAT_ATTITUDE] > 0.0:  # the attitude protection's reference, as the kernel flies it
-        law_ref = law_ref.copy()
-        protect_attitude(task, x, law_ref, g[G["saturation"]])
-        s[S["law_ref"]] = law_ref
-    s[S["xi"]] = bumpless_integrators(task, x, law_ref, c[C["design"]], g, yc_old)
+    xi = bumpless_row_integrators(s, c, g, task, x, yc_old)
+    s[S["xi"]] = np.zeros(4) if xi is None else xi
 
 
-def bumpless_integrators(task: int, x, law_ref, design, g, yc_old) -> np.ndarray:
-    """The integrators xi of loop ``task`` for which its rate command at (x, law_ref) equals ``yc_old``:
-    y_c is affine in xi, so three (two for the p task) evaluations and a linear solve give them exactly."""
-    gains = np.ascontiguousarray(g[G["gains"]].reshape(NTASK, 7)[task])
-    design = np.ascontiguousarray(design)
-    u, yc, ycd, xid, fd = (np.empty(n) for n in (3, 3, 3, 4, 7))
+def bumpless_row_integrators(s, c, g, task: int, x, yc_old) -> np.ndarray | None:
+    """The integrators xi of loop ``task`` for which the law at the row's present sample (``law_at_sample``,
+    with the row's reference, governor and options; the law's reference written into the row) gives the
+    rate command ``yc_old`` (``law.bumpless_integrators``); None where there is no bumpless choice (the
+    new loop is singular there, or its y_c does not depend on them)."""
+    gains = np.ascontiguousarray(g[G["gains"]].reshape(NTASK, GAINS.size)[task])
+    design, refp = np.ascontiguousarray(c[C["design"]]), np.ascontiguousarray(c[C["reference"]])
+    sat = np.ascontiguousarray(g[G["saturation"]])
+    commanded, surfaces = s[S["ref"]].copy(), s[S["applied"]].copy()
+    law_ref, u, yc, ycd, xid, fd = (np.empty(n) for n in (RV.size, 3, 3, 3, 4, 7))
+    tau, kappa, elevator_out = float(s[S.tau]), float(s[S.kappa]), bool(s[S.elevator_out] > 0.0)
+    sphi, cphi, sth, cth = trig(x)
 
-    def rate_command(xi) -> np.ndarray:
-        status, _, _ = control_given_ref(task, x, xi, law_ref, design, gains, u, yc, ycd, xid, fd)
+    def rate_command(xi) -> np.ndarray | None:
+        status = law_at_sample(
+            task,
+            x,
+            xi,
+            commanded,
+            refp,
+            tau,
+            kappa,
+            True,
+            design,
+            gains,
+            sat,
+            elevator_out,
+            surfaces,
+            sphi,
+            cphi,
+            sth,
+            cth,
+            law_ref,
+            u,
+            yc,
+            ycd,
+            xid,
+            fd,
+        )[0]
         return yc.copy() if status == 0 else None
 
-    rows = np.arange(3)[tracked_slots(TASKS[task])]
-    slots = XI_SLOT[task, rows]
-    base = rate_command(np.zeros(4))
-    if base is None:  # the new loop is singular here: the resampled law ends the episode
-        return np.zeros(4)
-    jac = np.empty((len(rows), len(slots)))
-    for k, slot in enumerate(slots):
-        e = np.zeros(4)
-        e[slot] = 1.0
-        jac[:, k] = (rate_command(e) - base)[rows]
-    xi = np.zeros(4)
     try:
-        xi[slots] = np.linalg.solve(jac, (yc_old - base)[rows])
+        xi = bumpless_integrators(task, rate_command, yc_old)
     except np.linalg.LinAlgError:  # y_c does not depend on the integrators here: no bumpless choice
-        return np.zeros(4)
+        xi = None
+    s[S["law_ref"]] = law_ref
     return xi
 
 

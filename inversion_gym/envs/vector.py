@@ -9,7 +9,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import validation
-from . import kernel as K
 from .batch import INFO_ARRAYS, INFO_FINAL_ARRAYS, EpisodeBatch
 from .config import EnvConfig, draw_episode
 from .layout import OBS_CLIP, OUT, TERMINATION_REASONS, S
@@ -147,7 +146,7 @@ class ManeuverVectorEnv(VectorEnv):
         saved = self._snapshot()
         try:
             self._seed(seeds)
-            out = np.zeros((self.num_envs, K.NOUT))
+            out = np.zeros((self.num_envs, OUT.size))
             obs = self._obs.copy()
             self._reset_rows(rows, obs, out, options)
         except Exception:  # a rejected reset leaves every sub-env, its RNG and the stored options as they were
@@ -185,7 +184,7 @@ class ManeuverVectorEnv(VectorEnv):
         if not A.flags.c_contiguous:
             A = np.ascontiguousarray(A)
         obs = np.empty((self.num_envs, self.config.obs_dim), np.float32)
-        out = np.empty((self.num_envs, K.NOUT))
+        out = np.empty((self.num_envs, OUT.size))
         bad = self._batch.step(A, obs, out, self._parallel)
         if bad >= 0:
             raise ValueError(f"actions must be finite, got {A[bad].tolist()} for env {bad}")
@@ -194,13 +193,13 @@ class ManeuverVectorEnv(VectorEnv):
         if mode == AutoresetMode.NEXT_STEP and self._pending.any():
             rows = np.flatnonzero(self._pending)
             self._reset_rows(rows, obs, out, self._options)
-            out[rows, K.O_REW] = 0.0
-            out[rows, K.O_TERM] = 0.0
-            out[rows, K.O_TRUNC] = 0.0
-        terminated = out[:, K.O_TERM] > 0
-        truncated = out[:, K.O_TRUNC] > 0
+            out[rows, OUT.reward] = 0.0
+            out[rows, OUT.terminated] = 0.0
+            out[rows, OUT.truncated] = 0.0
+        terminated = out[:, OUT.terminated] > 0
+        truncated = out[:, OUT.truncated] > 0
         done = terminated | truncated
-        rewards = out[:, K.O_REW].copy()
+        rewards = out[:, OUT.reward].copy()
         if mode == AutoresetMode.NEXT_STEP:
             self._pending = done.copy()
         elif mode == AutoresetMode.SAME_STEP and done.any():
@@ -223,7 +222,7 @@ class ManeuverVectorEnv(VectorEnv):
         """Per-key arrays with gymnasium's ``_key`` masks: every sub-env's entry is valid for the per-step
         keys; the episode-end keys (``rms_error_deg_per_output``, ``max_abs_u_deg``, ``rms_u_deg``,
         ``samples``) are valid where that sub-env's episode ended at this step."""
-        ended = (out[:, K.O_TERM] > 0) | (out[:, K.O_TRUNC] > 0)
+        ended = (out[:, OUT.terminated] > 0) | (out[:, OUT.truncated] > 0)
         info = {
             "t": out[:, OUT.t],
             "termination": _reasons(out[:, OUT.reason]),

@@ -1,0 +1,663 @@
+"""The reports of ``evaluate.py`` and of the docs (``tools/sync_docs.py`` renders the docs' tables with these):
+markdown tables, the suite's CSV, strict JSON and the figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import inspect
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from inversion_gym.analysis import (
+    JUMP_AILERON,
+    JUMP_ELEVATOR,
+    PSEUDO_STEADY_NAMES,
+    PseudoSteady,
+    aileron_ramp,
+    continue_branch,
+    law_roll,
+    pitcon_model,
+    trim,
+)
+from inversion_gym.envs import ManeuverEnv
+from inversion_gym.inversion import TASKS, tracked_slots
+from inversion_gym.plotting import jump_figure, sequence_figure, time_history_figure
+from inversion_gym.saturation import LAW_NAMES
+from inversion_gym.scenarios import PAPER_REPORTED
+
+from .files import write_text_atomic
+from .seeds import VALIDATION_SEED
+
+__all__ = [
+    "fmt",
+    "ci",
+    "write_json",
+    "paper_table",
+    "suite_tables",
+    "suite_csv",
+    "suite_plots",
+    "seeds_table",
+    "profile_plot",
+    "jumps_json",
+    "jumps_table",
+    "jump_figure_file",
+    "JUMP_DIRECTIONS",
+    "label",
+    "env_card",
+    "suite_table",
+    "fault_table",
+    "jumps_timing",
+    "quickstart",
+    "mpc_table",
+    "mpc_narrowed_table",
+    "sampled_table",
+    "speed_table",
+    "turbulence_table",
+    "TURBULENCE_LEVELS",
+    "seeds_docs_table",
+    "optuna_study",
+    "video_timing",
+    "turbulence_speed",
+]
+
+
+def fmt(values, nd=3) -> str:
+    if values is None:
+        return "-"
+    return "(" + ", ".join(f"{v:.{nd}g}" if isinstance(v, float) else str(v) for v in values) + ")"
+
+
+def ci(values) -> str:
+    return f"[{values[0]:.3g}, {values[1]:.3g}]"
+
+
+def write_json(path: Path, data, indent: int = 2) -> None:
+    """Strict JSON (no NaN), written atomically."""
+    write_text_atomic(path, json.dumps(data, indent=indent, allow_nan=False))
+
+
+def paper_table(records: list[dict]) -> str:
+    """The markdown table of the nine scenarios (``evaluate.py paper --json`` records) beside what the paper
+    reports."""
+    header = [
+        "task",
+        "case",
+        "fig",
+        "max abs err deg",
+        "paper err deg",
+        "max abs u deg (da, dr, de)",
+        "paper u deg",
+        "max abs y - yc deg/s (p, q, r)",
+        "paper notes",
+    ]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for rec in records:
+        rep = PAPER_REPORTED[(rec["task"], rec["case"])]
+        paper_u = rep.get("u_deg")
+        cells = [
+            rec["task"],
+            rec["case"],
+            str(rec["figure"]),
+            fmt([round(v, 4) for v in rec["max_abs_error_deg"]]),
+            fmt(rep.get("error_deg")),
+            fmt([round(v, 1) for v in rec["max_abs_u_deg"]]),
+            ("" if paper_u is None else rep["u_kind"] + " ") + fmt(paper_u),
+            fmt([round(v, 3) for v in rec["max_abs_rate_error_deg_s"]]),
+            rep.get("text", ""),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def suite_tables(results: dict, task: str) -> str:
+    """The markdown tables that ``evaluate.py suite`` prints: the settings, every method, every fault."""
+    lines = []
+    s = results["settings"]
+
+    def ranges(env: dict) -> str:
+        return ", ".join(f"{k} {lo:g} to {hi:g}" for k, (lo, hi) in env.items())
+
+    if task == "sequence":
+        envelope = "; ".join(f"{t}: {ranges(env)}" for t, env in s["flown_envelope"].items())
+    else:
+        envelope = ranges(s["flown_envelope"])
+    lines.append(
+        f"held-out suite: task {task}, uncertainty {s['uncertainty']} (spread {s['spread']}), actuators "
+        f"{s['actuators']}, turbulence {s.get('turbulence', 'none')}, sensor noise {s.get('sensor_noise', 'none')}, "
+        f"envelope {envelope} (deg, deg/s, 1/s; "
+        f"overrides {s.get('envelope') or 'none'}), "
+        f"{s['episodes']} episodes from seed {s['seed']}\n"
+    )
+    head = [
+        "method",
+        "RMS err deg [95% CI]",
+        "per output",
+        "mean episode RMS [95% CI]",
+        "nominal RMS",
+        "nMAE",
+        "max |u| deg",
+        "effort deg",
+        "departures [95% CI]",
+    ]
+    lines.append("| " + " | ".join(head) + " |")
+    lines.append("|" + "---|" * len(head))
+    for name, r in results["methods"].items():
+        lines.append(
+            f"| {name} | {r['rms_error_deg']:.4g} {ci(r['rms_error_deg_ci95'])} | "
+            f"{fmt([round(v, 4) for v in r['rms_error_deg_per_output']])} | "
+            f"{r['mean_episode_rms_error_deg']:.4g} {ci(r['mean_episode_rms_error_deg_ci95'])} | "
+            f"{r['nominal_rms_error_deg']:.4g} | "
+            f"{r['nmae']:.3g} | {fmt([round(v, 1) for v in r['max_abs_u_deg']])} | {r['control_effort_deg']:.3g} | "
+            f"{r['departures']} {ci(r['departures_ci95'])} |"
+        )
+    if results["faults"]:
+        lines.append("")
+        lines.append(
+            "| fault | method | RMS err deg [95% CI] | mean episode RMS [95% CI] | departures | terminations |"
+        )
+        lines.append("|---|---|---|---|---|---|")
+        for key, per in results["faults"].items():
+            for name, r in per.items():
+                ends = ", ".join(f"{k} {v}" for k, v in r["terminations"].items() if k != "time_limit")
+                lines.append(
+                    f"| {key} | {name} | {r['rms_error_deg']:.4g} {ci(r['rms_error_deg_ci95'])} | "
+                    f"{r['mean_episode_rms_error_deg']:.4g} {ci(r['mean_episode_rms_error_deg_ci95'])} | "
+                    f"{r['departures']} | {ends or '-'} |"
+                )
+    return "\n".join(lines) + "\n"
+
+
+def suite_csv(results: dict) -> str:
+    """``evaluate.py suite --csv``'s table: a row per method (and per fault and method)."""
+    fh = io.StringIO(newline="")
+    w = csv.writer(fh)
+    w.writerow(
+        [
+            "fault",
+            "method",
+            "episodes",
+            "rms_error_deg",
+            "rms_ci_low",
+            "rms_ci_high",
+            "nominal_rms_error_deg",
+            "nmae",
+            "control_effort_deg",
+            "max_abs_da_deg",
+            "max_abs_dr_deg",
+            "max_abs_de_deg",
+            "departures",
+        ]
+    )
+    rows = [("", n, r) for n, r in results["methods"].items()]
+    rows += [(k, n, r) for k, per in results["faults"].items() for n, r in per.items()]
+    for fault, name, r in rows:
+        w.writerow(
+            [
+                fault,
+                name,
+                r["episodes"],
+                r["rms_error_deg"],
+                *r["rms_error_deg_ci95"],
+                r.get("nominal_rms_error_deg", ""),
+                r["nmae"],
+                r["control_effort_deg"],
+                *r["max_abs_u_deg"],
+                r["departures"],
+            ]
+        )
+    return fh.getvalue()
+
+
+def suite_plots(out: Path, per_episode: dict, traces: dict, task: str) -> None:
+    """``evaluate.py suite``'s plots into ``out``: the episodes' error distribution and draw 0's time history."""
+    out.mkdir(parents=True, exist_ok=True)
+    fig = Figure(figsize=(8, 4.5), dpi=90)
+    ax = fig.subplots()
+    data = [np.maximum(np.array(v), 1e-4) for v in per_episode.values()]
+    ax.boxplot(data, orientation="horizontal", showfliers=True)
+    ax.set_yticks(range(1, len(data) + 1), list(per_episode))
+    ax.set_xscale("log")
+    ax.set_xlabel("per-episode RMS tracking error (deg, log scale)")
+    ax.set_title(f"held-out suite, {task}: error distribution")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "suite_error_distribution.png")
+    names = list(traces)
+    first = traces[names[0]]
+    if task == "sequence":
+        styles = ("solid", "dashed", "dash-dot", "dotted")
+        title = "held-out sequence 0: " + ", ".join(f"{styles[min(k, 3)]} {n}" for k, n in enumerate(names))
+        sequence_figure([(n, traces[n]) for n in names], TASKS, title=title).savefig(out / "suite_maneuver.png")
+        return
+    overlays = [
+        (n, traces[n]["t"], traces[n]["x"], traces[n]["u"], traces[n]["err"][:, tracked_slots(task)]) for n in names[1:]
+    ]
+    err = first["err"][:, tracked_slots(task)]
+    styles = ("dashed", "dash-dot", "dotted")
+    title = f"held-out episode 0, {task}\nsolid: {names[0]}" + "".join(
+        f"\n{styles[k % 3]}: {n}" for k, n in enumerate(names[1:])
+    )
+    fig = time_history_figure(first["t"], first["x"], first["u"], first["yc"], err, task, title=title, overlay=overlays)
+    fig.savefig(out / "suite_maneuver.png")
+
+
+def seeds_table(results: dict) -> str:
+    """The markdown table of ``evaluate.py seeds``' results."""
+    lines = [
+        "| recipe | runs | IQM episode RMS deg [95 % CI] | mean [95 % CI] | median [95 % CI] | departures per run |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, r in results["recipes"].items():
+        deps = r["departures_per_run"]
+        dep = str(deps[0]) if len(deps) == 1 else f"{sum(deps) / len(deps):.3g} ({min(deps)} to {max(deps)})"
+        lines.append(
+            f"| {name} | {r['runs']} | {r['iqm']:.4g} {ci(r['iqm_ci95'])} | {r['mean']:.4g} {ci(r['mean_ci95'])} | "
+            f"{r['median']:.4g} {ci(r['median_ci95'])} | {dep} |"
+        )
+    return "\n".join(lines)
+
+
+def profile_plot(path: Path, results: dict) -> None:
+    """``evaluate.py seeds --plot``: the performance profile of every recipe."""
+    prof = results["profile"]
+    fig = Figure(figsize=(6.5, 4), dpi=100)
+    ax = fig.subplots()
+    for name in results["recipes"]:
+        ax.plot(prof["thresholds_deg"], prof[name], label=name)
+    ax.set_xscale("log")
+    ax.set_xlabel("episode RMS tracking error tau (deg)")
+    ax.set_ylabel("fraction of (run, draw) with RMS <= tau")
+    ax.set_title("performance profile (rliable)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+#: The two directions each branch is followed in from the trim (``analysis.roll_coupling``'s order).
+JUMP_DIRECTIONS = ("da decreasing", "da increasing")
+
+
+def jumps_json(branches: dict, model: str, seconds: float) -> dict:
+    """``evaluate.py jumps --json``'s record: the limit points and the branches."""
+    return {
+        "model": model,
+        "units": "rad and rad/s; state is (p, q, r, alpha, beta)",
+        "seconds": seconds,
+        "limit_points": [
+            {**lp.as_dict(), "branch": direction}
+            for pieces in branches.values()
+            for direction, b in zip(JUMP_DIRECTIONS, pieces, strict=True)
+            for lp in b.limit_points
+        ],
+        "branches": [
+            {
+                "elevator": elevator,
+                "branch": direction,
+                "aileron": b.aileron.tolist(),
+                **{name: b.w[:, i].tolist() for i, name in enumerate(PSEUDO_STEADY_NAMES)},
+                "unstable_eigenvalues": b.unstable.tolist(),
+            }
+            for elevator, pieces in branches.items()
+            for direction, b in zip(JUMP_DIRECTIONS, pieces, strict=True)
+        ],
+    }
+
+
+def jumps_table(limit_points: list[dict]) -> str:
+    """The limit-point table (printed by ``evaluate.py jumps``, written into docs/jumps.md)."""
+    lines = [
+        "| elevator rad | branch from the trim | aileron rad | p rad/s | q rad/s | r rad/s | alpha rad | beta rad "
+        "| unstable eigenvalues before, after | max abs F |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for lp in limit_points:
+        state = " | ".join(f"{v:+.6f}" for v in lp["state"])
+        lines.append(
+            f"| {lp['elevator']:+.3f} | {lp['branch']} | {lp['aileron']:+.6f} | {state} "
+            f"| {lp['unstable_before']}, {lp['unstable_after']} | {lp['residual']:.1e} |"
+        )
+    return "\n".join(lines)
+
+
+def jump_figure_file(out_dir: Path) -> None:
+    """``evaluate.py jumps``' jump.png: the open-loop jump past the limit point beside the law's roll."""
+    params = pitcon_model()
+    system = PseudoSteady(params, JUMP_ELEVATOR)
+    start = trim(system)
+    limit = continue_branch(system, start, direction=-1).limit_points[0]
+    ramp = aileron_ramp(system, start)
+    roll = law_roll(params, start, roll_rate_to=ramp.landing[0])
+    title = (
+        f"elevator {JUMP_ELEVATOR} rad: the aileron ramps to {JUMP_AILERON} rad, past the limit point at "
+        f"{limit.aileron:.6f} rad (PITCON's model)"
+    )
+    jump_figure(ramp, roll, limit.aileron, limit.state[0], title=title).savefig(out_dir / "jump.png")
+
+
+# ---- the docs' tables (tools/sync_docs.py renders them from the results files) ----------------------------
+#: The shipped agents' labels (the laws' are ``saturation.LAW_NAMES``).
+AGENT_LABELS = {
+    "sac_residual_phi_alpha_beta": "SAC residual, narrowed profile (shipped)",
+    "sac_direct_phi_alpha_beta": "SAC direct, pure RL (shipped)",
+    "sac_residual_phi_alpha_beta_fullroll": "SAC residual, full rolls (shipped)",
+    "sac_direct_phi_alpha_beta_fullroll": "SAC direct, pure RL, full rolls (shipped)",
+    "sac_residual_phi_alpha_beta_full_envelope": "SAC residual, full envelope (shipped, on the hedged law)",
+    "sac_residual_phi_theta_beta": "SAC residual, phi_theta_beta (shipped, on the anti-windup + allocation law)",
+    "sac_residual_p_alpha_beta": "SAC residual, p_alpha_beta (shipped, on the allocation law)",
+    "sac-residual-recipe": "SAC residual recipe (the narrowed-profile agent's), every seed",
+}
+TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
+
+
+def label(method: str) -> str:
+    """A method's row label: the paper's law, a law by its name (``saturation.LAW_NAMES``), the incremental
+    expert, a shipped agent, else the name itself."""
+    if method == "inversion":
+        return "inversion (the paper's law, baseline)"
+    if method in LAW_NAMES:
+        return f"{LAW_NAMES[method]} ({method})"
+    if method == "incremental":
+        return "incremental expert"
+    return AGENT_LABELS.get(method, method)
+
+
+def env_card() -> str:
+    """The env card: ``ManeuverEnv``'s docstring, its headings one level down."""
+    return inspect.cleandoc(ManeuverEnv.__doc__).replace("## ", "### ")
+
+
+def suite_table(results: dict, source: str) -> str:
+    """A suite's methods (``evaluate.py suite --json``'s record) against the paper's law, with the settings."""
+    base = results["methods"]["inversion"]
+    lines = [
+        "| method | RMS error deg, pooled [95 % CI] | vs baseline | mean episode RMS deg [95 % CI] | median episode "
+        "RMS deg | nominal paper scenario RMS deg | departures / " + str(base["episodes"]) + " |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for method, r in results["methods"].items():
+        change = r["rms_error_deg"] / base["rms_error_deg"] - 1.0
+        vs = "" if method == "inversion" else (f"{100 * change:+.1f} %" if change < 1 else f"x {1 + change:.3g}")
+        lines.append(
+            f"| {label(method)} | {r['rms_error_deg']:.4g} {ci(r['rms_error_deg_ci95'])} | {vs} | "
+            f"{r['mean_episode_rms_error_deg']:.4g} {ci(r['mean_episode_rms_error_deg_ci95'])} | "
+            f"{r['median_episode_rms_error_deg']:.4g} | {r['nominal_rms_error_deg']:.4g} | {r['departures']} |"
+        )
+    lines.append("")
+    lines.append(_settings_line(results["settings"], source))
+    return "\n".join(lines)
+
+
+def fault_table(by_actuators: dict) -> str:
+    """Every method under each fault, per actuator model (``{"realistic": results, "ideal": results}``)."""
+    lines = [
+        "| fault (actuators) | method | RMS error deg [95 % CI] | mean episode RMS deg | departures | how they ended |",
+        "|---|---|---|---|---|---|",
+    ]
+    for actuators, results in by_actuators.items():
+        rows = [("none", name, r) for name, r in results["methods"].items()]
+        rows += [(key, name, r) for key, per in results["faults"].items() for name, r in per.items()]
+        for key, name, r in rows:
+            ends = ", ".join(f"{k} {v}" for k, v in r["terminations"].items() if k != "time_limit") or "-"
+            lines.append(
+                f"| {key} ({actuators}) | {name} | {r['rms_error_deg']:.3g} {ci(r['rms_error_deg_ci95'])} | "
+                f"{r['mean_episode_rms_error_deg']:.3g} | {r['departures']} / {r['episodes']} | {ends} |"
+            )
+    return "\n".join(lines)
+
+
+def jumps_timing(r: dict) -> str:
+    """``bench/jumps_timing.py``'s timings."""
+    return (
+        f"The continuation of all five elevators, both directions: {r['continuation_in_process_s_median']:.2f} s "
+        f"(median of 5, in process). `evaluate.py jumps` end to end with both figures and the JSON: "
+        f"{r['evaluate_jumps_warm_cache_s_median']:.2f} s with numba's cache warm (median of 3), "
+        f"{r['evaluate_jumps_cold_cache_s']:.2f} s from an empty cache (compilation included); goal under "
+        f"{r['target_s']:.0f} s (`python bench/jumps_timing.py`, `bench/results/jumps_timing.json`)."
+    )
+
+
+def quickstart(suite: dict, run: dict) -> str:
+    """The quick start's training run (its wall time) and its suite."""
+    m = suite["methods"]
+    law = m["inversion"]
+    lines = [
+        f"Measured: {run['wall_seconds'] / 60:.1f} min ({run['machine']}). On 100 held-out draws of its profile "
+        f"(`docs/results/quickstart.json`), pooled RMS error:",
+        "",
+        "| method | RMS error deg [95 % CI] | vs the law | departures |",
+        "|---|---|---|---|",
+    ]
+    for name, r in m.items():
+        vs = "" if name == "inversion" else f"{100 * (r['rms_error_deg'] / law['rms_error_deg'] - 1):+.0f} %"
+        rms = f"{r['rms_error_deg']:.4f} {ci(r['rms_error_deg_ci95'])}"
+        lines.append(f"| {label(name)} | {rms} | {vs} | {r['departures']} |")
+    return "\n".join(lines)
+
+
+def mpc_table(results: list[dict]) -> str:
+    """The MPC (``agents.mpc``) against the hedged law, per model and set of draws (its records)."""
+    lines = [
+        "| draws | controller | mean episode RMS deg | median episode RMS deg | departures | episodes above the "
+        "law's |",
+        "|---|---|---|---|---|---|",
+    ]
+    seen = set()
+    order = {("design", False): 0, ("design", True): 1, ("true", False): 2}
+    results = [r for r in results if "envelope" not in r["env_kwargs"]]
+    for r in sorted(results, key=lambda r: (-r["first_seed"], order[r["model"], r.get("offset_free", False)])):
+        which = "validation" if r["first_seed"] == VALIDATION_SEED else "test"
+        draws = f"{r['episodes']} {which} draws from seed {r['first_seed']:,}"
+        who = "MPC on the true aircraft (oracle)" if r["model"] == "true" else "MPC on the law's design model"
+        if r.get("offset_free"):
+            who = "offset-free MPC on the law's design model (the last step's miss added to the plan)"
+        above = sum(e["mpc"] > e["law"] for e in r["per_episode"])
+        if draws not in seen:  # the law's row once per set of draws
+            seen.add(draws)
+            lines.append(
+                f"| {draws} | the hedged law (anti-windup + governor) | {r['law_mean_episode_rms_deg']:.3f} | "
+                f"{r['law_median_episode_rms_deg']:.4f} | {r['law_departures']} | |"
+            )
+        lines.append(
+            f"| {draws} | {who}, sideslip within +-{r['beta_limit_deg']:g} deg, horizon {r['horizon_s']:g} s | "
+            f"{r['mpc_mean_episode_rms_deg']:.3f} ({r['mpc_vs_law']:.2f}x) | {r['mpc_median_episode_rms_deg']:.4f} | "
+            f"{r['mpc_departures']} | {above} |"
+        )
+    lines.append("")
+    lines.append(
+        "`docs/results/mpc_<model>[_offset_free]_<seed>.json` (measured with the MPC now in "
+        "`inversion_gym.agents.mpc`; the ledger names the command); the law's rows are the same draws flown by the "
+        "law alone."
+    )
+    return "\n".join(lines)
+
+
+def mpc_narrowed_table(r: dict, suite: dict) -> str:
+    """The offset-free MPC on the narrowed profile (its record ``r``), beside the law and the agents (``suite``:
+    the same draws' suite record)."""
+    suite = suite["methods"]
+    lines = [
+        "| controller | RMS error deg, pooled | mean episode RMS deg | median episode RMS deg | departures |",
+        "|---|---|---|---|---|",
+        f"| the hedged law (anti-windup + governor) | {r['law_pooled_rms_deg']:.4f} | "
+        f"{r['law_mean_episode_rms_deg']:.4f} | {r['law_median_episode_rms_deg']:.4f} | {r['law_departures']} |",
+    ]
+    agents = (
+        ("sac_residual_phi_alpha_beta", "`sac_residual_phi_alpha_beta.zip`, the narrowed-profile agent"),
+        ("sac_residual_phi_alpha_beta_full_envelope", "the full-envelope agent"),
+    )
+    for name, label in agents:
+        m = suite[name]
+        lines.append(
+            f"| {label} | {m['rms_error_deg']:.4f} | {m['mean_episode_rms_error_deg']:.4f} | "
+            f"{m['median_episode_rms_error_deg']:.4f} | {m['departures']} |"
+        )
+    lines.append(
+        f"| offset-free MPC on the law's design model | {r['mpc_pooled_rms_deg']:.4f} | "
+        f"{r['mpc_mean_episode_rms_deg']:.4f} | {r['mpc_median_episode_rms_deg']:.4f} | {r['mpc_departures']} |"
+    )
+    lines.append("")
+    lines.append(
+        f"{r['episodes']} test draws from seed {r['first_seed']:,} of the narrowed profile "
+        f"{r['env_kwargs']['envelope']}: "
+        "`docs/results/mpc_design_offset_free_narrowed_1000000.json`; the agents' rows from "
+        "`docs/results/suite_full_envelope_narrowed.json`, the same draws."
+    )
+    return "\n".join(lines)
+
+
+def sampled_table(rows: dict) -> str:
+    """``bench/sampled_data.py``: the sampled-data law's largest errors per rate."""
+    cols = ["continuous", "1000 Hz", "400 Hz", "200 Hz", "100 Hz", "50 Hz"]
+    lines = ["| task | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for task, row in rows.items():
+        cells = [str(tuple(row["continuous"]))] + [str(tuple(row[c]["max_abs_error"])) for c in cols[1:]]
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def speed_table(r: dict) -> str:
+    """``bench/throughput.py``'s step times and throughputs."""
+    s, b = r["single_env"], r["batched_vs_plant_only"]
+    lines = [
+        "| measure | median | goal |",
+        "|---|---|---|",
+        f"| one env step (gym.make, residual, zero action, the law included) | "
+        f"{s['inversion_gym_step_us_median']:.2f} us | |",
+        f"| Pendulum-v1 step (gym.make) | {s['pendulum_v1_step_us_median']:.2f} us | |",
+        f"| ratio | {s['ratio_median']:.3f} | <= {s['target_ratio']} |",
+        f"| batched env, N = 4096, all threads | {b['batched_env_steps_per_s_median']:,.0f} env-steps/s | |",
+        f"| plant only, plain numba kernel: Eq. (1), one RK4 step, one thread, N = 4096 | "
+        f"{b['plain_plant_only_steps_per_s_median']:,.0f} steps/s | |",
+        f"| ratio | {b['ratio_to_plain_median']:.3f} | >= {b['target_ratio']} |",
+        f"| plant only, the env's own RK4 kernel (no reference counting), one thread | "
+        f"{b['plant_only_steps_per_s_median']:,.0f} steps/s | |",
+        f"| ratio | {b['ratio_median']:.3f} | |",
+    ]
+    for n, v in r["batched_env_steps_per_s"].items():
+        if n != "4096":
+            lines.append(f"| batched env, N = {n} | {v['median']:,.0f} env-steps/s | |")
+    m = r["machine"]
+    lines.append("")
+    lines.append(
+        f"Machine: {m['cpu_count']} cores, {m['numba_threads']} numba threads; Python {m['python']}, numpy "
+        f"{m['numpy']}, numba {m['numba']}, gymnasium {m['gymnasium']} (`bench/results/throughput.json`)."
+    )
+    return "\n".join(lines)
+
+
+def turbulence_table(runs_by_noise: dict, source: str) -> str:
+    """Every method under each turbulence level (``TURBULENCE_LEVELS``), with perfect sensors and with typical
+    sensor noise: ``{noise: {level: suite record}}``."""
+    lines = []
+    for noise, runs in runs_by_noise.items():
+        first = runs["none"]
+        n = first["methods"]["inversion"]["episodes"]
+        title = "perfect sensors" if noise == "none" else "typical sensor noise and biases"
+        lines += [
+            f"**{title.capitalize()}.** Pooled RMS error deg, then mean episode RMS deg and departures / {n}:",
+            "",
+            "| method | " + " | ".join(f"turbulence {lvl}" for lvl in TURBULENCE_LEVELS) + " |",
+            "|---|" + "---|" * len(TURBULENCE_LEVELS),
+        ]
+        for method in first["methods"]:
+            cells = []
+            for lvl in TURBULENCE_LEVELS:
+                r = runs[lvl]["methods"][method]
+                cells.append(f"{r['rms_error_deg']:.3g} ({r['mean_episode_rms_error_deg']:.3g}, {r['departures']})")
+            lines.append(f"| {label(method)} | " + " | ".join(cells) + " |")
+        lines.append("")
+    lines.append(_settings_line(first["settings"], source))
+    return "\n".join(lines)
+
+
+def seeds_docs_table(r: dict, source: str) -> str:
+    """A recipe's training seeds beside the paper's law (``evaluate.py seeds --json``'s record), for the docs."""
+    lines = [
+        "| method | runs | IQM episode RMS deg [95 % CI] | mean [95 % CI] | median [95 % CI] | departures per run |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, v in r["recipes"].items():
+        deps = v["departures_per_run"]
+        lines.append(
+            f"| {label(name)} | {v['runs']} | {v['iqm']:.4g} {ci(v['iqm_ci95'])} | {v['mean']:.4g} "
+            f"{ci(v['mean_ci95'])} | {v['median']:.4g} {ci(v['median_ci95'])} | {min(deps)} to {max(deps)} |"
+        )
+    per_run = ", ".join(f"{m:.4g}" for m in r["recipes"][list(r["recipes"])[-1]]["mean_episode_rms_per_run"])
+    lines += [
+        "",
+        f"Mean episode RMS of each run: {per_run} deg. " + _settings_line(r["settings"], source),
+    ]
+    return "\n".join(lines)
+
+
+def optuna_study(r: dict) -> str:
+    """The small Optuna study's trials and its best trial against the hand-tuned recipe."""
+    lines = [
+        "| trial | objective (departures + mean RMS deg / 100) | learning rate | net | residual deg | reward deg |"
+    ]
+    lines.append("|---|---|---|---|---|---|")
+    for t in r["trials"]:
+        p = t["params"]
+        net = f"{p['net_depth']} x {p['net_width']}"
+        lines.append(
+            f"| {t['number']} | {t['value']:.3g} | {p['learning_rate']:.2g} | {net} | {p['residual_scale_deg']:g} | "
+            f"{p['reward_error_scale_deg']:g} |"
+        )
+    rows = r["comparison_on_validation"]["rows"]
+    lines += ["", "| on 100 validation draws | RMS error deg, pooled [95 % CI] | mean episode RMS deg | departures |"]
+    lines.append("|---|---|---|---|")
+    for name, v in rows.items():
+        lines.append(
+            f"| {name} | {v['rms_error_deg']:.4g} {ci(v['rms_error_deg_ci95'])} | "
+            f"{v['mean_episode_rms_error_deg']:.4g} | {v['departures']} |"
+        )
+    lines += ["", f"Wall time of the study: {r['wall_time_s'] / 60:.1f} min (`docs/results/optuna_study.json`)."]
+    return "\n".join(lines)
+
+
+def video_timing(r: dict) -> str:
+    """Recording one 8 s episode with gymnasium's RecordVideo (``bench/video_timing.py``)."""
+    lines = ["| agent rate | frames | seconds to record (median) | MP4 bytes |", "|---|---|---|---|"]
+    for row in r["record"].values():
+        lines.append(f"| {row['fps']:g} Hz | {row['frames']} | {row['median_s']:.1f} | {row['mp4_bytes']} |")
+    f = r["render_s_per_frame"]
+    lines += [
+        "",
+        f"One `render()`: {1000 * f['blitted']:.1f} ms blitted, {1000 * f['fresh_figure']:.0f} ms for a frame drawn "
+        f"afresh (x {f['ratio_fresh_over_blitted']:.1f}); goal: under {r['goal_s']:g} s per episode "
+        "(`bench/results/video_timing.json`).",
+    ]
+    return "\n".join(lines)
+
+
+def turbulence_speed(r: dict) -> str:
+    """``bench/throughput.py``: the step's cost in turbulence with sensor noise."""
+    r = r["turbulence"]
+    still_us = r["single_env_step_us_median"] / r["single_env_ratio_to_still_air_median"]
+    return "\n".join(
+        [
+            "| measure | still air, perfect sensors | moderate turbulence, typical sensors | ratio |",
+            "|---|---|---|---|",
+            f"| one env step (gym.make), median | {still_us:.2f} us | "
+            f"{r['single_env_step_us_median']:.2f} us | {r['single_env_ratio_to_still_air_median']:.3f} |",
+            f"| batched env, N = 1024, env-steps/s, median | {r['batched_1024_still_air_steps_per_s_median']:,.0f} | "
+            f"{r['batched_1024_steps_per_s_median']:,.0f} | {r['batched_1024_ratio_to_still_air_median']:.3f} |",
+            "",
+            "(`bench/results/throughput.json`, interleaved in one run.)",
+        ]
+    )
+
+
+def _settings_line(s: dict, path: str) -> str:
+    task = "sequence" if s.get("sequence") is not None else s["task"]
+    return (
+        f"Settings: task {task}, uncertainty {s['uncertainty']} (spread {s['spread']}), actuators "
+        f"{s['actuators']}, envelope overrides {s.get('envelope') or 'none'}, {s['episodes']} draws from seed "
+        f"{s['seed']} (`{path}`)."
+    )
