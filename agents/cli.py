@@ -13,6 +13,8 @@ import argparse
 import os
 import sys
 
+from inversion_gym.saturation import SATURATION_OPTIONS
+
 from .errors import CLIError
 from .seeds import SUITE_MIN_SEED, TEST_SEED, TRAIN_SEED_LIMIT
 
@@ -185,8 +187,9 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
         "--baseline",
         nargs="+",
         metavar="NAME",
-        help="also fly these laws with a zero residual beside the paper's (inversion): anti_windup, governor, "
-        "allocation, or options joined by '+' (anti_windup+governor, anti_windup+allocation, ...)",
+        help="also fly these laws with a zero residual beside the paper's (inversion): the options "
+        f"{', '.join(SATURATION_OPTIONS)}, or options joined by '+' in that order (anti_windup+governor, "
+        "anti_windup+allocation, anti_windup+governor+attitude+reconfigure, ...)",
     )
     suite.add_argument(
         "--incremental",

@@ -35,16 +35,15 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3 import SAC
 
 from inversion_gym.envs.config import EnvConfig
 
 from .bc import behaviour_clone
 from .errors import CLIError
-from .files import write_text_atomic
+from .files import atomic_file, write_text_atomic
 from .loading import load_agent
 from .mpc import MPCController, MPCSettings
-from .residual import zero_init_actor
+from .residual import ALGOS, zero_init_actor
 from .seeds import VALIDATION_SEED
 from .skip import LawSkipSACPolicy
 from .yaml12 import parse_kv
@@ -193,7 +192,7 @@ def new_student(seed: int, net_arch, env_kwargs=ENV_KWARGS, law_skip: bool = Fal
         scale = env_kwargs["residual_scale_deg"]
         policy = LawSkipSACPolicy
         policy_kwargs["skip_gain"] = tuple(lim / k for lim, k in zip(LIMITS_DEG, scale, strict=True))
-    model = SAC(
+    model = ALGOS["sac"](
         policy, gym.make(ENV_ID, **env_kwargs), seed=seed, device="cpu", policy_kwargs=policy_kwargs, buffer_size=1
     )
     setattr(model, META_KEY, {"algo": "sac", "env_id": ENV_ID, "env_kwargs": env_kwargs})
@@ -252,7 +251,7 @@ def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None)
         first = earlier[-1]["iteration"] + 1  # a resumed run's history starts where it resumed
         student = str(resume / f"student_{first - 1}.zip")
         if not config.refit:
-            model.policy.load_state_dict(SAC.load(student, device="cpu").policy.state_dict())
+            model.policy.load_state_dict(ALGOS["sac"].load(student, device="cpu").policy.state_dict())
         data = resume / "data.npz"
         if data.exists():
             with np.load(data) as d:
@@ -283,7 +282,8 @@ def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None)
             )
             student = str(out / f"student_{it}.zip")
             model.save(student)
-            np.savez_compressed(out / "data.npz", observations=np.concatenate(xs), labels=np.concatenate(ys))
+            with atomic_file(out / "data.npz") as tmp:
+                np.savez_compressed(tmp, observations=np.concatenate(xs), labels=np.concatenate(ys))
             val = validate(student, config.validation_episodes, env_kwargs)
             flown_by = "teacher" if student_flew is None else ("mixture" if config.teacher_share else "student")
             row = {

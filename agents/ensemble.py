@@ -15,9 +15,9 @@ from pathlib import Path
 
 import gymnasium as gym
 import torch
-from stable_baselines3 import SAC
 
 from .errors import CLIError
+from .residual import ALGOS
 from .skip import LawSkipEnsembleSACPolicy, LawSkipSACPolicy
 from .zips import META_KEY
 
@@ -29,14 +29,14 @@ def ensemble_students(paths: list[str], out: str | Path):
     if len(paths) < 2:
         raise CLIError("students: give two or more zips")
     torch.set_num_threads(1)
-    students = [SAC.load(p, device="cpu") for p in paths]
+    students = [ALGOS["sac"].load(p, device="cpu") for p in paths]
     meta = getattr(students[0], META_KEY)
     for path, s in zip(paths, students, strict=True):
         if not isinstance(s.policy, LawSkipSACPolicy) or isinstance(s.policy, LawSkipEnsembleSACPolicy):
             raise CLIError(f"{path} is not a law-skip student")
         if getattr(s, META_KEY) != meta or s.policy_kwargs != students[0].policy_kwargs:
             raise CLIError(f"{path} has another interface than {paths[0]}")
-    model = SAC(
+    model = ALGOS["sac"](
         LawSkipEnsembleSACPolicy,
         gym.make(meta["env_id"], **meta["env_kwargs"]),
         seed=0,

@@ -7,6 +7,7 @@ report (the best trial as a yml ``--conf-file`` takes, the trials as JSON, Optun
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -21,8 +22,25 @@ __all__ = ["SAMPLER_NAMES", "PRUNER_NAMES", "masked", "make_storage", "make_stud
 
 SAMPLER_NAMES = ("tpe", "random", "auto")
 PRUNER_NAMES = ("median", "halving", "none")
-#: Seconds between a worker's heartbeats, and after which a silent worker's trial is failed (and retried).
-HEARTBEAT_INTERVAL, GRACE_PERIOD, MAX_RETRY = 5, 20, 3
+#: Seconds between a worker's heartbeats, and after which a silent worker's trial is failed (and retried): 5 and
+#: 20 s, or the interval ``INVERSION_GYM_HEARTBEAT_S`` sets (the grace then four intervals), the same for every
+#: worker of a study.
+HEARTBEAT_ENV = "INVERSION_GYM_HEARTBEAT_S"
+MAX_RETRY = 3
+
+
+def heartbeat() -> tuple[int, int]:
+    """(interval, grace period) in whole seconds, from ``HEARTBEAT_ENV`` if it is set."""
+    raw = os.environ.get(HEARTBEAT_ENV)
+    if raw is None:
+        return 5, 20
+    try:
+        interval = int(raw)
+    except ValueError:
+        interval = 0
+    if not 1 <= interval <= 3600:
+        raise CLIError(f"{HEARTBEAT_ENV} must be a whole number of seconds from 1 to 3600, got {raw!r}")
+    return interval, 4 * interval
 
 
 def masked(url: str) -> str:
@@ -58,7 +76,8 @@ def make_storage(storage: str | None, folder: Path):
         storage = f"sqlite:///{folder / 'study.db'}"
     for attempt in range(5):
         try:
-            return RDBStorage(storage, heartbeat_interval=HEARTBEAT_INTERVAL, grace_period=GRACE_PERIOD, **retry)
+            interval, grace = heartbeat()
+            return RDBStorage(storage, heartbeat_interval=interval, grace_period=grace, **retry)
         except Exception as exc:  # an unreachable server, a refused login, a malformed URL, an unknown dialect
             cause = exc.__cause__ if isinstance(exc, optuna.exceptions.StorageInternalError) and exc.__cause__ else exc
             if "IntegrityError" in type(cause).__name__ and attempt < 4:

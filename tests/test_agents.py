@@ -2,8 +2,6 @@
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -22,6 +20,8 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecMonitor
 
 from inversion_gym.envs.sb3 import make_sb3_vec_env
+
+from . import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(duration=0.2, action_repeat=2)
@@ -290,7 +290,7 @@ def test_parse_kv_is_typed_and_safe():
 
 
 def _cli(*args, cwd=ROOT, timeout=600):
-    return subprocess.run([sys.executable, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout)
+    return cli.run(*args, cwd=cwd)
 
 
 def _one_line_error(proc, *needles):
@@ -438,7 +438,7 @@ def test_a_residual_agent_is_shipped():
 
 def test_the_full_envelope_agent_carries_its_recipe_and_the_saturation_aware_law():
     """The full-envelope agent is the ensemble of the law-skip DAgger students of iterations 11 to 25
-    (docs/saturation.md), flown on the combined law over the env's default envelope."""
+    (docs/saturation.md), flown on the hedged law over the env's default envelope."""
     from inversion_gym.agents.skip import LawSkipEnsembleSACPolicy
 
     model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta_full_envelope.zip")

@@ -1,8 +1,6 @@
 """Roll coupling: the continuation against PITCON's published limit points and the exactness of a fold."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +20,8 @@ from inversion_gym.analysis import (
     trim,
 )
 from inversion_gym.dynamics import B, state_derivative
+
+from . import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -171,8 +171,7 @@ def test_the_open_loop_ramp_jumps_and_the_law_flies_the_same_roll():
 @pytest.mark.slow
 def test_jumps_cli_writes_the_limit_points(tmp_path):
     path = tmp_path / "out" / "jumps.json"
-    cmd = [sys.executable, str(ROOT / "evaluate.py"), "jumps", "--no-figures", "--json", str(path)]
-    run = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    run = cli.run("evaluate.py", "jumps", "--no-figures", "--json", path, cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     data = json.loads(path.read_text())
     points = data["limit_points"]
@@ -188,8 +187,7 @@ def test_jumps_cli_writes_the_limit_points(tmp_path):
     [(["--elevator", "5"], "--elevator"), (["--json", "."], "--json"), (["--out", __file__], "--out")],
 )
 def test_jumps_cli_rejects_bad_arguments_in_one_line(extra, culprit, tmp_path):
-    cmd = [sys.executable, str(ROOT / "evaluate.py"), "jumps", *extra]
-    run = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    run = cli.run("evaluate.py", "jumps", *extra, cwd=tmp_path)
     assert run.returncode == 2
     assert culprit in run.stderr and len(run.stderr.strip().splitlines()) == 1
     assert run.stdout == ""

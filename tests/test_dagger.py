@@ -12,28 +12,31 @@ from inversion_gym.agents.errors import CLIError
 from inversion_gym.envs import ManeuverEnv
 
 
+@pytest.mark.slow
 def test_the_labels_fly_the_offset_free_mpc():
     """On a draw whose ailerons saturate, the teacher's labels (its surface commands as residuals at the
     student's scale, twice the position limits) flown in the student's env give the offset-free MPC's own
     episode (flown at its 90 deg residual scale) to 1e-3 of its error, and every
     label lies in the action space."""
-    seed = 950_003
-    observations, labels, rms, termination = distill.teacher_episode((seed, None, distill.COMMAND_KWARGS, 0.0, None))
+    seed, short = 950_003, {"duration": 3.0}  # the draw's roll saturates the ailerons within 3 s
+    job = (seed, None, {**distill.COMMAND_KWARGS, **short}, 0.0, None)
+    observations, labels, rms, termination = distill.teacher_episode(job)
     assert termination == "time_limit" and np.all(np.abs(labels) <= 1.0)
     assert observations.shape == (len(labels), 52)  # with the mismatch and the command
-    env = ManeuverEnv(**{**distill.ENV_KWARGS, "residual_scale_deg": (mpc.SCALE_DEG,) * 3})
+    env = ManeuverEnv(**{**distill.ENV_KWARGS, **short, "residual_scale_deg": (mpc.SCALE_DEG,) * 3})
     info, failures = mpc.fly(env, seed, distill.TEACHER)
     direct = float(np.sqrt(np.mean(np.square(info["rms_error_deg_per_output"]))))
     assert failures == 0 and abs(rms - direct) <= 1e-3 * direct, (rms, direct)
-    law = ManeuverEnv(**distill.ENV_KWARGS)
+    law = ManeuverEnv(**distill.ENV_KWARGS, **short)
     law.reset(seed=seed)
-    while True:  # the zero residual is the combined law, which this draw saturates: the labels are not zero
+    while True:  # the zero residual is the hedged law, which this draw saturates: the labels are not zero
         _, _, terminated, truncated, law_info = law.step(np.zeros(3, np.float32))
         if terminated or truncated:
             break
     assert law_info["rms_error_deg"] > 2 * info["rms_error_deg"]
 
 
+@pytest.mark.slow
 def test_the_mixture_flies_the_teacher_at_its_share(tmp_path):
     """With ``teacher_share`` 1 the student's flight is the teacher's own (same states, same labels); with 0
     a zero-initialised student flies the law, so its labels differ."""

@@ -23,15 +23,10 @@ def _sync(*flags) -> subprocess.CompletedProcess:
     )
 
 
-def test_generated_blocks_are_current_and_every_block_has_a_renderer():
-    proc = _sync("--check")
-    assert proc.returncode == 0, proc.stderr
-
-
-def test_every_results_file_is_rendered():
-    """docs/results holds only what the docs render: each of its files is read by a block, or (a figure)
-    shown by a page."""
-    proc = _sync("--sources")
+def test_generated_blocks_are_current_and_every_results_file_is_rendered():
+    """Every generated block is current and has a renderer (``--check``), and docs/results holds only what
+    the docs render: each of its files is read by a block, or (a figure) shown by a page (``--sources``)."""
+    proc = _sync("--check", "--sources")
     assert proc.returncode == 0, proc.stderr
     read = set(proc.stdout.split())
     pages = "".join((ROOT / p).read_text() for p in PAGES)

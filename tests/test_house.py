@@ -1,6 +1,7 @@
 """The house: layering, packaging and the one validation rule."""
 
 import ast
+import functools
 import math
 import subprocess
 import sys
@@ -80,6 +81,7 @@ def _is_module(name: str) -> bool:
     return name in _modules()
 
 
+@functools.cache
 def _modules() -> dict[str, Path]:
     """Every module of the package (``__init__`` files are the packages' faces) and its file."""
     found = {}
@@ -92,6 +94,7 @@ def _modules() -> dict[str, Path]:
     return found
 
 
+@functools.cache
 def _graph() -> dict[str, set[str]]:
     graph = {}
     for module, path in _modules().items():
@@ -171,3 +174,24 @@ def test_simulation_reports_how_near_the_singular_set_it_stopped():
         simulate(P, P.design_model(), "phi_alpha_beta", paper_reference("phi_alpha_beta"), duration=2.0, x0=x0)
     assert info.value.set_name in ("M", "M1")
     assert 0.0 < info.value.nearness < 1e-2
+
+
+def test_the_kernels_count_no_references(tmp_path):
+    """The kernels' decorator (``jit.OPTIONS``) compiles a function that slices an array without numba's
+    reference counting (no NRT call in its code), where plain njit counts: if a numba release stopped
+    honouring the private ``_nrt`` option, this fails, and ``jit`` refuses releases outside the tested range."""
+    import numba
+
+    from inversion_gym import jit
+
+    def take(a):
+        return a[1:3].sum()
+
+    counted = numba.njit(take)
+    uncounted = numba.njit(**{**jit.OPTIONS, "cache": False})(take)
+    a = np.arange(5.0)
+    assert counted(a) == uncounted(a) == 3.0
+    assert "NRT_" in counted.inspect_llvm(counted.signatures[0])
+    assert "NRT_" not in uncounted.inspect_llvm(uncounted.signatures[0])
+    low, high = jit.TESTED_NUMBA
+    assert low <= tuple(int(v) for v in numba.__version__.split(".")[:2]) < high

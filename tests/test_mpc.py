@@ -13,6 +13,8 @@ DT = 0.02  # the agent's step: four control steps of 5 ms
 #: The hedged law on the default envelope, +-30 %, realistic actuators: the benchmark's common settings.
 BASE = {"uncertainty": "uniform", "spread": 0.3, "actuators": "realistic", "saturation": "anti_windup+governor"}
 KWARGS = {**BASE, "action_repeat": 4, "clip_command": True}
+#: Whole flights last this long (s): the rolls of the draws below saturate the ailerons within it.
+SHORT = {"duration": 3.0}
 
 
 def _fly_law(env, seed):
@@ -56,12 +58,13 @@ def test_the_prediction_model_is_the_envs_next_state():
     assert np.all(no_lag[:3] > 0.15 * changes[:3]), no_lag[:3] / changes[:3]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [950_001, 950_005])
 def test_the_qp_respects_the_limits_and_beats_the_law_on_a_saturated_roll(seed):
     """On draws where the ailerons saturate, the first QP command lies within the position limits and one
     rate-limited move of the actuators, and the MPC that knows the aircraft tracks the commanded maneuver
     better than the hedged law."""
-    env = ManeuverEnv(**BASE, **mpc.ENV_KWARGS)
+    env = ManeuverEnv(**BASE, **mpc.ENV_KWARGS, **SHORT)
     cfg = env.config
     limits, rates = np.radians(cfg.position_limits_deg), np.radians(cfg.rate_limits_deg_s)
     env.reset(seed=seed)
@@ -70,7 +73,7 @@ def test_the_qp_respects_the_limits_and_beats_the_law_on_a_saturated_roll(seed):
     u = mpc.mpc_input(env.episode.reference, 0.0, env.state, u_now, limits, rates, math.radians(5.0), 0.5, m, DT)
     assert np.all(np.abs(u) <= limits + 1e-9)
     info, failures = mpc.fly(env, seed, mpc.MPCSettings(model="true", offset_free=False))
-    law_info = _fly_law(ManeuverEnv(**BASE, **mpc.ENV_KWARGS), seed)  # the hedged law alone on the same draw
+    law_info = _fly_law(ManeuverEnv(**BASE, **mpc.ENV_KWARGS, **SHORT), seed)  # the hedged law alone, same draw
     assert info["termination"] == "time_limit" and failures == 0
     assert info["rms_error_deg"] < 0.8 * law_info["rms_error_deg"], (info["rms_error_deg"], law_info["rms_error_deg"])
 
@@ -105,6 +108,7 @@ def test_the_offset_free_estimate_brings_the_design_model_to_the_aircraft():
     assert offset_free.sum() < plain.sum()
 
 
+@pytest.mark.slow
 def test_the_mpc_sees_what_the_sensors_measure_and_tracks_the_tasks_outputs():
     """With typical sensor noise the benchmark's MPC plans from the measured state (its first command
     differs from the one planned on the true state); on the (p, alpha, beta) task it tracks p_c (rolling at
@@ -117,7 +121,7 @@ def test_the_mpc_sees_what_the_sensors_measure_and_tracks_the_tasks_outputs():
     true.reset(env)
     assert not np.array_equal(env.measured_state, env.state)
     assert np.abs(seen.command(env) - true.command(env)).max() > 1e-6
-    p_env = ManeuverEnv(**{**BASE, "task": "p_alpha_beta"}, **mpc.ENV_KWARGS)
+    p_env = ManeuverEnv(**{**BASE, "task": "p_alpha_beta"}, **mpc.ENV_KWARGS, **SHORT)
     info, failures = mpc.fly(p_env, 950_002)
     assert failures == 0 and info["termination"] == "time_limit"
     p_error, alpha_error, beta_error = info["rms_error_deg_per_output"]

@@ -13,6 +13,7 @@ import optuna
 import pytest
 import yaml
 from inversion_gym.agents import cli
+from inversion_gym.agents.errors import CLIError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,13 +24,13 @@ TINY = [
     "--env",
     "InversionGym/PhiAlphaBeta-v0",
     "-n",
-    "200",
+    "120",
     "--n-envs",
     "2",
     "--env-kwargs",
     "duration:0.2",
     "--hyperparams",
-    "learning_starts:50",
+    "learning_starts:100",
     "--eval-episodes",
     "2",
     "--n-eval-envs",
@@ -47,9 +48,19 @@ TINY = [
 PASSWORD = "s3cret-pw-7"
 
 
+#: The workers' heartbeat (s; the grace four of them): short, so that a killed worker's trial is failed soon.
+HEARTBEAT_S = 1
+
+
 def _run(*args, **kw):
+    env = {**os.environ, "INVERSION_GYM_HEARTBEAT_S": str(HEARTBEAT_S)}
     return subprocess.Popen(
-        [sys.executable, str(ROOT / "train.py"), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw
+        [sys.executable, str(ROOT / "train.py"), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        **kw,
     )
 
 
@@ -184,17 +195,15 @@ def test_a_killed_workers_trial_is_failed_by_heartbeat_and_retried_by_another(tm
     import signal
     import time
 
-    from inversion_gym.agents.optimize import GRACE_PERIOD
-
     folder = tmp_path / "opt"
     storage = request.getfixturevalue("postgres") if where == "postgresql" else f"sqlite:///{folder / 'study.db'}"
     flags = ["--study-name", "killed", "--optimization-log-path", str(folder)]
     flags += ["--storage", storage] if where == "postgresql" else []
-    doomed = _run(*[a if a != "200" else "1000000" for a in TINY], "--n-trials", "1", *flags)  # a long trial
+    doomed = _run(*[a if a != "120" else "1000000" for a in TINY], "--n-trials", "1", *flags)  # a long trial
     _wait_for_running_trial("killed", storage, doomed)
     doomed.send_signal(signal.SIGKILL)
     doomed.communicate(timeout=60)
-    time.sleep(GRACE_PERIOD + 2)  # its heartbeats have stopped for longer than the grace period
+    time.sleep(4 * HEARTBEAT_S + 2)  # its heartbeats have stopped for longer than the grace period
     survivor = _run(*TINY, "--n-trials", "1", *flags)
     out, err = survivor.communicate(timeout=600)
     assert survivor.returncode == 0, err[-2000:]
@@ -203,3 +212,16 @@ def test_a_killed_workers_trial_is_failed_by_heartbeat_and_retried_by_another(tm
     retried = trials[1]
     assert optuna.storages.RetryHeartbeatStaleTrialCallback.retried_trial_number(retried) == trials[0].number
     assert retried.params == trials[0].params and retried.value is not None
+
+
+def test_the_heartbeat_is_five_seconds_unless_the_environment_sets_it(monkeypatch):
+    from inversion_gym.agents import optimize
+
+    monkeypatch.delenv(optimize.HEARTBEAT_ENV, raising=False)
+    assert optimize.heartbeat() == (5, 20)
+    monkeypatch.setenv(optimize.HEARTBEAT_ENV, "2")
+    assert optimize.heartbeat() == (2, 8)
+    for bad in ("0", "x", "1.5", "99999"):
+        monkeypatch.setenv(optimize.HEARTBEAT_ENV, bad)
+        with pytest.raises(CLIError, match=optimize.HEARTBEAT_ENV):
+            optimize.heartbeat()

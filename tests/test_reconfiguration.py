@@ -17,7 +17,7 @@ D = math.pi / 180
 DRAWN = {"uncertainty": "uniform", "spread": 0.3, "actuators": "ideal"}
 COMBINED = "anti_windup+governor+attitude"
 RECONFIGURED = "anti_windup+governor+attitude+reconfigure"
-#: A validation draw the combined law loses to the floating elevator (alpha limit at 3.3 s) and the
+#: A validation draw the hedged law loses to the floating elevator (alpha limit at 3.3 s) and the
 #: reconfigured law flies to the end.
 LOST_DRAW = 950_005
 
@@ -97,7 +97,7 @@ def _flight(seed, saturation, fault="floating:elevator:2", actuators="ideal"):
 
 @pytest.mark.parametrize("actuators", ["ideal", "realistic"])
 def test_with_healthy_surfaces_the_monitor_never_trips(actuators):
-    """No fault, on a draw that saturates the ailerons: the reconfigured law is the combined law bit for bit,
+    """No fault, on a draw that saturates the ailerons: the reconfigured law is the hedged law bit for bit,
     and so it is under a floating rudder and a weakened elevator, whose positions the monitor predicts."""
     for fault in (None, "floating:rudder:2", "loss_of_effectiveness:elevator:1:0.3"):
         a = _flight(1_000_004, COMBINED, fault, actuators)
@@ -109,9 +109,9 @@ def test_with_healthy_surfaces_the_monitor_never_trips(actuators):
 
 
 def test_the_monitor_finds_a_floating_or_stuck_elevator_and_the_law_flies_the_draw():
-    """The floating elevator: the combined law departs at the alpha limit; the monitor trips within 0.1 s of
+    """The floating elevator: the hedged law departs at the alpha limit; the monitor trips within 0.1 s of
     the fault, and the reconfigured law flies to the end with |beta| within the env's 15 deg. Until the trip
-    the flight is the combined law's bit for bit; the score stays against the commanded maneuver."""
+    the flight is the hedged law's bit for bit; the score stays against the commanded maneuver."""
     lost = _flight(LOST_DRAW, COMBINED)
     assert lost[-1][1]["termination"] == "alpha_limit"
     flown = _flight(LOST_DRAW, RECONFIGURED)

@@ -18,6 +18,8 @@ from inversion_gym.envs import TERMINATION_REASONS, Fault, ManeuverEnv, Maneuver
 from inversion_gym.envs.config import BOUNDS, ENVELOPE_BOUNDS, INTEGER_BOUNDS
 from inversion_gym.reference import Reference
 
+from . import cli
+
 ROOT = Path(__file__).resolve().parents[1]
 D = math.pi / 180
 
@@ -321,13 +323,7 @@ def test_an_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, sig, cod
     # the interrupt's own checkpoint holds every step: nothing lost (at most one interval in any case)
     assert int(newest.stem.split("_")[2]) == stopped_at
     assert (run / f"rl_model_replay_buffer_{stopped_at}_steps.pkl").is_file()
-    resumed = subprocess.run(
-        [*args[:-2], "-n", str(stopped_at + 200), "--resume", str(newest)],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-    )
+    resumed = cli.run("train.py", *args[2:-2], "-n", stopped_at + 200, "--resume", newest, cwd=ROOT)
     assert resumed.returncode == 0, resumed.stderr
     assert "replay buffer restored" in resumed.stdout
     assert load_agent(final)[0].num_timesteps == stopped_at + 200

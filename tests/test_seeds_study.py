@@ -2,13 +2,13 @@
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.stats import trim_mean
+
+from . import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip"
@@ -16,9 +16,10 @@ FULL = ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta_full_envelo
 
 
 def _evaluate(*args):
-    return subprocess.run([sys.executable, str(ROOT / "evaluate.py"), *map(str, args)], capture_output=True, text=True)
+    return cli.run("evaluate.py", *args)
 
 
+@pytest.mark.slow
 def test_the_aggregates_and_the_profile_are_rliables_estimators_of_the_runs_scores(tmp_path):
     second = tmp_path / "seed_b.zip"
     shutil.copy(SHIPPED, second)

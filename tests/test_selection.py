@@ -40,6 +40,7 @@ def test_admissible_under_disturbances(disturbed, ok):
     assert select.admissible(row(), BASE, disturbed, PAPER_DISTURBED) is ok
 
 
+@pytest.mark.slow
 def test_a_runs_pick_is_the_best_admissible_checkpoint_on_the_validation_draws(tmp_path):
     """On a run of two checkpoints, the zero-initialised one flies the baseline law exactly (so it is left
     out), the record is written as selection.json, and the pick is the lowest pooled error among the

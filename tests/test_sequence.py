@@ -72,7 +72,7 @@ def test_every_switch_is_bumpless_in_the_env(kwargs):
 
 def test_the_attitude_protection_changes_nothing_while_theta_stays_within_its_threshold():
     """Through the switches of random sequences that never pitch past 70 deg, the attitude option flies the
-    combined law bit for bit (observations, states, errors)."""
+    hedged law bit for bit (observations, states, errors)."""
     kwargs = {"uncertainty": "uniform", "actuators": "realistic"}
     for seed in (3, 4):
         plain, _ = fly(ManeuverEnv(sequence="random", saturation="anti_windup+governor", **kwargs), seed=seed)

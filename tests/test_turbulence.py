@@ -65,6 +65,7 @@ def test_filter_realises_the_spectra(turb):
     np.testing.assert_allclose(var, np.trapezoid(dryden_psd(turb, dense), dense, axis=1), rtol=2e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("turb", [Turbulence.at("moderate"), Turbulence.at("light", condition="II")])
 def test_sampled_gusts_have_the_dryden_spectra_and_the_declared_sigma(turb):
     from scipy.signal import welch

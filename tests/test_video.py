@@ -21,6 +21,7 @@ def read_video(path) -> tuple[dict, list[np.ndarray]]:
     return meta, frames
 
 
+@pytest.mark.slow
 def test_record_video_holds_a_frame_per_step_at_the_agents_rate(tmp_path):
     from gymnasium.wrappers import RecordVideo
 
@@ -40,6 +41,7 @@ def test_record_video_holds_a_frame_per_step_at_the_agents_rate(tmp_path):
     assert not np.array_equal(frames[1], frames[-1])
 
 
+@pytest.mark.slow
 def test_suite_video_puts_the_methods_side_by_side_in_step(tmp_path):
     from inversion_gym.agents.suite import baseline_method
     from inversion_gym.agents.video import suite_video

@@ -2,10 +2,10 @@
 """Write the generated blocks of README.md and docs/*.md from their sources: the env card from ManeuverEnv's
 docstring, every table of numbers from the results files (docs/results/*.json, bench/results/*.json, the
 ledger docs/ledger.jsonl), each drawn by ``inversion_gym.agents.report`` (or ``.ledger``). ``--check`` writes
-nothing and exits 1 if a block is stale or has no renderer (the tests run it); ``--sources`` prints every
-results file the blocks read, one a line.
+nothing and exits 1 if a block is stale or has no renderer (the tests run it); ``--sources`` writes nothing
+and prints every results file the blocks read, one a line.
 
-    python tools/sync_docs.py [--check | --sources]
+    python tools/sync_docs.py [--check] [--sources]
 """
 
 from __future__ import annotations
@@ -119,11 +119,10 @@ def main(argv=None) -> int:
                 path.write_text(new)
     if sources:
         print("\n".join(sorted(str(p.relative_to(ROOT)) for p in READ)))
-        return 0
     if check and stale:
         print(f"stale generated blocks in {stale}; run python tools/sync_docs.py", file=sys.stderr)
         return 1
-    if not check:
+    if not (check or sources):
         print(f"rewrote {stale or 'nothing'}")
     return 0
 

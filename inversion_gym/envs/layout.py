@@ -178,8 +178,8 @@ def _observation_scales() -> np.ndarray:
         row[OBS["u_inv"]] = 1.0  # the kernel divides by the position limits
         row[OBS["u_prev"]] = 1.0
         row[OBS["rate_command"]] = (3.0, 1.0, 1.0)
-        row[OBS.command : OBS.command + 3] = row[OBS["reference"]]
-        row[OBS.command + 6 : OBS.command + 9] = row[OBS["reference_accel"]]
+        row[OBS.command + RV.value : OBS.command + RV.value + 3] = row[OBS["reference"]]
+        row[OBS.command + RV.accel : OBS.command + RV.accel + 3] = row[OBS["reference_accel"]]
         row[OBS["command_to_go"]] = row[OBS["reference"]]
         row[OBS["command_lambda"]] = 3.0
     theta, p_task = TASKS.index("phi_theta_beta"), TASKS.index("p_alpha_beta")
