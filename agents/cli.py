@@ -15,8 +15,10 @@ import sys
 
 from inversion_gym.saturation import SATURATION_OPTIONS
 
+from .benchmark import CACHE
 from .errors import CLIError
 from .seeds import SUITE_MIN_SEED, TEST_SEED, TRAIN_SEED_LIMIT
+from .suite import NON_LEARNED
 
 __all__ = [
     "TRAIN_USAGE",
@@ -63,6 +65,11 @@ python evaluate.py seeds --group NAME ZIP ZIP ... [--group ...] --episodes N --s
 python evaluate.py jumps [--elevator E ...] [--gravity] [--json PATH] [--out DIR] [--no-figures]
     Roll coupling: the pseudo-steady rolls continued in aileron, their limit points, the bifurcation
     diagram, and an open-loop jump beside the paper's law flying the same roll (docs/jumps.md).
+
+python evaluate.py benchmark [--agent ZIP ...] [--baseline NAME ...] [--tasks TASK ...] [--episodes N]
+        [--seed S] [--quick] [--json PATH] [--md PATH] [--plot PATH]
+    The benchmark's protocol (docs/leaderboard.md): every method on every cell of its tasks, the
+    non-learned rows and the accuracy ceiling always beside the agents, scored against the paper's law.
 """
 
 
@@ -229,6 +236,28 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
         "--frame-interval", type=float, default=0.5, help="seconds of flight between video frames (default: 0.5)"
     )
     enjoy.set_defaults(command_name="run_enjoy")
+    bench = sub.add_parser("benchmark", help="the benchmark's protocol: every method on every cell, one score")
+    bench.add_argument("--agent", nargs="+", metavar="ZIP", help="SB3 model zip(s); loads only these paths")
+    bench.add_argument("--name", nargs="+", metavar="NAME", help="row names, one per --agent (default: file stems)")
+    bench.add_argument(
+        "--baseline", nargs="+", metavar="NAME", help=f"more non-learned rows (one of {', '.join(NON_LEARNED)})"
+    )
+    bench.add_argument("--tasks", nargs="+", metavar="TASK", help="the protocol's tasks to fly (default: all)")
+    bench.add_argument("--protocol", default="v1", help="the protocol's version (default: v1)")
+    bench.add_argument("--episodes", type=int, default=None, help="draws a cell (default: the protocol's, 100)")
+    bench.add_argument("--seed", type=int, default=None, help="the first draw's seed (default: the protocol's)")
+    bench.add_argument("--quick", action="store_true", help="10 draws a cell and a lighter bootstrap (development)")
+    bench.add_argument("--no-ceiling", action="store_true", help="leave out the offset-free MPC's rows")
+    bench.add_argument("--workers", type=int, default=2, help="processes for the non-learned rows and the MPC")
+    bench.add_argument(
+        "--cache", default=str(CACHE), help=f"folder of the cached non-learned and ceiling rows (default: {CACHE})"
+    )
+    bench.add_argument("--no-cache", action="store_true", help="fly every row afresh and cache nothing")
+    bench.add_argument("--json", metavar="PATH", help="write the results record (the scorecards) to PATH")
+    bench.add_argument("--md", metavar="PATH", help="write the leaderboard's tables to PATH")
+    bench.add_argument("--plot", metavar="PNG", help="write the performance profiles to PNG (and *_compute.png)")
+    bench.add_argument("--no-progress", action="store_true", help="no progress bar")
+    bench.set_defaults(command_name="run_benchmark")
     jumps = sub.add_parser("jumps", help="roll coupling: pseudo-steady rolls, limit points, an open-loop jump")
     jumps.add_argument(
         "--elevator",

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -27,13 +28,19 @@ from inversion_gym.plotting import bifurcation_figure, time_history_figure
 from inversion_gym.scenarios import CASE_CONDITIONS, paper_scenarios
 from inversion_gym.simulation import simulate_scenario
 
+from .benchmark import agent_tasks, load_protocol
+from .benchmark import run_benchmark as fly_protocol
 from .errors import CLIError
 from .expert import InversionExpert
 from .files import output_dir, output_file, write_text_atomic
 from .report import (
+    benchmark_compute_figure,
+    benchmark_profile_figure,
     jump_figure_file,
     jumps_json,
     jumps_table,
+    leaderboard_overall,
+    leaderboard_task,
     paper_table,
     profile_plot,
     seeds_table,
@@ -45,6 +52,7 @@ from .report import (
 from .seeds import SUITE_MIN_SEED
 from .seeds_study import aggregate, performance_profile
 from .suite import (
+    NON_LEARNED,
     agent_method,
     baseline_method,
     episode_rms,
@@ -59,7 +67,16 @@ from .suite import (
 from .video import suite_video
 from .yaml12 import parse_kv
 
-__all__ = ["run_paper", "run_suite", "run_seeds", "run_enjoy", "run_jumps", "load_agents", "check_draws"]
+__all__ = [
+    "run_paper",
+    "run_suite",
+    "run_seeds",
+    "run_enjoy",
+    "run_jumps",
+    "run_benchmark",
+    "load_agents",
+    "check_draws",
+]
 
 
 def run_paper(args) -> int:
@@ -424,4 +441,79 @@ def run_enjoy(args) -> int:
         if path is not None:
             print(f"  video: {path} ({len(images)} frames)")
     env.close()
+    return 0
+
+
+def run_benchmark(args) -> int:
+    """The benchmark's protocol: every method on every cell of its tasks, written before it is printed."""
+    protocol = load_protocol(args.protocol)
+    tasks = args.tasks or list(protocol.tasks)
+    unknown = [t for t in tasks if t not in protocol.tasks]
+    if unknown:
+        raise CLIError(f"--tasks: unknown task(s) {unknown}; the protocol's tasks are {list(protocol.tasks)}")
+    for name in args.baseline or []:
+        if name not in NON_LEARNED:
+            raise CLIError(f"--baseline: unknown non-learned method {name!r}; valid choices are {list(NON_LEARNED)}")
+    episodes = (
+        args.episodes if args.episodes is not None else (int(protocol.draws["quick_episodes"]) if args.quick else None)
+    )
+    if episodes is not None and not 1 <= episodes <= 10_000:
+        raise CLIError(f"--episodes must be 1 to 10000, got {episodes}")
+    if args.seed is not None and args.seed < SUITE_MIN_SEED:
+        raise CLIError(f"--seed must be >= {SUITE_MIN_SEED} so that the draws stay apart from training's")
+    if not 1 <= args.workers <= 64:
+        raise CLIError(f"--workers must be 1 to 64, got {args.workers}")
+    json_path = output_file(args.json, "--json") if args.json else None
+    md_path = output_file(args.md, "--md") if args.md else None
+    plot_path = output_file(args.plot, "--plot") if args.plot else None
+    cache = None if args.no_cache else output_dir(args.cache, "--cache")
+    agents = []
+    for name, model, meta in load_agents(args.agent, args.name):
+        own = agent_tasks(protocol, meta)
+        if not any(t in tasks for t in own):
+            raise CLIError(f"--agent {name}: it flies {list(own)}, none of the tasks flown ({tasks})")
+        agents.append((name, agent_method(name, model, meta), own))
+    bar = None
+    if not args.no_progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=0, unit="row", desc="benchmark", file=sys.stderr)
+
+    def progress(done, total, what):
+        if bar is not None:
+            bar.total = total
+            bar.set_postfix_str(what[-60:])
+            bar.update(done - bar.n)
+
+    results = fly_protocol(
+        protocol,
+        agents,
+        baselines=args.baseline,
+        tasks=tasks,
+        episodes=episodes,
+        seed=args.seed,
+        ceiling=not args.no_ceiling,
+        cache=cache,
+        workers=args.workers,
+        progress=progress,
+        reps=200 if args.quick else 2000,
+    )
+    if bar is not None:
+        bar.close()
+    tables = [leaderboard_overall(results)] + [f"**{t}**\\n\\n" + leaderboard_task(results, t) for t in tasks]
+    written = []
+    if json_path:
+        write_json(json_path, results, indent=1)
+        written.append(f"JSON written to {json_path}")
+    if md_path:
+        write_text_atomic(md_path, "\\n\\n".join(tables) + "\\n")
+        written.append(f"tables written to {md_path}")
+    if plot_path:
+        benchmark_profile_figure(results, plot_path)
+        compute = plot_path.with_name(plot_path.stem + "_compute" + plot_path.suffix)
+        benchmark_compute_figure(results, compute)
+        written.append(f"figures written to {plot_path} and {compute}")
+    print(tables[0])
+    for line in written:
+        print(line)
     return 0

@@ -63,6 +63,11 @@ __all__ = [
     "optuna_study",
     "video_timing",
     "turbulence_speed",
+    "leaderboard_overall",
+    "leaderboard_task",
+    "protocol_table",
+    "benchmark_profile_figure",
+    "benchmark_compute_figure",
 ]
 
 
@@ -661,3 +666,157 @@ def _settings_line(s: dict, path: str) -> str:
         f"{s['actuators']}, envelope overrides {s.get('envelope') or 'none'}, {s['episodes']} draws from seed "
         f"{s['seed']} (`{path}`)."
     )
+
+
+# ---- the benchmark's leaderboard (evaluate.py benchmark, docs/leaderboard.md) -------------------------------
+def _seconds(value) -> str:
+    if value is None:
+        return "-"
+    for unit, scale in (("s", 1.0), ("ms", 1e-3), ("us", 1e-6)):
+        if value >= scale:
+            return f"{value / scale:.3g} {unit}"
+    return f"{value / 1e-9:.3g} ns"
+
+
+def _method_label(name: str, kind: str) -> str:
+    tag = {"agent": "agent", "ceiling": "ceiling", "non_learned": "non-learned"}[kind]
+    return f"`{name}` ({tag})"
+
+
+def leaderboard_overall(results: dict) -> str:
+    """Every method over every cell it flies: the IQM and mean of its normalised scores (against the paper's
+    law on the same draw) with their intervals, its departure rate and its compute per control step, best IQM
+    first."""
+    agg = results["aggregates"]["overall"]["methods"]
+    methods = results["methods"]
+    lines = [
+        "| method | cells | IQM score [95 % CI] | mean score [95 % CI] | departures | compute per control step |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in sorted(agg, key=lambda n: agg[n]["iqm"]):
+        a, m = agg[name], methods[name]
+        lines.append(
+            f"| {_method_label(name, m['kind'])} | {a['cells']} | {a['iqm']:.3g} {ci(a['iqm_ci95'])} | "
+            f"{a['mean']:.3g} {ci(a['mean_ci95'])} | {100 * a['departure_rate']:.1f} % | "
+            f"{_seconds(m['compute_per_control_step_s'])} |"
+        )
+    lines.append("")
+    lines.append(_benchmark_note(results))
+    return "\n".join(lines)
+
+
+def _benchmark_note(results: dict) -> str:
+    draws = "the protocol's test draws" if results["protocol_draws"] else "draws other than the protocol's"
+    return (
+        f"Protocol {results['protocol']} (digest {results['protocol_digest']}), {results['episodes']} draws a cell "
+        f"from seed {results['seed']:,} ({draws}), code revision {results['code_revision']}; a score is a draw's "
+        f"episode RMS over the paper's law's on the same draw (1 = the law, lower is better, a departure "
+        f"{results['scoring']['cap']:g}); intervals: rliable's stratified bootstrap over the draws of each cell, "
+        f"{results['aggregates']['bootstrap_reps']} replications."
+    )
+
+
+def leaderboard_task(results: dict, task: str) -> str:
+    """One task: per method, the IQM of its scores against the paper's law and against the best non-learned
+    method of each cell (with intervals), its departures, and per condition its mean episode RMS (deg) and
+    departures; the best non-learned method of each condition is marked *."""
+    agg = results["aggregates"]["tasks"][task]
+    cells = [c for c in results["cells"] if c["task"] == task]
+    conditions = [c["condition"] for c in cells]
+    names = sorted(agg["methods"], key=lambda n: agg["methods"][n]["iqm"])
+    head = ["method", "IQM score [95 % CI]", "IQM vs best non-learned [95 % CI]", "departures"] + conditions
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name in names:
+        a, b = agg["methods"][name], agg["vs_best_non_learned"][name]
+        departed = sum(c["methods"][name]["departures"] for c in cells if name in c["methods"])
+        flown = sum(c["methods"][name]["episodes"] for c in cells if name in c["methods"])
+        row = [
+            _method_label(name, results["methods"][name]["kind"]),
+            f"{a['iqm']:.3g} {ci(a['iqm_ci95'])}",
+            f"{b['iqm']:.3g} {ci(b['iqm_ci95'])}",
+            f"{departed} / {flown}",
+        ]
+        for c in cells:
+            m = c["methods"].get(name)
+            star = "*" if c["best_non_learned"] == name else ""
+            row.append("-" if m is None else f"{m['mean_episode_rms_error_deg']:.3g}{star} ({m['departures']})")
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    lines.append(
+        "Per condition: mean episode RMS deg (departures of the cell's draws); * the best non-learned method "
+        "there (fewest departures, then the lowest mean)."
+    )
+    return "\n".join(lines)
+
+
+def protocol_table(protocol_yaml: dict) -> str:
+    """The protocol's definition as the docs show it."""
+    lines = [
+        f"Version {protocol_yaml['version']}. Every cell: {protocol_yaml['common']}. "
+        f"Draws: {protocol_yaml['draws']['episodes']} a cell from seed {protocol_yaml['draws']['test_seed']:,} "
+        f"(validation from {protocol_yaml['draws']['validation_seed']:,}).",
+        "",
+        "| task | settings |",
+        "|---|---|",
+    ]
+    lines += [f"| {name} | `{settings}` |" for name, settings in protocol_yaml["tasks"].items()]
+    lines += ["", "| condition | settings | fault |", "|---|---|---|"]
+    for name, spec in protocol_yaml["conditions"].items():
+        lines.append(f"| {name} | `{spec.get('env') or {}}` | {spec.get('fault') or '-'} |")
+    s = protocol_yaml["scoring"]
+    lines += [
+        "",
+        f"Non-learned rows: {', '.join(f'`{n}`' for n in protocol_yaml['non_learned'])}. Ceiling: "
+        f"`{protocol_yaml['ceiling']['name']}` on {', '.join(protocol_yaml['ceiling']['tasks'])}. Scoring: "
+        f"against `{s['reference']}`, a departure {s['cap']:g}, a completed draw its ratio at most {s['cap']:g} "
+        "(at most 1 where the reference departed).",
+    ]
+    return "\n".join(lines)
+
+
+def benchmark_profile_figure(results: dict, path: Path) -> None:
+    """The performance profiles of every method over all its cells: the fraction of draws scoring at most tau."""
+    agg = results["aggregates"]["overall"]
+    fig = Figure(figsize=(7, 4.5), dpi=100)
+    ax = fig.subplots()
+    for name, a in sorted(agg["methods"].items(), key=lambda item: item[1]["iqm"]):
+        style = {"agent": "-", "ceiling": ":", "non_learned": "--"}[results["methods"][name]["kind"]]
+        ax.plot(agg["thresholds"], a["profile"], style, label=name)
+    ax.set_xscale("log")
+    ax.set_xlabel("normalised score tau (episode RMS over the paper's law's; a departure 10)")
+    ax.set_ylabel("fraction of draws scoring <= tau")
+    ax.set_title(f"benchmark {results['protocol']}: performance profiles")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def benchmark_compute_figure(results: dict, path: Path) -> None:
+    """Accuracy against compute: each method's overall IQM score against its compute per control step."""
+    agg = results["aggregates"]["overall"]["methods"]
+    fig = Figure(figsize=(7, 4.5), dpi=100)
+    ax = fig.subplots()
+    for name, a in agg.items():
+        m = results["methods"][name]
+        if m["compute_per_control_step_s"] is None:
+            continue
+        marker = {"agent": "o", "ceiling": "s", "non_learned": "^"}[m["kind"]]
+        ax.errorbar(
+            m["compute_per_control_step_s"],
+            a["iqm"],
+            yerr=[[a["iqm"] - a["iqm_ci95"][0]], [a["iqm_ci95"][1] - a["iqm"]]],
+            fmt=marker,
+            capsize=3,
+        )
+        ax.annotate(
+            name, (m["compute_per_control_step_s"], a["iqm"]), fontsize=7, xytext=(4, 3), textcoords="offset points"
+        )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("compute per control step (s, one aircraft, env included)")
+    ax.set_ylabel("IQM normalised score (lower is better)")
+    ax.set_title(f"benchmark {results['protocol']}: accuracy against compute")
+    ax.grid(True, alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path)

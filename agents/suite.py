@@ -39,6 +39,8 @@ __all__ = [
     "EpisodeRecord",
     "baseline_method",
     "incremental_method",
+    "NON_LEARNED",
+    "non_learned_method",
     "agent_method",
     "run_method",
     "episode_rms",
@@ -84,14 +86,36 @@ def baseline_method(name: str = "inversion") -> Method:
     return Method(name, lambda obs: expert.predict(obs)[0], {} if name == "inversion" else {"saturation": name})
 
 
-def incremental_method(env_kwargs: dict | None = None) -> Method:
+def incremental_method(env_kwargs: dict | None = None, law: str | None = None) -> Method:
     """The ``IncrementalExpert`` (INDI-style mismatch canceller), by default with a 20 deg residual at
-    200 Hz; ``env_kwargs`` (e.g. an agent's) override, observe_mismatch forced on."""
+    200 Hz on the paper's law; ``env_kwargs`` (e.g. an agent's) override, observe_mismatch forced on. With
+    ``law`` (a saturation mode) it flies on that law and is named ``incremental+LAW``."""
     kwargs = {"residual_scale_deg": (20.0, 20.0, 20.0), "clip_command": True}
     kwargs.update({k: v for k, v in (env_kwargs or {}).items() if k in _AGENT_FIELDS})
     kwargs.update(observe_mismatch=True, action_mode="residual")
+    name = "incremental"
+    if law is not None:
+        if law not in BASELINES[1:]:
+            raise ValueError(f"unknown law {law!r} for the incremental expert; valid choices are {list(BASELINES[1:])}")
+        kwargs["saturation"], name = law, f"incremental+{law}"
     expert = IncrementalExpert(kwargs["residual_scale_deg"])
-    return Method("incremental", lambda obs: expert.predict(obs)[0], kwargs)
+    return Method(name, lambda obs: expert.predict(obs)[0], kwargs)
+
+
+#: The non-learned methods by name: the paper's law, each saturation-aware law, the incremental expert on
+#: the paper's law and on each saturation-aware law.
+NON_LEARNED = (*BASELINES, "incremental", *(f"incremental+{law}" for law in BASELINES[1:]))
+
+
+def non_learned_method(name: str) -> Method:
+    """A non-learned method by its name (``NON_LEARNED``)."""
+    if name == "incremental":
+        return incremental_method()
+    if name.startswith("incremental+"):
+        return incremental_method(law=name.removeprefix("incremental+"))
+    if name in BASELINES:
+        return baseline_method(name)
+    raise ValueError(f"unknown non-learned method {name!r}; valid choices are {list(NON_LEARNED)}")
 
 
 def agent_method(name: str, model, meta: dict) -> Method:
@@ -210,16 +234,24 @@ def summarise(records: list[EpisodeRecord], task: str, seed: int = 0) -> dict:
     return out
 
 
-def evaluate_method(method: Method, suite_kwargs: dict, seeds: list[int], seed: int = 0, trace: int | None = None):
+def evaluate_method(
+    method: Method,
+    suite_kwargs: dict,
+    seeds: list[int],
+    seed: int = 0,
+    trace: int | None = None,
+    options: dict | None = None,
+):
     """The suite's summary of one method on the held-out draws ``seeds`` plus the task's nominal paper
-    scenario (``nominal_rms_error_deg``, ``nominal_departures``); returns (summary, records)."""
+    scenario (``nominal_rms_error_deg``, ``nominal_departures``); returns (summary, records). ``options``
+    (a fault, say) are every draw's and the nominal flight's reset options."""
     task = scored_task(suite_kwargs)
-    records = run_method(method, suite_kwargs, seeds, trace=trace)
+    records = run_method(method, suite_kwargs, seeds, options=options, trace=trace)
     summary = summarise(records, task, seed=seed)
     nominal_kwargs = {**suite_kwargs, "uncertainty": "none"}
     # a sequence's nominal flight: the nominal aircraft on the first draw's sequence (no paper scenario)
-    options = None if task == "sequence" else {"scenario": "nominal"}
-    nominal = summarise(run_method(method, nominal_kwargs, seeds[:1], options=options), task)
+    nominal_options = dict(options or {}) if task == "sequence" else {**(options or {}), "scenario": "nominal"}
+    nominal = summarise(run_method(method, nominal_kwargs, seeds[:1], options=nominal_options or None), task)
     summary["nominal_rms_error_deg"] = nominal["rms_error_deg"]
     summary["nominal_departures"] = nominal["departures"]
     return summary, records

@@ -42,7 +42,7 @@ AGENT_LAYERS = [
     {"loading"},
     {"suite"},
     {"checkpoints", "bc", "mpc", "seeds_study", "video", "report", "hyperparams", "ledger"},
-    {"optimize", "dagger", "selection", "ensemble"},
+    {"optimize", "dagger", "selection", "ensemble", "benchmark"},
     {"evaluation", "experiment"},
     {"cli"},
 ]

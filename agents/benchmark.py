@@ -1,0 +1,522 @@
+"""The benchmark: one versioned protocol, every method measured the same way, one score (``evaluate.py benchmark``).
+
+The protocol (``protocols/v1.yml``, read by ``load_protocol``) fixes the tasks, the conditions, the draws,
+the non-learned rows, the accuracy ceiling and the scoring. A *cell* is a task under a condition: 100 draws
+(sub-env i reset with seed ``test_seed + i``; the draws depend on the seed and the cell's settings alone, not on
+the method), every method flown on the same draws and scored against the commanded maneuver by the suite
+(``suite.evaluate_method``), so that every number of a cell is what ``evaluate.py suite`` gives for the same
+method, condition and draws. The nominal paper scenario is flown under the cell's condition too.
+
+The normalised score of a draw (``score``) is a method's episode RMS over a reference method's on the same
+draw (the paper's law in the protocol; the best non-learned method in ``vs_best_non_learned``): lower is
+better and 1 is the reference. A departure scores ``cap`` (10: a departed flight counts as a flight ten times
+worse than the reference, no worse, so that one draw cannot dominate a mean); a completed flight scores its
+ratio, at most ``cap``, and at most 1 where the reference departed (it did what the reference could not). So
+a departed draw never scores better than a completed one, whatever the errors: a departure ends the flight
+early, and its truncated error would otherwise look small.
+
+The aggregates (per task and overall) are the IQM and the mean of the normalised scores with rliable's
+stratified bootstrap 95 % intervals (the draws of every cell are its strata), the departure rate, and the
+performance profile (the fraction of draws scoring at most tau). Each row also records its compute per
+control step (the median over its cells of the wall time per control step flown, measured in the same run).
+
+The non-learned rows are cached by cell, draws and code revision (never stale: a change of the code they fly
+is another revision); the ceiling (the offset-free MPC, about 25 ms an agent step) by cell, draws and the MPC's
+settings alone: it is computed once per protocol.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import time
+import warnings
+from collections.abc import Callable
+from importlib import resources
+from multiprocessing import Pool
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import yaml
+
+from inversion_gym.envs import ManeuverEnv
+from inversion_gym.envs.config import EnvConfig, Fault
+from inversion_gym.inversion import tracked_slots
+
+from .errors import CLIError
+from .files import write_text_atomic
+from .mpc import ENV_KWARGS as MPC_KWARGS
+from .mpc import MPCSettings, fly
+from .suite import NON_LEARNED, Method, episode_rms, evaluate_method, non_learned_method, scored_task
+
+__all__ = [
+    "Protocol",
+    "Cell",
+    "load_protocol",
+    "score",
+    "run_cell",
+    "run_ceiling_cell",
+    "aggregate",
+    "run_benchmark",
+    "code_revision",
+    "agent_tasks",
+    "PROTOCOL_VERSIONS",
+]
+
+PROTOCOL_VERSIONS = ("v1",)
+#: Where the cached rows live (beside the user's runs; ``--cache`` names another folder).
+CACHE = Path("logs") / "benchmark_cache"
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    """One task under one condition: the suite's env settings and the draws' reset options (a fault)."""
+
+    task: str
+    condition: str
+    settings: dict
+    fault: str | None = None
+
+    @property
+    def options(self) -> dict | None:
+        return None if self.fault is None else {"fault": Fault.parse(self.fault)}
+
+    @property
+    def key(self) -> str:
+        return f"{self.task}/{self.condition}"
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    """A protocol version's content (see ``protocols/v1.yml``) and its digest."""
+
+    version: str
+    common: dict
+    tasks: dict
+    conditions: dict
+    draws: dict
+    non_learned: tuple[str, ...]
+    ceiling: dict
+    scoring: dict
+    digest: str
+
+    def cells(self, tasks=None) -> list[Cell]:
+        """Every (task, condition) cell, in the protocol's order, of ``tasks`` (all by default)."""
+        chosen = list(self.tasks) if tasks is None else list(tasks)
+        out = []
+        for task in chosen:
+            for condition, spec in self.conditions.items():
+                settings = {**self.common, **self.tasks[task], **(spec.get("env") or {})}
+                out.append(Cell(task, condition, settings, spec.get("fault")))
+        return out
+
+    def scored_task(self, task: str) -> str:
+        """The env task a benchmark task scores (``suite.scored_task``)."""
+        return scored_task(self.tasks[task])
+
+
+def load_protocol(version: str = "v1") -> Protocol:
+    """The protocol ``version``, read from the package and checked (every cell's settings make an env)."""
+    if version not in PROTOCOL_VERSIONS:
+        raise CLIError(f"unknown protocol {version!r}; valid versions are {list(PROTOCOL_VERSIONS)}")
+    text = resources.files("inversion_gym.agents").joinpath(f"protocols/{version}.yml").read_text()
+    data = yaml.safe_load(text)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    protocol = Protocol(
+        version=data["version"],
+        common=data["common"],
+        tasks=data["tasks"],
+        conditions=data["conditions"],
+        draws=data["draws"],
+        non_learned=tuple(data["non_learned"]),
+        ceiling=data["ceiling"],
+        scoring=data["scoring"],
+        digest=digest,
+    )
+    for name in protocol.non_learned:
+        if name not in NON_LEARNED:
+            raise ValueError(f"protocol {version}: unknown non-learned method {name!r}")
+    for cell in protocol.cells():
+        EnvConfig(**cell.settings)
+        cell.options  # noqa: B018  (the fault parses)
+    return protocol
+
+
+def code_revision() -> str:
+    """A digest of the code a row's numbers depend on: the inversion_gym core (the model, the laws, the envs),
+    the experts, the suite, the MPC, the protocols and this module's row-making functions. A cached row is
+    reused only with the code that made it."""
+    import inspect
+
+    import inversion_gym
+
+    digest = hashlib.sha256()
+    core = Path(inversion_gym.__file__).resolve().parent
+    here = Path(__file__).resolve().parent
+    files = [p for p in sorted(core.rglob("*")) if p.suffix in (".py", ".json") and "__pycache__" not in p.parts]
+    files += [here / name for name in ("expert.py", "suite.py", "mpc.py")]
+    files += sorted((here / "protocols").glob("*.yml"))
+    for path in files:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    for function in (run_cell, compute_per_control_step, _law_method, _ceiling_draw, run_ceiling_cell):
+        digest.update(inspect.getsource(function).encode())
+    return digest.hexdigest()[:16]
+
+
+# ---- scoring ----------------------------------------------------------------------------------------------
+def score(rms, departed, reference_rms, reference_departed, cap: float = 10.0, floor: float = 1e-6) -> np.ndarray:
+    """The normalised score of each draw (see the module docstring): ``cap`` for a departure; else the episode
+    RMS over the reference's, at most ``cap``, and at most 1 where the reference departed."""
+    rms, ref = np.asarray(rms, dtype=float), np.asarray(reference_rms, dtype=float)
+    departed, ref_departed = np.asarray(departed, dtype=bool), np.asarray(reference_departed, dtype=bool)
+    ratio = np.minimum(rms / np.maximum(ref, floor), cap)
+    ratio = np.where(ref_departed, np.minimum(ratio, 1.0), ratio)
+    return np.where(departed, cap, ratio)
+
+
+# ---- flying a cell ----------------------------------------------------------------------------------------
+def _draw_records(records, task: str) -> tuple[list[float], list[bool]]:
+    rms = episode_rms(records, task).tolist()
+    departed = [r.termination != "time_limit" for r in records]
+    return rms, departed
+
+
+def run_cell(method: Method, cell: Cell, seeds: list[int], scored: str) -> dict:
+    """One method on one cell's draws: the suite's summary (``evaluate_method``: departures, pooled RMS, mean
+    and median episode RMS, nominal scenario under the condition) with each draw's episode RMS and departure,
+    and the compute per control step (``compute_per_control_step``)."""
+    start = time.perf_counter()
+    summary, records = evaluate_method(method, cell.settings, seeds, options=cell.options)
+    rms, departed = _draw_records(records, scored)
+    return {
+        **summary,
+        "episode_rms_deg": rms,
+        "departed": departed,
+        "seconds": time.perf_counter() - start,
+        "compute_per_control_step_s": compute_per_control_step(method, cell, seeds[0]),
+    }
+
+
+def compute_per_control_step(method: Method, cell: Cell, seed: int, steps: int = 100) -> float:
+    """The wall time of one aircraft's control step under ``method``: the median over ``steps`` agent steps of
+    one draw in a single env (the policy on one observation, then the env's step, the law and the plant
+    included), over the control steps an agent step holds. The env's own share is the paper's law's row."""
+    env = ManeuverEnv(**{**method.env_kwargs, **cell.settings})
+    obs, _ = env.reset(seed=seed, options=cell.options)
+    times = []
+    for _ in range(steps):
+        start = time.perf_counter()
+        action = np.asarray(method.predict(obs[None, :]), dtype=np.float32).reshape(3)
+        obs, _, terminated, truncated, _ = env.step(action)
+        times.append(time.perf_counter() - start)
+        if terminated or truncated:
+            obs, _ = env.reset(seed=seed, options=cell.options)
+    return float(np.median(times)) / env.config.action_repeat
+
+
+def _ceiling_draw(job):
+    """One draw of the ceiling: (episode RMS deg, departed, control samples, seconds, QP failures)."""
+    settings, seed, options, measured = job
+    env = ManeuverEnv(**{**settings, **MPC_KWARGS})
+    start = time.perf_counter()
+    info, failures = fly(env, seed, MPCSettings(measured=measured), options=options)
+    seconds = time.perf_counter() - start
+    rms = float(math.sqrt(np.mean(np.square(info["rms_error_deg_per_output"][tracked_slots(env.config.task)]))))
+    return rms, info["termination"] != "time_limit", int(info["samples"]), seconds, failures
+
+
+def run_ceiling_cell(cell: Cell, seeds: list[int], workers: int = 1, report=None, measured: bool = False) -> dict:
+    """The offset-free MPC on one cell's draws (single envs, ``workers`` processes; from the true state unless
+    ``measured``): each draw's episode RMS and departure, the departures, mean and median episode RMS, the
+    pooled RMS, the nominal scenario under the condition, and the wall time per control step."""
+    if cell.settings.get("sequence") is not None:
+        raise CLIError("the MPC flies single-task envs; a sequence switches its outputs")
+    jobs = [(cell.settings, s, cell.options, measured) for s in seeds]
+    nominal_options = {**(cell.options or {}), "scenario": "nominal"}
+    jobs.append(({**cell.settings, "uncertainty": "none"}, seeds[0], nominal_options, measured))
+    with Pool(workers) as pool:
+        results = []
+        for k, r in enumerate(pool.imap(_ceiling_draw, jobs)):
+            results.append(r)
+            if report is not None:
+                report(k + 1, len(jobs))
+    draws, nominal = results[:-1], results[-1]
+    rms = np.array([r[0] for r in draws])
+    departed = [bool(r[1]) for r in draws]
+    samples = np.array([r[2] for r in draws], dtype=float)
+    pooled = float(np.sqrt(np.sum(rms**2 * samples) / np.sum(samples)))
+    seconds = sum(r[3] for r in results)
+    per_step = [r[3] / max(r[2], 1) for r in results]  # a draw's wall time over its control steps
+    return {
+        "episodes": len(seeds),
+        "departures": int(sum(departed)),
+        "rms_error_deg": pooled,
+        "mean_episode_rms_error_deg": float(rms.mean()),
+        "median_episode_rms_error_deg": float(np.median(rms)),
+        "nominal_rms_error_deg": float(nominal[0]),
+        "nominal_departures": int(nominal[1]),
+        "qp_failures": int(sum(r[4] for r in results)),
+        "episode_rms_deg": rms.tolist(),
+        "departed": departed,
+        "seconds": seconds,
+        "compute_per_control_step_s": float(np.median(per_step)),
+    }
+
+
+# ---- caching ----------------------------------------------------------------------------------------------
+def _cache_path(cache: Path, kind: str, cell: Cell, name: str, seed: int, episodes: int, revision: str) -> Path:
+    """Where a row is cached: keyed by what its numbers depend on, the cell's settings and fault, the draws,
+    the method and ``revision`` (the code's for a non-learned row, the MPC's settings for the ceiling)."""
+    key = {"cell": cell.settings, "fault": cell.fault, "draws": [seed, episodes], "method": name, "rev": revision}
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:20]
+    return cache / kind / name.replace("+", "_") / f"{cell.task}-{cell.condition}-{digest}.json"
+
+
+def _cached(path: Path | None, make: Callable[[], dict]) -> dict:
+    if path is None:
+        return make()
+    if path.is_file():
+        return json.loads(path.read_text())
+    row = make()
+    write_text_atomic(path, json.dumps(row, allow_nan=False))
+    return row
+
+
+def ceiling_revision(protocol: Protocol) -> str:
+    """What the ceiling's cached rows depend on besides their cells and draws (computed once per protocol)."""
+    settings = MPCSettings(measured=bool(protocol.ceiling.get("measured", True)))
+    return json.dumps({"mpc": dataclasses.asdict(settings), "env": MPC_KWARGS}, sort_keys=True)
+
+
+# ---- aggregates -------------------------------------------------------------------------------------------
+def aggregate(
+    scores: dict[str, dict[str, np.ndarray]],
+    departures: dict[str, dict[str, int]],
+    seed: int = 0,
+    thresholds=None,
+    reps: int = 2000,
+) -> dict:
+    """Per method: the IQM and mean of its normalised scores with rliable's stratified bootstrap 95 %
+    intervals, its departure rate, and its performance profile (the fraction of draws scoring at most each
+    threshold). ``scores[method][cell]`` are a cell's per-draw scores; rliable sees a (draws, cells) matrix
+    (its runs are the draws, its tasks the cells), so that its bootstrap resamples the draws within each cell."""
+    from rliable import library, metrics  # the train extra's
+
+    thresholds = np.geomspace(0.05, 10.0, 50) if thresholds is None else np.asarray(thresholds, dtype=float)
+    out = {}
+    rng = np.random.RandomState(seed)
+
+    def stats(x):
+        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
+
+    for name, cells in scores.items():
+        if not cells:
+            continue
+        matrix = np.stack([np.asarray(v, dtype=float) for v in cells.values()], axis=1)  # (draws, cells)
+        with warnings.catch_warnings():  # arch deprecates the RandomState that rliable passes it
+            warnings.simplefilter("ignore", FutureWarning)
+            points, intervals = library.get_interval_estimates({name: matrix}, stats, reps=reps, random_state=rng)
+        out[name] = {
+            "iqm": float(points[name][0]),
+            "iqm_ci95": [float(intervals[name][0, 0]), float(intervals[name][1, 0])],
+            "mean": float(points[name][1]),
+            "mean_ci95": [float(intervals[name][0, 1]), float(intervals[name][1, 1])],
+            "departure_rate": float(sum(departures[name].values()) / matrix.size),
+            "draws": int(matrix.size),
+            "cells": int(matrix.shape[1]),
+            "profile": [float((matrix <= t).mean()) for t in thresholds],
+        }
+    return {"thresholds": thresholds.tolist(), "methods": out}
+
+
+# ---- the whole protocol ---------------------------------------------------------------------------------
+@dataclasses.dataclass
+class Entry:
+    """A row to fly: a method (or the ceiling, ``method`` None) on the cells of ``tasks``."""
+
+    name: str
+    method: Method | None
+    tasks: tuple[str, ...]
+    kind: str  # "non_learned", "agent" or "ceiling"
+
+
+def _law_method(name: str) -> Method:
+    """A non-learned method as the benchmark flies it: a law's zero residual held over four control steps (the
+    agents' 50 Hz), which is the law at every control step, bit for bit, in a quarter of the Python steps;
+    the incremental expert at its own rate."""
+    method = non_learned_method(name)
+    if name.startswith("incremental"):
+        return method
+    return Method(method.name, method.predict, {**method.env_kwargs, "action_repeat": 4})
+
+
+def _non_learned_job(job) -> tuple[str, str, dict]:
+    """A worker's non-learned row: (method name, cell key, row)."""
+    import numba
+
+    numba.set_num_threads(1)  # the workers share the cores among themselves
+    name, cell, seeds, scored = job
+    return name, cell.key, run_cell(_law_method(name), cell, seeds, scored)
+
+
+def run_benchmark(
+    protocol: Protocol,
+    agents: list[tuple[str, Method, tuple[str, ...]]],
+    baselines: list[str] | None = None,
+    tasks: list[str] | None = None,
+    episodes: int | None = None,
+    seed: int | None = None,
+    ceiling: bool = True,
+    cache: Path | None = CACHE,
+    workers: int = 2,
+    progress=None,
+    reps: int = 2000,
+) -> dict:
+    """Fly the protocol: every cell of ``tasks`` (all by default) with the non-learned rows (the protocol's,
+    and ``baselines``; in ``workers`` processes), the ceiling where the protocol has it (``ceiling``; its draws
+    in ``workers`` processes), and each agent ``(name, method, its tasks)`` on its tasks' cells (in this
+    process). ``progress(done, total, what)`` hears each row; ``reps`` is the bootstrap's replications. Returns
+    the results record (``evaluate.py benchmark --json``)."""
+    tasks = list(protocol.tasks) if tasks is None else list(tasks)
+    episodes = int(protocol.draws["episodes"]) if episodes is None else int(episodes)
+    seed = int(protocol.draws["test_seed"]) if seed is None else int(seed)
+    seeds = [seed + i for i in range(episodes)]
+    rev = code_revision()
+    names = list(protocol.non_learned) + [b for b in baselines or [] if b not in protocol.non_learned]
+    entries = [Entry(n, None, tuple(tasks), "non_learned") for n in names]
+    for name, method, agent_tasks in agents:
+        entries.append(Entry(name, method, tuple(t for t in tasks if t in agent_tasks), "agent"))
+    if ceiling:
+        ceiling_tasks = tuple(t for t in tasks if t in protocol.ceiling["tasks"])
+        entries.append(Entry(protocol.ceiling["name"], None, ceiling_tasks, "ceiling"))
+    cells = protocol.cells(tasks)
+    rows: dict[str, dict[str, dict]] = {c.key: {} for c in cells}
+    total = sum(1 for e in entries for c in cells if c.task in e.tasks)
+    done = [0]
+
+    def record(name, key, row, kind):
+        rows[key][name] = {**row, "kind": kind}
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total, f"{key} {name}")
+
+    def path(kind, cell, name):
+        if cache is None:
+            return None
+        revision = rev if kind == "non_learned" else ceiling_revision(protocol)
+        return _cache_path(cache, kind, cell, name, seed, episodes, revision)
+
+    jobs = []
+    for e in entries:
+        for cell in (c for c in cells if c.task in e.tasks and e.kind == "non_learned"):
+            p = path("non_learned", cell, e.name)
+            if p is not None and p.is_file():
+                record(e.name, cell.key, json.loads(p.read_text()), e.kind)
+            else:
+                jobs.append((e.name, cell, seeds, protocol.scored_task(cell.task)))
+    if jobs:
+        by_key = {c.key: c for c in cells}
+        with Pool(min(workers, len(jobs))) as pool:
+            for name, key, row in pool.imap_unordered(_non_learned_job, jobs):
+                p = path("non_learned", by_key[key], name)
+                if p is not None:
+                    write_text_atomic(p, json.dumps(row, allow_nan=False))
+                record(name, key, row, "non_learned")
+    for e in entries:
+        for cell in (c for c in cells if c.task in e.tasks):
+            if e.kind == "agent":
+                record(e.name, cell.key, run_cell(e.method, cell, seeds, protocol.scored_task(cell.task)), e.kind)
+            elif e.kind == "ceiling":
+                measured = bool(protocol.ceiling.get("measured", True))
+
+                def make(cell=cell, measured=measured):
+                    return run_ceiling_cell(cell, seeds, workers, measured=measured)
+
+                row = _cached(path("ceiling", cell, e.name), make)
+                record(e.name, cell.key, row, e.kind)
+    return _results(protocol, entries, cells, rows, episodes, seed, rev, reps)
+
+
+def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
+    scoring = protocol.scoring
+    cap, floor, reference = float(scoring["cap"]), float(scoring["floor_deg"]), scoring["reference"]
+    kinds = {e.name: e.kind for e in entries}
+    out_cells = []
+    scores: dict[str, dict[str, np.ndarray]] = {e.name: {} for e in entries}
+    vs_best: dict[str, dict[str, np.ndarray]] = {e.name: {} for e in entries}
+    departures: dict[str, dict[str, int]] = {e.name: {} for e in entries}
+    for cell in cells:
+        methods = rows[cell.key]
+        ref = methods[reference]
+        learned_free = {n: m for n, m in methods.items() if m["kind"] == "non_learned"}
+        best = min(
+            learned_free, key=lambda n: (learned_free[n]["departures"], learned_free[n]["mean_episode_rms_error_deg"])
+        )
+        best_row = methods[best]
+        record = {
+            "task": cell.task,
+            "condition": cell.condition,
+            "settings": cell.settings,
+            "fault": cell.fault,
+            "best_non_learned": best,
+            "methods": {},
+        }
+        for name, m in methods.items():
+            s = score(m["episode_rms_deg"], m["departed"], ref["episode_rms_deg"], ref["departed"], cap, floor)
+            b = score(
+                m["episode_rms_deg"], m["departed"], best_row["episode_rms_deg"], best_row["departed"], cap, floor
+            )
+            scores[name][cell.key], vs_best[name][cell.key] = s, b
+            departures[name][cell.key] = int(m["departures"])
+            record["methods"][name] = {
+                **{k: v for k, v in m.items() if k not in ("kind",)},
+                "kind": m["kind"],
+                "normalised_score": float(s.mean()),
+                "normalised_scores": s.tolist(),
+                "vs_best_non_learned": float(m["mean_episode_rms_error_deg"] / best_row["mean_episode_rms_error_deg"]),
+                "vs_best_non_learned_scores": b.tolist(),
+            }
+        out_cells.append(record)
+    aggregates = {"overall": aggregate(scores, departures, seed, reps=reps), "tasks": {}, "bootstrap_reps": reps}
+    for task in dict.fromkeys(c.task for c in cells):
+        keys = [c.key for c in cells if c.task == task]
+        per = {n: {k: v for k, v in cs.items() if k in keys} for n, cs in scores.items()}
+        dep = {n: {k: v for k, v in d.items() if k in keys} for n, d in departures.items()}
+        aggregates["tasks"][task] = aggregate(per, dep, seed, reps=reps)
+        per_best = {n: {k: v for k, v in cs.items() if k in keys} for n, cs in vs_best.items()}
+        aggregates["tasks"][task]["vs_best_non_learned"] = aggregate(per_best, dep, seed, reps=reps)["methods"]
+    compute = {}
+    for e in entries:
+        values = [rows[c.key][e.name]["compute_per_control_step_s"] for c in cells if e.name in rows[c.key]]
+        compute[e.name] = float(np.median(values)) if values else None
+    return {
+        "protocol": protocol.version,
+        "protocol_digest": protocol.digest,
+        "code_revision": rev,
+        "episodes": episodes,
+        "seed": seed,
+        "protocol_draws": episodes == int(protocol.draws["episodes"]) and seed == int(protocol.draws["test_seed"]),
+        "scoring": dict(protocol.scoring),
+        "methods": {
+            e.name: {"kind": kinds[e.name], "tasks": list(e.tasks), "compute_per_control_step_s": compute[e.name]}
+            for e in entries
+        },
+        "cells": out_cells,
+        "aggregates": aggregates,
+    }
+
+
+def agent_tasks(protocol: Protocol, meta: dict) -> tuple[str, ...]:
+    """The protocol's tasks an agent is scored on: its own task's (both (phi, alpha, beta) envelopes for a
+    (phi, alpha, beta) agent), or every task for an agent trained on maneuver sequences."""
+    kwargs = meta.get("env_kwargs") or {}
+    env_id = meta.get("env_id")
+    spec = gym.spec(env_id).kwargs if env_id in gym.registry else {}
+    if kwargs.get("sequence", spec.get("sequence")) is not None:
+        return tuple(protocol.tasks)
+    task = kwargs.get("task") or spec.get("task") or "phi_alpha_beta"
+    return tuple(t for t, settings in protocol.tasks.items() if settings.get("task") == task)
