@@ -27,6 +27,7 @@ settings alone: it is computed once per protocol.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -63,6 +64,7 @@ __all__ = [
     "run_benchmark",
     "code_revision",
     "agent_tasks",
+    "seeded_numpy",
     "PROTOCOL_VERSIONS",
 ]
 
@@ -103,12 +105,15 @@ class Protocol:
     scoring: dict
     digest: str
 
-    def cells(self, tasks=None) -> list[Cell]:
-        """Every (task, condition) cell, in the protocol's order, of ``tasks`` (all by default)."""
+    def cells(self, tasks=None, conditions=None) -> list[Cell]:
+        """Every (task, condition) cell, in the protocol's order, of ``tasks`` and ``conditions`` (all by
+        default)."""
         chosen = list(self.tasks) if tasks is None else list(tasks)
         out = []
         for task in chosen:
             for condition, spec in self.conditions.items():
+                if conditions is not None and condition not in conditions:
+                    continue
                 settings = {**self.common, **self.tasks[task], **(spec.get("env") or {})}
                 out.append(Cell(task, condition, settings, spec.get("fault")))
         return out
@@ -293,6 +298,19 @@ def ceiling_revision(protocol: Protocol) -> str:
 
 
 # ---- aggregates -------------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def seeded_numpy(seed: int):
+    """numpy's global generator seeded for the block, its state restored after: rliable's stratified bootstrap
+    draws its resamples from the global generator (``np.random.choice``), whatever ``random_state`` it is
+    given, so that its intervals are reproducible only so (each method's from the same seed)."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
 def aggregate(
     scores: dict[str, dict[str, np.ndarray]],
     departures: dict[str, dict[str, int]],
@@ -308,7 +326,6 @@ def aggregate(
 
     thresholds = np.geomspace(0.05, 10.0, 50) if thresholds is None else np.asarray(thresholds, dtype=float)
     out = {}
-    rng = np.random.RandomState(seed)
 
     def stats(x):
         return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
@@ -317,9 +334,11 @@ def aggregate(
         if not cells:
             continue
         matrix = np.stack([np.asarray(v, dtype=float) for v in cells.values()], axis=1)  # (draws, cells)
-        with warnings.catch_warnings():  # arch deprecates the RandomState that rliable passes it
-            warnings.simplefilter("ignore", FutureWarning)
-            points, intervals = library.get_interval_estimates({name: matrix}, stats, reps=reps, random_state=rng)
+        with warnings.catch_warnings(), seeded_numpy(seed):  # see seeded_numpy
+            warnings.simplefilter("ignore", FutureWarning)  # arch deprecates the RandomState rliable passes it
+            points, intervals = library.get_interval_estimates(
+                {name: matrix}, stats, reps=reps, random_state=np.random.RandomState(seed)
+            )
         out[name] = {
             "iqm": float(points[name][0]),
             "iqm_ci95": [float(intervals[name][0, 0]), float(intervals[name][1, 0])],
@@ -375,12 +394,14 @@ def run_benchmark(
     workers: int = 2,
     progress=None,
     reps: int = 2000,
+    conditions: list[str] | None = None,
 ) -> dict:
     """Fly the protocol: every cell of ``tasks`` (all by default) with the non-learned rows (the protocol's,
     and ``baselines``; in ``workers`` processes), the ceiling where the protocol has it (``ceiling``; its draws
     in ``workers`` processes), and each agent ``(name, method, its tasks)`` on its tasks' cells (in this
-    process). ``progress(done, total, what)`` hears each row; ``reps`` is the bootstrap's replications. Returns
-    the results record (``evaluate.py benchmark --json``)."""
+    process). ``progress(done, total, what)`` hears each row; ``reps`` is the bootstrap's replications;
+    ``conditions`` narrows the cells (development; the record says which were flown). Returns the results
+    record (``evaluate.py benchmark --json``)."""
     tasks = list(protocol.tasks) if tasks is None else list(tasks)
     episodes = int(protocol.draws["episodes"]) if episodes is None else int(episodes)
     seed = int(protocol.draws["test_seed"]) if seed is None else int(seed)
@@ -393,7 +414,7 @@ def run_benchmark(
     if ceiling:
         ceiling_tasks = tuple(t for t in tasks if t in protocol.ceiling["tasks"])
         entries.append(Entry(protocol.ceiling["name"], None, ceiling_tasks, "ceiling"))
-    cells = protocol.cells(tasks)
+    cells = protocol.cells(tasks, conditions)
     rows: dict[str, dict[str, dict]] = {c.key: {} for c in cells}
     total = sum(1 for e in entries for c in cells if c.task in e.tasks)
     done = [0]
@@ -500,6 +521,7 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
         "episodes": episodes,
         "seed": seed,
         "protocol_draws": episodes == int(protocol.draws["episodes"]) and seed == int(protocol.draws["test_seed"]),
+        "conditions": list(dict.fromkeys(c.condition for c in cells)),
         "scoring": dict(protocol.scoring),
         "methods": {
             e.name: {"kind": kinds[e.name], "tasks": list(e.tasks), "compute_per_control_step_s": compute[e.name]}

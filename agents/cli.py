@@ -243,6 +243,9 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
         "--baseline", nargs="+", metavar="NAME", help=f"more non-learned rows (one of {', '.join(NON_LEARNED)})"
     )
     bench.add_argument("--tasks", nargs="+", metavar="TASK", help="the protocol's tasks to fly (default: all)")
+    bench.add_argument(
+        "--conditions", nargs="+", metavar="NAME", help="only these conditions (development; default: all)"
+    )
     bench.add_argument("--protocol", default="v1", help="the protocol's version (default: v1)")
     bench.add_argument("--episodes", type=int, default=None, help="draws a cell (default: the protocol's, 100)")
     bench.add_argument("--seed", type=int, default=None, help="the first draw's seed (default: the protocol's)")

@@ -451,6 +451,9 @@ def run_benchmark(args) -> int:
     unknown = [t for t in tasks if t not in protocol.tasks]
     if unknown:
         raise CLIError(f"--tasks: unknown task(s) {unknown}; the protocol's tasks are {list(protocol.tasks)}")
+    wrong = [c for c in args.conditions or [] if c not in protocol.conditions]
+    if wrong:
+        raise CLIError(f"--conditions: unknown condition(s) {wrong}; the protocol's are {list(protocol.conditions)}")
     for name in args.baseline or []:
         if name not in NON_LEARNED:
             raise CLIError(f"--baseline: unknown non-learned method {name!r}; valid choices are {list(NON_LEARNED)}")
@@ -497,6 +500,7 @@ def run_benchmark(args) -> int:
         workers=args.workers,
         progress=progress,
         reps=200 if args.quick else 2000,
+        conditions=args.conditions,
     )
     if bar is not None:
         bar.close()

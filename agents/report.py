@@ -707,6 +707,8 @@ def leaderboard_overall(results: dict) -> str:
 
 def _benchmark_note(results: dict) -> str:
     draws = "the protocol's test draws" if results["protocol_draws"] else "draws other than the protocol's"
+    if len(results.get("conditions", [])) < 9:
+        draws += f"; conditions {', '.join(results['conditions'])} only"
     return (
         f"Protocol {results['protocol']} (digest {results['protocol_digest']}), {results['episodes']} draws a cell "
         f"from seed {results['seed']:,} ({draws}), code revision {results['code_revision']}; a score is a draw's "

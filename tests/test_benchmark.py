@@ -1,0 +1,223 @@
+"""The benchmark (agents.benchmark, evaluate.py benchmark): its cells are the suite's, its aggregates rliable's
+and scipy's, its score never ranks a departure above a completed flight, its protocol is recorded."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from inversion_gym.agents import benchmark as B
+from scipy.stats import trim_mean
+
+from . import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+P_AGENT = ROOT / "agents" / "pretrained" / "sac_residual_p_alpha_beta.zip"
+#: The conditions the tests fly: still air, a disturbed one and two faults under it.
+CONDITIONS = ("clean", "real", "stuck_aileron", "floating_elevator")
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """The protocol's (p, alpha, beta) cells on 3 draws, with the shipped p-task agent, written as JSON."""
+    out = tmp_path_factory.mktemp("bench")
+    args = ["benchmark", "--tasks", "p_alpha_beta", "--quick", "--episodes", 3, "--no-ceiling", "--no-cache"]
+    args += ["--conditions", *CONDITIONS]
+    args += ["--agent", P_AGENT, "--json", out / "b.json", "--md", out / "b.md", "--plot", out / "b.png"]
+    run = cli.run("evaluate.py", *args)
+    assert run.returncode == 0, run.stderr
+    return json.loads((out / "b.json").read_text()), out, run
+
+
+def test_the_record_names_its_protocol_draws_and_rows(small):
+    results, out, run = small
+    protocol = B.load_protocol()
+    assert results["protocol"] == "v1" and results["protocol_digest"] == protocol.digest
+    assert results["episodes"] == 3 and results["seed"] == 1_000_000 and results["protocol_draws"] is False
+    assert [c["condition"] for c in results["cells"]] == list(CONDITIONS) == results["conditions"]
+    names = set(protocol.non_learned) | {"sac_residual_p_alpha_beta"}
+    for cell in results["cells"]:
+        assert set(cell["methods"]) == names
+        for m in cell["methods"].values():
+            for key in ("departures", "mean_episode_rms_error_deg", "median_episode_rms_error_deg", "rms_error_deg"):
+                assert np.isfinite(m[key])
+            assert len(m["normalised_scores"]) == 3 and np.isfinite(m["vs_best_non_learned"])
+    assert results["methods"]["sac_residual_p_alpha_beta"]["kind"] == "agent"
+    assert all(results["methods"][n]["compute_per_control_step_s"] > 0 for n in names)
+    assert (out / "b.png").is_file() and (out / "b_compute.png").is_file()
+    assert "| `inversion` (non-learned) |" in run.stdout and "p_alpha_beta" in (out / "b.md").read_text()
+
+
+def test_a_cells_numbers_are_the_suites_for_the_same_draws(small, tmp_path):
+    """evaluate.py suite on the same draws, condition and fault gives every number of the cells."""
+    results, _, _ = small
+    flags = ["--task", "p_alpha_beta", "--episodes", 3, "--turbulence", "moderate", "--sensor-noise", "typical"]
+    flags += ["--baseline", "anti_windup+governor", "allocation", "--no-plots", "--agent", P_AGENT]
+    flags += ["--faults", "stuck:aileron:2", "floating:elevator:2"]
+    run = cli.run("evaluate.py", "suite", *flags, "--json", tmp_path / "s.json")
+    assert run.returncode == 0, run.stderr
+    suite = json.loads((tmp_path / "s.json").read_text())
+    cells = {c["condition"]: c["methods"] for c in results["cells"]}
+    compared = 0
+    for condition, rows in (("real", suite["methods"]), ("stuck_aileron", suite["faults"]["stuck:aileron:2"])):
+        for name in ("inversion", "anti_windup+governor", "allocation", "sac_residual_p_alpha_beta"):
+            for key in ("rms_error_deg", "mean_episode_rms_error_deg", "median_episode_rms_error_deg", "departures"):
+                assert cells[condition][name][key] == rows[name][key], (condition, name, key)
+                compared += 1
+    for name in ("inversion", "anti_windup+governor", "sac_residual_p_alpha_beta"):
+        assert cells["real"][name]["nominal_rms_error_deg"] == suite["methods"][name]["nominal_rms_error_deg"]
+    floating = suite["faults"]["floating:elevator:2"]
+    assert cells["floating_elevator"]["inversion"]["rms_error_deg"] == floating["inversion"]["rms_error_deg"]
+    assert compared == 32
+    assert len(cells) == len(CONDITIONS)
+
+
+def test_the_aggregates_are_rliables_and_scipys_on_the_per_draw_scores(small):
+    from rliable import library, metrics
+
+    results, _, _ = small
+    agg = results["aggregates"]["tasks"]["p_alpha_beta"]["methods"]
+    for name in ("inversion", "sac_residual_p_alpha_beta", "incremental"):
+        matrix = np.array([c["methods"][name]["normalised_scores"] for c in results["cells"]]).T  # (draws, cells)
+        assert agg[name]["iqm"] == pytest.approx(trim_mean(matrix.ravel(), 0.25), rel=1e-12)
+        assert agg[name]["mean"] == pytest.approx(matrix.mean(), rel=1e-12)
+        departed = sum(c["methods"][name]["departures"] for c in results["cells"])
+        assert agg[name]["departure_rate"] == pytest.approx(departed / matrix.size)
+        taus = np.array(results["aggregates"]["tasks"]["p_alpha_beta"]["thresholds"])
+        np.testing.assert_allclose(agg[name]["profile"], [(matrix <= t).mean() for t in taus])
+        lo, hi = agg[name]["iqm_ci95"]
+        assert lo <= agg[name]["iqm"] <= hi
+    # the intervals: rliable's stratified bootstrap over each cell's draws, with the record's seed and replications
+
+    def stats(x):
+        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)])
+
+    for name in agg:
+        matrix = np.array([c["methods"][name]["normalised_scores"] for c in results["cells"]]).T
+        with B.seeded_numpy(results["seed"]):
+            _, intervals = library.get_interval_estimates(
+                {name: matrix}, stats, reps=results["aggregates"]["bootstrap_reps"], random_state=None
+            )
+        np.testing.assert_allclose(agg[name]["iqm_ci95"], intervals[name][:, 0])
+        np.testing.assert_allclose(agg[name]["mean_ci95"], intervals[name][:, 1])
+
+
+def test_the_scores_against_the_law_and_the_best_non_learned_row(small):
+    results, _, _ = small
+    for cell in results["cells"]:
+        law = cell["methods"]["inversion"]
+        assert all(s in (1.0, 10.0) for s in law["normalised_scores"])  # itself: 1, or a departure
+        best = cell["methods"][cell["best_non_learned"]]
+        assert best["vs_best_non_learned"] == 1.0
+        others = [m for n, m in cell["methods"].items() if m["kind"] == "non_learned"]
+        assert all(
+            (m["departures"], m["mean_episode_rms_error_deg"])
+            >= (best["departures"], best["mean_episode_rms_error_deg"])
+            for m in others
+        )
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.floats(0, 1e4, allow_nan=False), st.booleans(), st.floats(0, 1e4, allow_nan=False), st.booleans()),
+        min_size=2,
+        max_size=20,
+    )
+)
+def test_a_departed_draw_never_scores_better_than_a_completed_one(draws):
+    rms, departed, ref, ref_departed = (np.array(v) for v in zip(*draws, strict=True))
+    scores = B.score(rms, departed, ref, ref_departed)
+    assert np.all(np.isfinite(scores)) and np.all(scores >= 0) and np.all(scores <= 10.0)
+    if departed.any() and (~departed).any():
+        assert scores[departed].min() >= scores[~departed].max()
+    assert np.all(scores[departed] == 10.0)
+    assert np.all(scores[~departed & ref_departed] <= 1.0)
+
+
+def test_the_score_is_the_ratio_to_the_reference():
+    s = B.score([0.5, 2.0, 50.0, 1.0], [False, False, False, True], [1.0, 1.0, 1.0, 1.0], [False] * 4)
+    np.testing.assert_allclose(s, [0.5, 2.0, 10.0, 10.0])
+
+
+def test_a_changed_protocol_setting_changes_the_recorded_protocol(monkeypatch, tmp_path):
+    """The digest is the protocol file's content: one changed setting is another digest, and the cells and
+    cached rows follow it."""
+    from importlib import resources
+
+    original = resources.files("inversion_gym.agents").joinpath("protocols/v1.yml").read_text()
+    first = B.load_protocol()
+    changed = original.replace("spread: 0.3", "spread: 0.2")
+    assert changed != original
+
+    class Fake:
+        def __init__(self, text):
+            self.text = text
+
+        def joinpath(self, _):
+            return self
+
+        def read_text(self):
+            return self.text
+
+    monkeypatch.setattr(B.resources, "files", lambda _: Fake(changed))
+    second = B.load_protocol()
+    assert second.digest != first.digest and second.common["spread"] == 0.2
+    cell_a, cell_b = first.cells(["p_alpha_beta"])[0], second.cells(["p_alpha_beta"])[0]
+    assert B._cache_path(tmp_path, "non_learned", cell_a, "inversion", 1, 2, "r") != B._cache_path(
+        tmp_path, "non_learned", cell_b, "inversion", 1, 2, "r"
+    )
+
+
+def test_the_cache_is_keyed_by_the_code_and_reused(tmp_path):
+    """A cached non-learned row is the row the same run computes, and is reused without flying again."""
+    protocol = B.load_protocol()
+    kwargs = dict(tasks=["phi_theta_beta"], episodes=2, ceiling=False, cache=tmp_path, workers=1, reps=50)
+    kwargs["conditions"] = ["clean", "stuck_rudder"]
+    first = B.run_benchmark(protocol, [], **kwargs)
+    files = list(tmp_path.rglob("*.json"))
+    assert len(files) == len(protocol.non_learned) * 2
+    before = {f: f.stat().st_mtime_ns for f in files}
+    second = B.run_benchmark(protocol, [], **kwargs)
+    assert {f: f.stat().st_mtime_ns for f in files} == before
+    for a, b in zip(first["cells"], second["cells"], strict=True):
+        assert a["methods"]["inversion"]["episode_rms_deg"] == b["methods"]["inversion"]["episode_rms_deg"]
+    assert B.code_revision() in str(first["code_revision"])
+
+
+@pytest.mark.parametrize(
+    "extra, culprit",
+    [
+        (["--tasks", "roll"], "--tasks"),
+        (["--baseline", "pid"], "--baseline"),
+        (["--episodes", "0"], "--episodes"),
+        (["--seed", "5"], "--seed"),
+        (["--workers", "0"], "--workers"),
+        (["--protocol", "v9"], "protocol"),
+        (["--json", "."], "--json"),
+        (["--agent", "missing.zip"], "model file not found"),
+    ],
+)
+def test_bad_benchmark_arguments_are_one_line(extra, culprit, tmp_path):
+    run = cli.run("evaluate.py", "benchmark", "--no-progress", *extra, cwd=tmp_path)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and culprit in lines[0] and "Traceback" not in run.stderr
+    assert run.stdout == ""
+
+
+def test_an_agent_of_another_task_is_refused(tmp_path):
+    run = cli.run("evaluate.py", "benchmark", "--no-progress", "--tasks", "phi_theta_beta", "--agent", P_AGENT)
+    assert run.returncode == 2 and "none of the tasks flown" in run.stderr
+
+
+def test_the_agents_tasks():
+    protocol = B.load_protocol()
+    assert B.agent_tasks(protocol, {"env_kwargs": {"task": "phi_alpha_beta"}}) == (
+        "phi_alpha_beta",
+        "phi_alpha_beta_authority",
+    )
+    assert B.agent_tasks(protocol, {"env_id": "InversionGym/PAlphaBeta-v0", "env_kwargs": {}}) == ("p_alpha_beta",)
+    assert B.agent_tasks(protocol, {"env_id": "InversionGym/Sequence-v0", "env_kwargs": {}}) == tuple(protocol.tasks)
