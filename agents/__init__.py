@@ -2,7 +2,21 @@
 held-out suite and the benchmark. ``load`` needs the ``train`` extra (Stable-Baselines3 and torch); the
 experts need only the core install."""
 
+from importlib import resources
+from pathlib import Path
+
 from .expert import IncrementalExpert, InversionExpert
+
+
+def pretrained(name: str) -> Path:
+    """The path of the shipped agent ``name`` (a zip's stem in ``agents/pretrained``), wherever the package is
+    installed."""
+    folder = Path(str(resources.files("inversion_gym.agents").joinpath("pretrained")))
+    path = folder / f"{name}.zip"
+    if not path.is_file():
+        shipped = sorted(p.stem for p in folder.glob("*.zip"))
+        raise FileNotFoundError(f"no shipped agent {name!r}; the shipped agents are {shipped}")
+    return path
 
 
 def load(path, render_mode=None, **env_overrides):
@@ -17,4 +31,4 @@ def load(path, render_mode=None, **env_overrides):
     return _load(path, render_mode=render_mode, **env_overrides)
 
 
-__all__ = ["InversionExpert", "IncrementalExpert", "load"]
+__all__ = ["InversionExpert", "IncrementalExpert", "load", "pretrained"]

@@ -361,6 +361,7 @@ class Entry:
     method: Method | None
     tasks: tuple[str, ...]
     kind: str  # "non_learned", "agent" or "ceiling"
+    command: str = "python evaluate.py benchmark"  # what flies this row
 
 
 def _law_method(name: str) -> Method:
@@ -384,7 +385,7 @@ def _non_learned_job(job) -> tuple[str, str, dict]:
 
 def run_benchmark(
     protocol: Protocol,
-    agents: list[tuple[str, Method, tuple[str, ...]]],
+    agents: list[tuple[str, Method, tuple[str, ...], str]],
     baselines: list[str] | None = None,
     tasks: list[str] | None = None,
     episodes: int | None = None,
@@ -398,9 +399,9 @@ def run_benchmark(
 ) -> dict:
     """Fly the protocol: every cell of ``tasks`` (all by default) with the non-learned rows (the protocol's,
     and ``baselines``; in ``workers`` processes), the ceiling where the protocol has it (``ceiling``; its draws
-    in ``workers`` processes), and each agent ``(name, method, its tasks)`` on its tasks' cells (in this
-    process). ``progress(done, total, what)`` hears each row; ``reps`` is the bootstrap's replications;
-    ``conditions`` narrows the cells (development; the record says which were flown). Returns the results
+    in ``workers`` processes), and each agent ``(name, method, its tasks, the command that flies it)`` on its
+    tasks' cells (in this process). ``progress(done, total, what)`` hears each row; ``reps`` is the bootstrap's
+    replications; ``conditions`` narrows the cells (development; the record says which were flown). Returns the results
     record (``evaluate.py benchmark --json``)."""
     tasks = list(protocol.tasks) if tasks is None else list(tasks)
     episodes = int(protocol.draws["episodes"]) if episodes is None else int(episodes)
@@ -408,9 +409,12 @@ def run_benchmark(
     seeds = [seed + i for i in range(episodes)]
     rev = code_revision()
     names = list(protocol.non_learned) + [b for b in baselines or [] if b not in protocol.non_learned]
-    entries = [Entry(n, None, tuple(tasks), "non_learned") for n in names]
-    for name, method, agent_tasks in agents:
-        entries.append(Entry(name, method, tuple(t for t in tasks if t in agent_tasks), "agent"))
+    entries = [Entry(n, None, tuple(tasks), "non_learned") for n in protocol.non_learned]
+    extra = [n for n in names if n not in protocol.non_learned]
+    for n in extra:
+        entries.append(Entry(n, None, tuple(tasks), "non_learned", f"python evaluate.py benchmark --baseline {n}"))
+    for name, method, agent_tasks, command in agents:
+        entries.append(Entry(name, method, tuple(t for t in tasks if t in agent_tasks), "agent", command))
     if ceiling:
         ceiling_tasks = tuple(t for t in tasks if t in protocol.ceiling["tasks"])
         entries.append(Entry(protocol.ceiling["name"], None, ceiling_tasks, "ceiling"))
@@ -524,7 +528,12 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
         "conditions": list(dict.fromkeys(c.condition for c in cells)),
         "scoring": dict(protocol.scoring),
         "methods": {
-            e.name: {"kind": kinds[e.name], "tasks": list(e.tasks), "compute_per_control_step_s": compute[e.name]}
+            e.name: {
+                "kind": kinds[e.name],
+                "tasks": list(e.tasks),
+                "compute_per_control_step_s": compute[e.name],
+                "command": e.command,
+            }
             for e in entries
         },
         "cells": out_cells,

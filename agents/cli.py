@@ -227,13 +227,16 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
     seeds.add_argument("--json", metavar="PATH")
     seeds.add_argument("--plot", metavar="PNG", help="write the performance profile to PNG")
     seeds.set_defaults(command_name="run_seeds")
-    enjoy = sub.add_parser("enjoy", help="fly a saved agent beside the paper's law (rl_zoo3's enjoy)")
+    enjoy = sub.add_parser("enjoy", help="fly a saved agent beside its base law (rl_zoo3's enjoy)")
     enjoy.add_argument("--agent", required=True, metavar="ZIP", help="SB3 model zip (load only files you trust)")
     enjoy.add_argument("--episodes", type=int, default=3, help="held-out draws (default: 3)")
     enjoy.add_argument("--seed", type=int, default=TEST_SEED, help=f"first held-out seed (default: {TEST_SEED})")
     enjoy.add_argument("--video", metavar="DIR", help="write an animated GIF of each episode into DIR")
     enjoy.add_argument(
-        "--frame-interval", type=float, default=0.5, help="seconds of flight between video frames (default: 0.5)"
+        "--frame-interval",
+        type=float,
+        default=0.1,
+        help="seconds of flight between video frames, played in real time (default: 0.1)",
     )
     enjoy.set_defaults(command_name="run_enjoy")
     bench = sub.add_parser("benchmark", help="the benchmark's protocol: every method on every cell, one score")

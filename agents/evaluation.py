@@ -64,7 +64,7 @@ from .suite import (
     scored_task,
     summarise,
 )
-from .video import suite_video
+from .video import label_frame, suite_video
 from .yaml12 import parse_kv
 
 __all__ = [
@@ -409,7 +409,8 @@ def _frame_taker(frames: list, every: int):
 
 
 def run_enjoy(args) -> int:
-    """rl_zoo3's enjoy: the agent beside the paper's law on the same draws of the agent's own env."""
+    """rl_zoo3's enjoy: the agent beside its base law (the agent's env flown with a zero residual: the paper's law
+    or the saturation-aware law the agent sits on) on the same draws; GIFs in real time, labelled."""
     from PIL import Image
 
     from .loading import load  # Stable-Baselines3 and torch: only where an agent is loaded
@@ -419,9 +420,11 @@ def run_enjoy(args) -> int:
     agent, env = load(args.agent, render_mode="rgb_array" if video else None)
     cfg = env.unwrapped.config
     law = InversionExpert(cfg.action_mode)
+    base_name = cfg.saturation.name if cfg.saturation.active else "the paper's law"
     every = max(1, int(round(args.frame_interval / (cfg.control_dt * cfg.action_repeat))))
     print(f"{Path(args.agent).name} on its own env ({cfg.task}, uncertainty {cfg.uncertainty}), seeds from {args.seed}")
-    print("| episode | seed | law RMS deg | agent RMS deg | law end | agent end |")
+    print(f"base law: {base_name}")
+    print("| episode | seed | base law RMS deg | agent RMS deg | base law end | agent end |")
     print("|---|---|---|---|---|---|")
     for i in range(args.episodes):
         seed = args.seed + i
@@ -431,9 +434,12 @@ def run_enjoy(args) -> int:
         path = None
         if video:
             video.mkdir(parents=True, exist_ok=True)
-            images = [Image.fromarray(f) for f in frames]
+            text = f"{Path(args.agent).stem} (agent), draw {seed}: RMS {info['rms_error_deg']:.3g} deg"
+            images = [Image.fromarray(label_frame(f, text)) for f in frames]
             path = video / f"{Path(args.agent).stem}_seed{seed}.gif"
-            images[0].save(path, save_all=True, append_images=images[1:], duration=250, loop=0)
+            # real time: one frame per frame interval of flight
+            duration_ms = round(1000 * every * cfg.control_dt * cfg.action_repeat)
+            images[0].save(path, save_all=True, append_images=images[1:], duration=duration_ms, loop=0)
         print(
             f"| {i} | {seed} | {base['rms_error_deg']:.4g} | {info['rms_error_deg']:.4g} | "
             f"{base['termination']} | {info['termination']} |"
@@ -471,11 +477,12 @@ def run_benchmark(args) -> int:
     plot_path = output_file(args.plot, "--plot") if args.plot else None
     cache = None if args.no_cache else output_dir(args.cache, "--cache")
     agents = []
-    for name, model, meta in load_agents(args.agent, args.name):
+    for path, (name, model, meta) in zip(args.agent or [], load_agents(args.agent, args.name), strict=True):
         own = agent_tasks(protocol, meta)
         if not any(t in tasks for t in own):
             raise CLIError(f"--agent {name}: it flies {list(own)}, none of the tasks flown ({tasks})")
-        agents.append((name, agent_method(name, model, meta), own))
+        command = f"python evaluate.py benchmark --agent {path}"
+        agents.append((name, agent_method(name, model, meta), own, command))
     bar = None
     if not args.no_progress and sys.stderr.isatty():
         from tqdm import tqdm
@@ -504,13 +511,13 @@ def run_benchmark(args) -> int:
     )
     if bar is not None:
         bar.close()
-    tables = [leaderboard_overall(results)] + [f"**{t}**\\n\\n" + leaderboard_task(results, t) for t in tasks]
+    tables = [leaderboard_overall(results)] + [f"**{t}**\n\n" + leaderboard_task(results, t) for t in tasks]
     written = []
     if json_path:
         write_json(json_path, results, indent=1)
         written.append(f"JSON written to {json_path}")
     if md_path:
-        write_text_atomic(md_path, "\\n\\n".join(tables) + "\\n")
+        write_text_atomic(md_path, "\n\n".join(tables) + "\n")
         written.append(f"tables written to {md_path}")
     if plot_path:
         benchmark_profile_figure(results, plot_path)

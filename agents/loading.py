@@ -16,7 +16,7 @@ from .expert import EXPERTS, IncrementalExpert, InversionExpert
 from .residual import ALGOS
 from .zips import META_KEY, check_agent_zip
 
-__all__ = ["load_agent", "load", "AgentExpert", "is_saved_agent", "make_expert"]
+__all__ = ["load_agent", "load", "make_hint", "AgentExpert", "is_saved_agent", "make_expert"]
 
 
 def load_agent(path: str | Path, env=None, **kwargs):
@@ -40,7 +40,23 @@ def load(path: str | Path, render_mode: str | None = None, **env_overrides):
         env = gym.make(env_id, render_mode=render_mode, **kwargs)
     except ValueError as exc:
         raise CLIError(f"cannot make the env of {path}: {exc}") from None
+    if env.observation_space.shape != model.observation_space.shape:
+        env.close()
+        raise CLIError(
+            f"{path} observes {model.observation_space.shape[0]} entries, the env with {env_overrides} gives "
+            f"{env.observation_space.shape[0]}; fly it on {make_hint(meta)}"
+        )
     return model, env
+
+
+def make_hint(meta: dict) -> str:
+    """The call that makes a saved agent's env: ``gym.make`` of its recorded id (whose settings are the
+    training env's for the shipped agents), with its recorded kwargs where the id lacks them."""
+    env_id = meta.get("env_id") or "InversionGym/Maneuver-v0"
+    spec = gym.spec(env_id).kwargs if env_id in gym.registry else {}
+    missing = {k: v for k, v in (meta.get("env_kwargs") or {}).items() if spec.get(k, object()) != v}
+    args = "".join(f", {k}={v!r}" for k, v in missing.items())
+    return f"gym.make({env_id!r}{args})"
 
 
 class AgentExpert:
@@ -54,7 +70,10 @@ class AgentExpert:
         self.model, self.meta = load_agent(path)
         shape = self.model.observation_space.shape
         if obs_dim is not None and shape != (obs_dim,):
-            raise ValueError(f"expert {self.path} observes {shape[0]} entries, the env gives {obs_dim}")
+            raise ValueError(
+                f"expert {self.path} observes {shape[0]} entries, the env gives {obs_dim}; its env is "
+                f"{make_hint(self.meta)}"
+            )
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         return self.model.predict(np.asarray(observation, np.float32), deterministic=True)[0], state

@@ -64,6 +64,8 @@ __all__ = [
     "video_timing",
     "turbulence_speed",
     "leaderboard_overall",
+    "leaderboard_headline",
+    "leaderboard_commands",
     "leaderboard_task",
     "protocol_table",
     "benchmark_profile_figure",
@@ -748,6 +750,42 @@ def leaderboard_task(results: dict, task: str) -> str:
         "Per condition: mean episode RMS deg (departures of the cell's draws); * the best non-learned method "
         "there (fewest departures, then the lowest mean)."
     )
+    return "\n".join(lines)
+
+
+def leaderboard_headline(results: dict) -> str:
+    """The leaderboard's top rows, one block per task: the best agent, the best non-learned method (by IQM
+    score), the paper's law and the ceiling where it flies, each with its IQM score, its IQM against the best
+    non-learned method of each cell, its departures and its compute per control step."""
+    lines = [
+        "| task | method | IQM score [95 % CI] | IQM vs best non-learned [95 % CI] | departures | compute per step |",
+        "|---|---|---|---|---|---|",
+    ]
+    for task, agg in results["aggregates"]["tasks"].items():
+        cells = [c for c in results["cells"] if c["task"] == task]
+        by_kind: dict[str, list[str]] = {}
+        for name in sorted(agg["methods"], key=lambda n: agg["methods"][n]["iqm"]):
+            by_kind.setdefault(results["methods"][name]["kind"], []).append(name)
+        reference = results["scoring"]["reference"]
+        shown = [*by_kind.get("agent", [])[:1], *by_kind.get("non_learned", [])[:1], reference]
+        shown += by_kind.get("ceiling", [])
+        for name in dict.fromkeys(shown):
+            a, b, m = agg["methods"][name], agg["vs_best_non_learned"][name], results["methods"][name]
+            departed = sum(c["methods"][name]["departures"] for c in cells)
+            flown = sum(c["methods"][name]["episodes"] for c in cells)
+            lines.append(
+                f"| {task} | {_method_label(name, m['kind'])} | {a['iqm']:.3g} {ci(a['iqm_ci95'])} | "
+                f"{b['iqm']:.3g} {ci(b['iqm_ci95'])} | {departed} / {flown} | "
+                f"{_seconds(m['compute_per_control_step_s'])} |"
+            )
+    return "\n".join(lines)
+
+
+def leaderboard_commands(results: dict) -> str:
+    """The command that flies each row, and the tasks it is scored on."""
+    lines = ["| method | tasks | command |", "|---|---|---|"]
+    for name, m in results["methods"].items():
+        lines.append(f"| {_method_label(name, m['kind'])} | {', '.join(m['tasks'])} | `{m['command']}` |")
     return "\n".join(lines)
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from inversion_gym.envs import ManeuverEnv
 from inversion_gym.inversion import tracked_slots
 
-from .suite import Method
+from .suite import Method, scored_task
 
 __all__ = ["episode_frames", "label_frame", "side_by_side", "write_mp4", "suite_video"]
 
@@ -86,18 +86,22 @@ def suite_video(methods: list[Method], suite_kwargs: dict, seeds: list[int], fol
     """One MP4 per seed in ``folder``, every method side by side; per video its path, frame count and each
     method's episode RMS and termination."""
     folder.mkdir(parents=True, exist_ok=True)
-    tracked = tracked_slots(suite_kwargs["task"])
+    task = scored_task(suite_kwargs)  # "sequence" pools every phase's tracked angles (the env's own RMS)
     written = []
     for seed in seeds:
         columns, outcome = [], {}
         for method in methods:
             frames, info = episode_frames(method, suite_kwargs, seed, fps)
-            rms = float(np.sqrt(np.mean(np.asarray(info["rms_error_deg_per_output"])[tracked] ** 2)))
+            if task == "sequence":
+                rms = float(info["rms_error_deg"])
+            else:
+                rms = float(np.sqrt(np.mean(np.asarray(info["rms_error_deg_per_output"])[tracked_slots(task)] ** 2)))
             end = info["termination"]
-            columns.append([label_frame(f, f"{method.name}: RMS {rms:.3g} deg, {end}") for f in frames])
+            text = f"{method.name}, draw {seed}: RMS {rms:.3g} deg, {end}"
+            columns.append([label_frame(f, text) for f in frames])
             outcome[method.name] = {"rms_error_deg": rms, "termination": end}
         frames = side_by_side(columns)
-        path = folder / f"{suite_kwargs['task']}_seed{seed}.mp4"
+        path = folder / f"{task}_seed{seed}.mp4"
         write_mp4(path, frames, fps)
         written.append({"path": str(path), "frames": len(frames), "methods": outcome})
     return written

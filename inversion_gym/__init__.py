@@ -15,11 +15,83 @@ ENV_IDS = {
     "InversionGym/Sequence-v0": {"sequence": "random", "duration": 12.0},
 }
 
+#: The envs the shipped agents (``agents/pretrained``) were trained on, each under an id of its own, so that a
+#: zip flies with plain Stable-Baselines3 on ``gym.make`` of the id it records. "Authority": rolls to +-180 deg
+#: at lambda_c 1 to 1.5; "FullRoll": lambda_c 1 to 2; "Hedged": the anti-windup + governor law as the base;
+#: "Allocation": the prioritized allocation as the base; "Direct": the agent commands the surfaces.
+_AGENT_COMMON = {"uncertainty": "uniform", "spread": 0.3, "actuators": "realistic", "action_repeat": 4}
+_RESIDUAL = {"clip_command": True, "observe_mismatch": True, "residual_scale_deg": [5, 5, 5]}
+_GATED = {**_RESIDUAL, "residual_gate_deg_s2": [1.0, 5.0], "residual_penalty": 0.01}
+_AUTHORITY = {"envelope": {"phi": [-180, 180], "lambda_c": [1, 1.5]}}
+_REAL = {"turbulence": "moderate", "sensor_noise": "typical"}
+AGENT_ENV_IDS = {
+    "InversionGym/PhiAlphaBetaAuthorityResidual-v0": {
+        "task": "phi_alpha_beta",
+        **_AGENT_COMMON,
+        **_AUTHORITY,
+        **_GATED,
+        "reward_error_scale_deg": 0.1,
+    },
+    "InversionGym/PhiAlphaBetaAuthorityDirect-v0": {
+        "task": "phi_alpha_beta",
+        **_AGENT_COMMON,
+        **_AUTHORITY,
+        "clip_command": True,
+        "observe_mismatch": True,
+        "action_mode": "direct",
+        "reward_error_scale_deg": [180, 10, 10],
+    },
+    "InversionGym/PhiAlphaBetaFullRollDirect-v0": {
+        "task": "phi_alpha_beta",
+        **_AGENT_COMMON,
+        "envelope": {"lambda_c": [1, 2]},
+        "clip_command": True,
+        "residual_scale_deg": [10, 15, 10],
+        "residual_gate_deg_s2": None,
+        "action_mode": "direct",
+        "reward_error_scale_deg": [180, 10, 10],
+    },
+    "InversionGym/PhiAlphaBetaFullRollHedgedResidual-v0": {
+        "task": "phi_alpha_beta",
+        **_AGENT_COMMON,
+        "envelope": {"lambda_c": [1, 2]},
+        "saturation": "anti_windup+governor",
+        **_REAL,
+        **_GATED,
+        "reward_error_scale_deg": [2.0, 0.1, 0.1],
+    },
+    "InversionGym/PhiAlphaBetaHedgedResidual-v0": {
+        "task": "phi_alpha_beta",
+        **_AGENT_COMMON,
+        "saturation": "anti_windup+governor",
+        "clip_command": True,
+        "clip_inversion": True,
+        "observe_mismatch": True,
+        "observe_command": True,
+        "residual_scale_deg": [43.0, 60.0, 50.0],
+    },
+    "InversionGym/PhiThetaBetaAllocationResidual-v0": {
+        "task": "phi_theta_beta",
+        **_AGENT_COMMON,
+        "saturation": "anti_windup+allocation",
+        **_REAL,
+        **_GATED,
+        "reward_error_scale_deg": [0.5, 0.1, 0.1],
+    },
+    "InversionGym/PAlphaBetaAllocationResidual-v0": {
+        "task": "p_alpha_beta",
+        **_AGENT_COMMON,
+        "saturation": "allocation",
+        **_GATED,
+        "reward_error_scale_deg": 0.1,
+    },
+}
+
 
 def _register() -> None:
     import gymnasium as gym
 
-    for env_id, kwargs in ENV_IDS.items():
+    for env_id, kwargs in {**ENV_IDS, **AGENT_ENV_IDS}.items():
         if env_id not in gym.registry:
             gym.register(
                 env_id,
@@ -38,5 +110,6 @@ __all__ = [
     "SingularSetError",
     "TASKS",
     "ENV_IDS",
+    "AGENT_ENV_IDS",
     "load_condition",
 ]

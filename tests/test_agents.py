@@ -2,6 +2,7 @@
 
 import json
 import re
+import zipfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -531,8 +532,9 @@ def test_the_phi_theta_beta_agent_flies_its_task_and_is_the_law_on_the_nominal_a
 
     model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_theta_beta.zip")
     recipe = yaml.safe_load((HYPERPARAMS / "sac_residual_phi_theta_beta.yml").read_text())
-    assert meta["env_id"] == "InversionGym/PhiThetaBeta-v0"
+    assert meta["env_id"] == "InversionGym/PhiThetaBetaAllocationResidual-v0"
     assert meta["env_kwargs"] == recipe["InversionGym/PhiThetaBeta-v0"]["env_kwargs"]
+    assert gym.spec(meta["env_id"]).kwargs == {**gym.spec("InversionGym/PhiThetaBeta-v0").kwargs, **meta["env_kwargs"]}
     settings = {"task": "phi_theta_beta", "uncertainty": "uniform", "actuators": "realistic"}
     seeds = [1_000_000, 1_000_001, 1_000_002]
     agent, _ = evaluate_method(agent_method("agent", model, meta), settings, seeds)
@@ -550,8 +552,9 @@ def test_the_p_alpha_beta_agent_flies_its_task_and_is_the_law_on_the_nominal_air
 
     model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_p_alpha_beta.zip")
     recipe = yaml.safe_load((HYPERPARAMS / "sac_residual_p_alpha_beta.yml").read_text())
-    assert meta["env_id"] == "InversionGym/PAlphaBeta-v0"
+    assert meta["env_id"] == "InversionGym/PAlphaBetaAllocationResidual-v0"
     assert meta["env_kwargs"] == recipe["InversionGym/PAlphaBeta-v0"]["env_kwargs"]
+    assert gym.spec(meta["env_id"]).kwargs == {**gym.spec("InversionGym/PAlphaBeta-v0").kwargs, **meta["env_kwargs"]}
     assert meta["env_kwargs"]["saturation"] == "allocation"
     settings = {"task": "p_alpha_beta", "uncertainty": "uniform", "actuators": "realistic"}
     # three held-out draws whose aircraft cannot reach the commanded roll rate with full aileron
@@ -587,3 +590,37 @@ def test_the_fullroll_agent_beats_the_paper_law_in_turbulence_with_sensor_noise(
     paper, _ = evaluate_method(baseline_method("inversion"), settings, seeds)
     assert agent["departures"] == paper["departures"] == 0
     assert agent["rms_error_deg"] < 0.9 * paper["rms_error_deg"]
+
+
+@pytest.mark.parametrize("path", PRETRAINED, ids=lambda p: p.stem)
+def test_every_shipped_zip_flies_with_plain_sb3_on_gym_make_of_its_id(path):
+    """Stable-Baselines3's own load and ``gym.make`` of the recorded id alone fly the agent as the project's
+    loader does (the id's settings are the training env's: the plain task id's with the recorded kwargs)."""
+    from stable_baselines3 import SAC
+
+    env_id = json.loads(zipfile.ZipFile(path).read("data"))["inversion_gym_meta"]["env_id"]
+    model = SAC.load(path, device="cpu")
+    env = gym.make(env_id)
+    agent, reference = inversion_gym.agents.load(path)
+    meta = load_agent(path)[1]
+    task_id = {"phi_alpha_beta": "InversionGym/PhiAlphaBeta-v0", "phi_theta_beta": "InversionGym/PhiThetaBeta-v0"}
+    task_id["p_alpha_beta"] = "InversionGym/PAlphaBeta-v0"
+    spec = gym.spec(env_id).kwargs
+    assert spec == {**gym.spec(task_id[spec["task"]]).kwargs, **meta["env_kwargs"]}
+    obs, _ = env.reset(seed=1_000_000)
+    ref_obs, _ = reference.reset(seed=1_000_000)
+    for _ in range(20):
+        action = model.predict(obs, deterministic=True)[0]
+        np.testing.assert_array_equal(action, agent.predict(ref_obs, deterministic=True)[0])
+        obs, *_ = env.step(action)
+        ref_obs, *_ = reference.step(action)
+        np.testing.assert_array_equal(obs, ref_obs)
+
+
+def test_a_zip_on_an_env_of_another_width_names_the_env_to_fly_it_on():
+    path = AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta.zip"
+    with pytest.raises(CLIError) as err:
+        inversion_gym.agents.load(path, observe_mismatch=False)
+    message = str(err.value)
+    assert "observes 39 entries" in message and "gives 36" in message and "\n" not in message
+    assert message.endswith("gym.make('InversionGym/PhiAlphaBetaAuthorityResidual-v0')")

@@ -119,6 +119,25 @@ def test_the_scores_against_the_law_and_the_best_non_learned_row(small):
         )
 
 
+def test_the_leaderboards_rows_and_commands(small):
+    """The headline shows per task the agent and the non-learned method of lowest IQM (found here from the
+    JSON), the paper's law, and the command of each row; the Markdown file holds every task's table."""
+    from inversion_gym.agents import report
+
+    results, out, _ = small
+    agg = results["aggregates"]["tasks"]["p_alpha_beta"]["methods"]
+    learned_free = [n for n in agg if results["methods"][n]["kind"] == "non_learned"]
+    best = min(learned_free, key=lambda n: agg[n]["iqm"])
+    lines = report.leaderboard_headline(results).splitlines()[2:]
+    names = [line.split("|")[2].strip() for line in lines]
+    assert names[:2] == ["`sac_residual_p_alpha_beta` (agent)", f"`{best}` (non-learned)"]
+    assert "`inversion` (non-learned)" in names and len(names) == len(set(names))
+    commands = report.leaderboard_commands(results)
+    assert f"`python evaluate.py benchmark --agent {P_AGENT}`" in commands
+    assert "| `inversion` (non-learned) | p_alpha_beta | `python evaluate.py benchmark` |" in commands
+    assert "**p_alpha_beta**\n\n| method |" in (out / "b.md").read_text()
+
+
 @settings(max_examples=300, deadline=None)
 @given(
     st.lists(

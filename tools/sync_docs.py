@@ -53,6 +53,24 @@ def _jumps(name: str) -> str:
     return report.jumps_table(data["limit_points"]) + f"\n\nModel: {data['model']} (`docs/results/{name}`)."
 
 
+def _benchmark() -> dict:
+    return _load(RESULTS / "benchmark.json")
+
+
+def _protocol() -> str:
+    import yaml
+
+    path = ROOT / "agents" / "protocols" / f"{_benchmark()['protocol']}.yml"
+    READ.add(path)
+    return report.protocol_table(yaml.safe_load(path.read_text()))
+
+
+def _leaderboard_tasks() -> str:
+    results = _benchmark()
+    blocks = [f"### {task}\n\n" + report.leaderboard_task(results, task) for task in results["aggregates"]["tasks"]]
+    return "\n\n".join(blocks)
+
+
 RENDER = {
     "env-card": report.env_card,
     "suite": lambda: _suite("suite.json"),
@@ -89,6 +107,11 @@ RENDER = {
     "optuna-study": lambda: report.optuna_study(_load(RESULTS / "optuna_study.json")),
     "video-timing": lambda: report.video_timing(_load(BENCH / "video_timing.json")),
     "tried": lambda: READ.add(LEDGER) or ledger.tried_table(ledger.read(LEDGER)),
+    "leaderboard-headline": lambda: report.leaderboard_headline(_benchmark()),
+    "leaderboard-overall": lambda: report.leaderboard_overall(_benchmark()),
+    "leaderboard-tasks": _leaderboard_tasks,
+    "leaderboard-commands": lambda: report.leaderboard_commands(_benchmark()),
+    "leaderboard-protocol": _protocol,
 }
 
 
