@@ -127,8 +127,11 @@ def load_agents(paths, names=None) -> list:
     pickled data)."""
     if not paths:
         return []
+    import torch
+
     from .loading import load_agent  # Stable-Baselines3 and torch: only where an agent is loaded
 
+    torch.set_num_threads(1)  # small MLPs: one thread is fastest, and it leaves the other core to the env
     return [(name, *load_agent(path)) for name, path in zip(_agent_names(paths, names), paths, strict=True)]
 
 

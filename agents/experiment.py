@@ -221,7 +221,7 @@ def create_model(args, hyper, env, resume: Path | None, expert):
     replay buffer restored); no folder is made, so a rejected hyperparameter leaves nothing behind."""
     tb = args.tensorboard_log or None
     if resume is not None:
-        model, _ = load_agent(resume, env=env, tensorboard_log=tb)
+        model, _ = load_agent(resume, env=env, training=True, tensorboard_log=tb)
         buffer = _replay_buffer_for(resume)
         if buffer is not None and hasattr(model, "load_replay_buffer"):
             try:

@@ -19,9 +19,13 @@ from .zips import META_KEY, check_agent_zip
 __all__ = ["load_agent", "load", "make_hint", "AgentExpert", "is_saved_agent", "make_expert"]
 
 
-def load_agent(path: str | Path, env=None, **kwargs):
-    """(model, meta) from a saved zip; ``meta`` holds the env id and kwargs it was trained with."""
+def load_agent(path: str | Path, env=None, training: bool = False, **kwargs):
+    """(model, meta) from a saved zip; ``meta`` holds the env id and kwargs it was trained with. Unless
+    ``training``, the model is loaded to fly: an off-policy model's replay buffer gets room for one transition
+    instead of its recorded size (hundreds of MB, seconds to allocate, for nothing a prediction uses)."""
     algo = check_agent_zip(path)
+    if not training:
+        kwargs["custom_objects"] = {"buffer_size": 1, **(kwargs.get("custom_objects") or {})}
     try:
         model = ALGOS[algo].load(str(path), env=env, device="cpu", **kwargs)
     except Exception as exc:  # a damaged archive member, a pickle that does not load, ...
@@ -31,8 +35,9 @@ def load_agent(path: str | Path, env=None, **kwargs):
 
 
 def load(path: str | Path, render_mode: str | None = None, **env_overrides):
-    """(agent, env): a saved agent and a fresh env with the settings it was trained with (its zip records
-    the env id and arguments; ``env_overrides`` replace some of them). Only load files you trust."""
+    """(agent, env): a saved agent, loaded to fly (``load_agent``), and a fresh env with the settings it was
+    trained with (its zip records the env id and arguments; ``env_overrides`` replace some of them). Only load
+    files you trust."""
     model, meta = load_agent(path)
     env_id = meta.get("env_id") or "InversionGym/Maneuver-v0"
     kwargs = {**(meta.get("env_kwargs") or {}), **env_overrides}
