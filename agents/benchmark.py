@@ -390,7 +390,7 @@ def run_benchmark(
     tasks: list[str] | None = None,
     episodes: int | None = None,
     seed: int | None = None,
-    ceiling: bool = True,
+    ceiling: bool | str = True,
     cache: Path | None = CACHE,
     workers: int = 2,
     progress=None,
@@ -399,7 +399,8 @@ def run_benchmark(
 ) -> dict:
     """Fly the protocol: every cell of ``tasks`` (all by default) with the non-learned rows (the protocol's,
     and ``baselines``; in ``workers`` processes), the ceiling where the protocol has it (``ceiling``; its draws
-    in ``workers`` processes), and each agent ``(name, method, its tasks, the command that flies it)`` on its
+    in ``workers`` processes; with ``ceiling="cached"`` only the cells its cache holds, the record listing
+    them), and each agent ``(name, method, its tasks, the command that flies it)`` on its
     tasks' cells (in this process). ``progress(done, total, what)`` hears each row; ``reps`` is the bootstrap's
     replications; ``conditions`` narrows the cells (development; the record says which were flown). Returns the results
     record (``evaluate.py benchmark --json``)."""
@@ -461,7 +462,11 @@ def run_benchmark(
                 def make(cell=cell, measured=measured):
                     return run_ceiling_cell(cell, seeds, workers, measured=measured)
 
-                row = _cached(path("ceiling", cell, e.name), make)
+                where = path("ceiling", cell, e.name)
+                if ceiling == "cached" and not (where is not None and where.is_file()):
+                    done[0] += 1  # not measured here: left out, and the record says which cells it has
+                    continue
+                row = _cached(where, make)
                 record(e.name, cell.key, row, e.kind)
     return _results(protocol, entries, cells, rows, episodes, seed, rev, reps)
 
@@ -531,6 +536,7 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
             e.name: {
                 "kind": kinds[e.name],
                 "tasks": list(e.tasks),
+                "cells": [c.key for c in cells if e.name in rows[c.key]],
                 "compute_per_control_step_s": compute[e.name],
                 "command": e.command,
             }

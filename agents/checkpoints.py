@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import zipfile
 from pathlib import Path
 
 import numpy as np
 from stable_baselines3.common.callbacks import EvalCallback
 
+from .errors import CLIError
 from .files import atomic_file
 from .suite import fly_episode
 
@@ -22,6 +24,8 @@ __all__ = ["deferred_signals", "ResumableEvalCallback", "EVALUATIONS", "HISTORY_
 
 #: The evaluation history of a run (SB3's EvalCallback's file name).
 EVALUATIONS = "evaluations.npz"
+#: The draw of a maneuver-sequence run's nominal flight (a training seed: apart from the held-out draws).
+NOMINAL_SEED = 0
 
 
 @contextlib.contextmanager
@@ -45,14 +49,18 @@ HISTORY_KEYS = ("timesteps", "results", "ep_lengths", "rms_error_deg", "departed
 
 def load_history(run_dir: Path) -> dict:
     """A run's ``evaluations.npz`` as lists keyed by ``HISTORY_KEYS`` (empty lists if there is none; a
-    history written by SB3's own EvalCallback has only its three arrays)."""
+    history written by SB3's own EvalCallback has only its three arrays); a one-line ``CLIError`` if the file
+    is unreadable (truncated, not an npz)."""
     path = Path(run_dir) / EVALUATIONS
     history = {key: [] for key in HISTORY_KEYS}
     if path.is_file():
-        with np.load(path) as data:
-            for key in HISTORY_KEYS:
-                if key in data:
-                    history[key] = data[key].tolist()
+        try:
+            with np.load(path) as data:
+                for key in HISTORY_KEYS:
+                    if key in data:
+                        history[key] = data[key].tolist()
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+            raise CLIError(f"the evaluation history {path} is unreadable ({type(exc).__name__}: {exc})") from None
     return history
 
 
@@ -65,14 +73,16 @@ class ResumableEvalCallback(EvalCallback):
     ``evaluations.npz``) the mean reward, the mean episode RMS tracking error, the departures and the
     RMS error on the task's nominal paper scenario; ``best_model.zip`` is the model with the fewest
     departures and then the lowest mean RMS error. Files are written atomically; with ``resume=True``
-    the run's saved history is continued and its best is kept unless a better one comes."""
+    ``history`` (a resumed run's, ``load_history``) is continued and its best is kept unless a better one comes.
+    The nominal flight is the task's paper scenario, or on a maneuver-sequence env (which has none) the
+    ``nominal_env``'s own draw ``NOMINAL_SEED``."""
 
-    def __init__(self, eval_env, run_dir: Path, resume: bool = False, nominal_env=None, **kwargs):
+    def __init__(self, eval_env, run_dir: Path, history: dict | None = None, nominal_env=None, **kwargs):
         run_dir = Path(run_dir)
         self.run_dir = run_dir
         self.nominal_env = nominal_env
         super().__init__(eval_env, best_model_save_path=None, log_path=None, **kwargs)
-        self.history = load_history(run_dir) if resume else {key: [] for key in HISTORY_KEYS}
+        self.history = {key: list((history or {}).get(key, [])) for key in HISTORY_KEYS}
         saved = zip(self.history["rms_error_deg"], self.history["departed"], strict=False)
         self.best_key = min((self._key(r, d) for r, d in saved), default=None)
         self._rms: list[float] = []
@@ -101,7 +111,10 @@ class ResumableEvalCallback(EvalCallback):
     def _nominal_error(self) -> float:
         if getattr(self, "_nominal_at", None) == self.num_timesteps:
             return self._nominal
-        info = fly_episode(self.model, self.nominal_env, options={"scenario": "nominal"})
+        if self.nominal_env.unwrapped.config.sequence is not None:
+            info = fly_episode(self.model, self.nominal_env, seed=NOMINAL_SEED)
+        else:
+            info = fly_episode(self.model, self.nominal_env, options={"scenario": "nominal"})
         self._nominal_at, self._nominal = self.num_timesteps, float(info["rms_error_deg"])
         return self._nominal
 

@@ -41,8 +41,11 @@ checkpoints ``rl_model_{steps}_steps.zip`` (and, with ``--save-replay-buffer``, 
 buffers, about 100 MB each), ``pretrained.zip`` (the
 actor behaviour-cloned from an expert before RL, with the ``pretrain`` hyperparameter), ``config.yml``,
 ``args.yml``, ``evaluations.npz``; TensorBoard logs go to ``-tb``. Ctrl-C or SIGTERM saves the model and
-a checkpoint (exit code 130 or 143); ``--resume PATH`` continues from a saved zip with its timestep count
-(and replay buffer).
+a checkpoint (exit code 130 or 143). ``--resume PATH`` (rl_zoo3's ``-i``/``--trained-agent``) continues a
+run from one of its zips, with its timestep count, into a new run folder: the run's recorded settings
+(config.yml, args.yml) are kept, a flag that would change them is refused, the evaluation history and best
+model are carried over, and a replay buffer is loaded only from ``--replay-buffer PKL``. An unexpected
+error during training saves the model as ``error_{steps}_steps.zip`` before it is raised.
 """
 
 EVALUATE_USAGE = """Evaluate the inversion baseline and trained agents.
@@ -81,9 +84,10 @@ def build_train_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", default="sac", help="sac, td3 or ppo (default sac)")
     p.add_argument("--env", default="InversionGym/Maneuver-v0", help="registered env id")
     p.add_argument("--env-kwargs", nargs="+", metavar="K:V", help="env arguments, values read as YAML")
-    p.add_argument("--seed", type=int, default=0, help=f"training seed, 0 <= seed < {TRAIN_SEED_LIMIT}")
+    p.add_argument("--seed", type=int, default=None, help=f"training seed, 0 <= seed < {TRAIN_SEED_LIMIT} (default: 0)")
     p.add_argument(
         "-n",
+        "--n-timesteps",
         "--timesteps",
         dest="n_timesteps",
         type=int,
@@ -92,21 +96,37 @@ def build_train_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--n-envs", type=int, default=-1, help="parallel envs (default: hyperparameters' n_envs)")
     p.add_argument("--eval-freq", type=int, default=10_000, help="evaluate every N env steps (-1: never)")
-    p.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation")
-    p.add_argument("--n-eval-envs", type=int, default=5)
+    p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation (default: 10)")
+    p.add_argument("--n-eval-envs", type=int, default=None, help="evaluation envs (default: 5)")
     p.add_argument("--save-freq", type=int, default=-1, help="checkpoint every N env steps (-1: never)")
     p.add_argument(
         "--save-replay-buffer",
         action="store_true",
         help="also save SAC's/TD3's replay buffer with every checkpoint and at the end, so that --resume "
-        "continues with it (about 100 MB per file at buffer_size 300000 with the 39-entry observation)",
+        "--replay-buffer continues with it (about 100 MB per file at buffer_size 300000, 39-entry observation)",
     )
     p.add_argument("-tb", "--tensorboard-log", default="", help="TensorBoard log folder")
-    p.add_argument("--hyperparams", nargs="+", metavar="K:V", help="override hyperparameters (YAML values)")
-    p.add_argument("--conf-file", default=None, help="hyperparameter yml (default agents/hyperparams/{algo}.yml)")
-    p.add_argument("--log-folder", default="logs")
-    p.add_argument("--resume", default=None, metavar="PATH", help="continue from a saved model zip")
-    p.add_argument("--progress", dest="progress", action="store_true", default=None, help="show a progress bar")
+    p.add_argument("-params", "--hyperparams", nargs="+", metavar="K:V", help="override hyperparameters (YAML values)")
+    p.add_argument(
+        "-conf", "--conf-file", default=None, help="hyperparameter yml (default agents/hyperparams/{algo}.yml)"
+    )
+    p.add_argument("-f", "--log-folder", default="logs")
+    p.add_argument(
+        "-i",
+        "--trained-agent",
+        "--resume",
+        dest="resume",
+        default=None,
+        metavar="PATH",
+        help="continue a run from one of its saved zips, into a new run folder, with the settings the run recorded",
+    )
+    p.add_argument(
+        "--replay-buffer",
+        default=None,
+        metavar="PKL",
+        help="with --resume: the replay buffer to continue with (only a file named here is loaded)",
+    )
+    p.add_argument("-P", "--progress", dest="progress", action="store_true", default=None, help="show a progress bar")
     p.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     p.add_argument("--device", default="cpu")
     opt = p.add_argument_group("hyperparameter search (rl_zoo3's flags; Optuna)")
@@ -254,6 +274,11 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=None, help="the first draw's seed (default: the protocol's)")
     bench.add_argument("--quick", action="store_true", help="10 draws a cell and a lighter bootstrap (development)")
     bench.add_argument("--no-ceiling", action="store_true", help="leave out the offset-free MPC's rows")
+    bench.add_argument(
+        "--ceiling-cached",
+        action="store_true",
+        help="the offset-free MPC's rows only on the cells its cache holds (--quick does this too)",
+    )
     bench.add_argument("--workers", type=int, default=2, help="processes for the non-learned rows and the MPC")
     bench.add_argument(
         "--cache", default=str(CACHE), help=f"folder of the cached non-learned and ceiling rows (default: {CACHE})"

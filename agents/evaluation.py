@@ -135,17 +135,21 @@ def load_agents(paths, names=None) -> list:
     return [(name, *load_agent(path)) for name, path in zip(_agent_names(paths, names), paths, strict=True)]
 
 
-def _task_of(env_id):
+def _agent_task(meta: dict) -> str | None:
+    """The task an agent was trained on: ``sequence`` for a sequence env, else its env's ``task`` (its
+    recorded kwargs first, then its registered id's)."""
+    kwargs = dict(meta.get("env_kwargs") or {})
+    env_id = meta.get("env_id")
     if env_id and env_id in gym.registry:
-        return gym.spec(env_id).kwargs.get("task")
-    return None
+        kwargs = {**gym.spec(env_id).kwargs, **kwargs}
+    if kwargs.get("sequence") is not None:
+        return "sequence"
+    return kwargs.get("task")
 
 
 def _suite_settings(args, agents) -> dict:
     """The env arguments the suite flies every method with (each agent adds its own interface)."""
-    tasks = {
-        name: (meta.get("env_kwargs") or {}).get("task") or _task_of(meta.get("env_id")) for name, _, meta in agents
-    }
+    tasks = {name: _agent_task(meta) for name, _, meta in agents}
     if len(set(tasks.values())) > 1:
         raise CLIError(f"--agent: the agents were trained on different tasks ({tasks}); fly one task per suite")
     task, envelope = args.task, None
@@ -183,12 +187,25 @@ def _suite_settings(args, agents) -> dict:
     return settings
 
 
-def _suite_methods(args, agents) -> list:
+def _check_width(name: str, model, meta: dict, kwargs: dict) -> None:
+    """Refuse an agent whose observation width is not that of the env the suite flies it on."""
+    from .loading import make_hint
+
+    width, have = EnvConfig(**kwargs).obs_dim, model.observation_space.shape[0]
+    if have != width:
+        raise CLIError(
+            f"--agent {name}: it observes {have} entries, the suite's env gives {width}; it flies on {make_hint(meta)}"
+        )
+
+
+def _suite_methods(args, agents, settings) -> list:
     try:
         baselines = [baseline_method()] + [baseline_method(b) for b in args.baseline or [] if b != "inversion"]
     except ValueError as exc:
         raise CLIError(str(exc)) from None
     methods = baselines + [agent_method(name, model, meta) for name, model, meta in agents]
+    for (name, model, meta), method in zip(agents, methods[len(baselines) :], strict=True):
+        _check_width(name, model, meta, {**method.env_kwargs, **settings})
     if args.incremental:
         methods.append(incremental_method(agents[0][2].get("env_kwargs") if agents else None))
     names = [m.name for m in methods]
@@ -231,10 +248,13 @@ def _flown_envelope(settings: dict) -> dict:
     return {k: list(v) for k, v in EnvConfig(**settings).envelope.items()}
 
 
+MAX_DRAWS = 100_000  # held-out draws a run: its per-draw results stay within memory (about 1 KB a draw)
+
+
 def check_draws(args) -> None:
     """The held-out draws asked for: at least one, from a seed apart from training's."""
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    if not 1 <= args.episodes <= MAX_DRAWS:
+        raise CLIError(f"--episodes must be 1 to {MAX_DRAWS}, got {args.episodes}")
     if args.seed < SUITE_MIN_SEED:
         raise CLIError(f"--seed must be >= {SUITE_MIN_SEED} so that the draws stay apart from training's")
 
@@ -260,7 +280,7 @@ def run_suite(args) -> int:
         raise CLIError(f"--faults: {repeated} given more than once")
     agents = load_agents(args.agent, args.name)
     settings = _suite_settings(args, agents)
-    methods = _suite_methods(args, agents)
+    methods = _suite_methods(args, agents, settings)
     seeds = [args.seed + i for i in range(args.episodes)]
     results, traces, per_episode = _fly_suite(methods, settings, seeds, faults, args.seed)
     results = {
@@ -419,13 +439,16 @@ def run_enjoy(args) -> int:
     from .loading import load  # Stable-Baselines3 and torch: only where an agent is loaded
 
     check_draws(args)
+    if not (math.isfinite(args.frame_interval) and 0.0 < args.frame_interval <= 60.0):
+        raise CLIError(f"--frame-interval must be a number of seconds in (0, 60], got {args.frame_interval}")
     video = output_dir(args.video, "--video") if args.video else None
     agent, env = load(args.agent, render_mode="rgb_array" if video else None)
     cfg = env.unwrapped.config
     law = InversionExpert(cfg.action_mode)
     base_name = cfg.saturation.name if cfg.saturation.active else "the paper's law"
     every = max(1, int(round(args.frame_interval / (cfg.control_dt * cfg.action_repeat))))
-    print(f"{Path(args.agent).name} on its own env ({cfg.task}, uncertainty {cfg.uncertainty}), seeds from {args.seed}")
+    flown = "sequence" if cfg.sequence is not None else cfg.task
+    print(f"{Path(args.agent).name} on its own env ({flown}, uncertainty {cfg.uncertainty}), seeds from {args.seed}")
     print(f"base law: {base_name}")
     print("| episode | seed | base law RMS deg | agent RMS deg | base law end | agent end |")
     print("|---|---|---|---|---|---|")
@@ -505,7 +528,7 @@ def run_benchmark(args) -> int:
         tasks=tasks,
         episodes=episodes,
         seed=args.seed,
-        ceiling=not args.no_ceiling,
+        ceiling=False if args.no_ceiling else ("cached" if args.ceiling_cached or args.quick else True),
         cache=cache,
         workers=args.workers,
         progress=progress,

@@ -27,23 +27,23 @@ import optuna
 import torch
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import HumanOutputFormat, Logger, configure
 from stable_baselines3.common.vec_env import VecMonitor
 
 from inversion_gym.envs.sb3 import make_sb3_vec_env
 
 from .bc import ExpertAnchor, behaviour_clone, collect_expert_data
-from .checkpoints import ResumableEvalCallback, deferred_signals
+from .checkpoints import ResumableEvalCallback, deferred_signals, load_history
 from .errors import CLIError
-from .files import output_dir, write_text_atomic
+from .files import output_dir, write_bytes_atomic, write_text_atomic
 from .hyperparams import PRETRAIN_KEYS, SPECIAL_KEYS, check_hyperparams, policy_kwargs_from, resolve_hyperparams
 from .hyperparams_opt import sample_hyperparams
 from .loading import AgentExpert, is_saved_agent, load_agent, make_expert
-from .optimize import TrialEvalCallback, make_storage, make_study, masked, report
+from .optimize import TrialEvalCallback, check_choices, make_storage, make_study, masked, report
 from .residual import ALGOS, ActorWarmup, actor_modules, zero_init_actor
-from .seeds import EVAL_SEED_OFFSET, TRAIN_SEED_LIMIT
+from .seeds import EVAL_SEED_OFFSET, SUITE_MIN_SEED, TRAIN_SEED_LIMIT
 from .yaml12 import load_yml, parse_kv
-from .zips import ALGO_NAMES, META_KEY, algo_of, env_id_of
+from .zips import ALGO_NAMES, META_KEY, algo_of, check_agent_zip, env_id_of
 
 __all__ = ["ExperimentManager", "env_folder_name", "next_run_dir", "highest_run"]
 
@@ -73,11 +73,46 @@ def highest_run(base: Path, name: str) -> int:
     return max(runs, default=0)
 
 
-def _replay_buffer_for(path: Path) -> Path | None:
-    m = re.fullmatch(r"rl_model_(\d+)_steps\.zip", path.name)
-    candidates = [path.with_name(f"rl_model_replay_buffer_{m.group(1)}_steps.pkl")] if m else []
-    candidates.append(path.with_name("replay_buffer.pkl"))
-    return next((c for c in candidates if c.is_file()), None)
+#: The most evaluation envs a run takes.
+MAX_EVAL_ENVS = 64
+#: The flags a run records (``args.yml``) and a resumed run keeps, with their defaults for a new run.
+RUN_FLAGS = {"seed": 0, "eval_episodes": 10, "n_eval_envs": 5}
+_FLAG_NAMES = {"seed": "--seed", "eval_episodes": "--eval-episodes", "n_eval_envs": "--n-eval-envs"}
+
+
+def recorded_run(resume: Path) -> tuple[dict, dict]:
+    """(config, args) that the run of the zip ``resume`` recorded beside it; one-line errors where either
+    is missing or not a mapping (the run's settings would be unknown)."""
+    out = []
+    for name in ("config.yml", "args.yml"):
+        path = resume.parent / name
+        if not path.is_file():
+            raise CLIError(
+                f"--resume {resume}: its run folder has no {name}, so the run's settings are unknown; to start a "
+                "new run from a saved agent, give it as the pretrain hyperparameter's expert"
+            )
+        data = load_yml(path)
+        if not isinstance(data, dict):
+            raise CLIError(f"--resume {resume}: {path} is not a mapping of settings")
+        out.append(data)
+    return out[0], out[1]
+
+
+def take_run_flags(args, recorded: dict | None) -> None:
+    """``RUN_FLAGS`` into ``args``: a new run's given values or defaults; a resumed run's recorded values,
+    a flag given otherwise refused."""
+    for key, default in RUN_FLAGS.items():
+        given = getattr(args, key)
+        if recorded is None:
+            setattr(args, key, default if given is None else given)
+            continue
+        kept = recorded.get(key, default)
+        if given is not None and given != kept:
+            raise CLIError(
+                f"{_FLAG_NAMES[key]} {given} would change the resumed run, which recorded {kept}; a resumed run "
+                "keeps it"
+            )
+        setattr(args, key, kept)
 
 
 def pretrain_expert(spec, env, algo: str):
@@ -144,17 +179,25 @@ def pretrain(model, env, expert, spec, seed: int, verbose: int) -> None:
 def check_args(args) -> None:
     if args.algo not in ALGO_NAMES:
         raise CLIError(f"unknown algorithm {args.algo!r}; valid choices are {sorted(ALGO_NAMES)}")
-    if args.env not in gym.registry:
+    if not args.env.startswith("InversionGym/") or args.env not in gym.registry:
         ours = [e for e in gym.registry if e.startswith("InversionGym/")]
-        raise CLIError(f"unknown env {args.env!r}; inversion_gym ids are {ours}")
+        raise CLIError(f"--env {args.env!r} is not an inversion_gym env; its ids are {ours}")
     if not 0 <= args.seed < TRAIN_SEED_LIMIT:
         raise CLIError(f"--seed must lie in [0, {TRAIN_SEED_LIMIT}) to stay apart from evaluation seeds")
-    for flag_name, value, low in (
-        ("--eval-episodes", args.eval_episodes, 1),
-        ("--n-eval-envs", args.n_eval_envs, 1),
+    for flag_name, value, high in (
+        ("--eval-episodes", args.eval_episodes, 100_000),
+        ("--n-eval-envs", args.n_eval_envs, MAX_EVAL_ENVS),
     ):
-        if value < low:
-            raise CLIError(f"{flag_name} must be >= {low}, got {value}")
+        if not 1 <= value <= high:
+            raise CLIError(f"{flag_name} must be 1 to {high}, got {value}")
+    last_eval_seed = args.seed + EVAL_SEED_OFFSET + args.n_eval_envs - 1
+    if last_eval_seed >= SUITE_MIN_SEED:
+        raise CLIError(
+            f"--seed {args.seed} with --n-eval-envs {args.n_eval_envs}: the evaluation draws would reach seed "
+            f"{last_eval_seed}, among the held-out draws (from {SUITE_MIN_SEED}); lower either"
+        )
+    if args.replay_buffer is not None and args.resume is None:
+        raise CLIError("--replay-buffer continues a resumed run: give --resume too")
     for flag_name, value in (("-n", args.n_timesteps), ("--n-envs", args.n_envs)):
         if value == 0 or value < -1:
             raise CLIError(f"{flag_name} must be a positive integer (or -1 for the hyperparameters'), got {value}")
@@ -175,29 +218,36 @@ def _check_device(device: str) -> None:
         raise CLIError(f"--device {device}: CUDA is not available on this machine")
 
 
-def setup_hyperparams(args, resume: Path | None) -> dict:
-    """The run's hyperparameters (the saved config.yml of a resumed run), with the CLI's overrides."""
+def setup_hyperparams(args, resume: Path | None, config: dict | None = None) -> dict:
+    """The run's hyperparameters with the CLI's overrides; a resumed run's are its ``config`` (config.yml),
+    and an override that would change them (hyperparameters, env arguments, envs) is refused."""
     if resume is not None:
         if algo_of(resume) != args.algo:
             raise CLIError(f"--resume {resume} was trained with {algo_of(resume)}, not {args.algo}")
         trained_on = env_id_of(resume)
         if trained_on is not None and trained_on != args.env:
             raise CLIError(f"--resume {resume} was trained on {trained_on}, not {args.env}")
-        saved = resume.parent / "config.yml"
-        hyper = load_yml(saved) if saved.is_file() else {}
-        hyper = dict(hyper or resolve_hyperparams(args))
-        changed = {k: v for k, v in parse_kv(args.hyperparams, "--hyperparams").items() if hyper.get(k) != v}
-        if changed:
-            raise CLIError(
-                f"--hyperparams {changed} would change the resumed run, whose {saved.name} holds "
-                f"{ {k: hyper.get(k) for k in changed} }; a resumed run keeps its hyperparameters"
-            )
+        hyper = dict(config)
+        kwargs = dict(hyper.get("env_kwargs") or {})
+        for flag, given, held in (
+            ("--hyperparams", parse_kv(args.hyperparams, "--hyperparams"), hyper),
+            ("--env-kwargs", parse_kv(args.env_kwargs, "--env-kwargs"), kwargs),
+        ):
+            changed = {k: v for k, v in given.items() if held.get(k) != v}
+            if changed:
+                raise CLIError(
+                    f"{flag} {changed} would change the resumed run, whose config.yml holds "
+                    f"{ {k: held.get(k) for k in changed} }; a resumed run keeps its settings"
+                )
+        if args.n_envs > 0 and args.n_envs != hyper.get("n_envs", 1):
+            raise CLIError(f"--n-envs {args.n_envs} would change the resumed run's {hyper.get('n_envs', 1)} envs")
+        env_kwargs = kwargs
     else:
         hyper = resolve_hyperparams(args)
+        env_kwargs = dict(hyper.get("env_kwargs") or {})
+        env_kwargs.update(parse_kv(args.env_kwargs, "--env-kwargs"))
     n_timesteps = args.n_timesteps if args.n_timesteps > 0 else hyper.get("n_timesteps", 100_000)
     n_envs = args.n_envs if args.n_envs > 0 else hyper.get("n_envs", 1)
-    env_kwargs = dict(hyper.get("env_kwargs") or {})
-    env_kwargs.update(parse_kv(args.env_kwargs, "--env-kwargs"))
     hyper.update({"n_timesteps": n_timesteps, "n_envs": n_envs, "env_kwargs": env_kwargs})
     check_hyperparams(hyper)
     return hyper
@@ -217,17 +267,27 @@ def create_envs(args, hyper):
 
 
 def create_model(args, hyper, env, resume: Path | None, expert):
-    """A new model (zero residual, optionally cloned from the expert, in memory) or the resumed one (its
-    replay buffer restored); no folder is made, so a rejected hyperparameter leaves nothing behind."""
+    """A new model (zero residual, optionally cloned from the expert, in memory) or the resumed one (with the
+    replay buffer named by ``--replay-buffer``, the only one loaded); no folder is made, so a rejected
+    hyperparameter leaves nothing behind."""
     tb = args.tensorboard_log or None
     if resume is not None:
         model, _ = load_agent(resume, env=env, training=True, tensorboard_log=tb)
-        buffer = _replay_buffer_for(resume)
-        if buffer is not None and hasattr(model, "load_replay_buffer"):
+        if model.num_timesteps >= hyper["n_timesteps"]:
+            raise CLIError(
+                f"-n {hyper['n_timesteps']} is the run's total, and {resume} has trained {model.num_timesteps} "
+                "steps already: give a larger -n"
+            )
+        buffer = args.replay_buffer
+        if buffer is not None:
+            if not hasattr(model, "load_replay_buffer"):
+                raise CLIError(f"--replay-buffer: {args.algo} has no replay buffer")
+            if not Path(buffer).is_file():
+                raise CLIError(f"--replay-buffer: file not found: {buffer}")
             try:
                 model.load_replay_buffer(str(buffer))
             except Exception as exc:  # truncated or foreign pickle: EOFError, UnpicklingError, ...
-                raise CLIError(f"--resume: the replay buffer {buffer} is unreadable ({type(exc).__name__})") from None
+                raise CLIError(f"--replay-buffer: {buffer} is unreadable ({type(exc).__name__})") from None
             if args.verbose:
                 rb = model.replay_buffer
                 print(f"replay buffer restored from {buffer} ({rb.size() * rb.n_envs} transitions)")
@@ -255,26 +315,32 @@ def create_model(args, hyper, env, resume: Path | None, expert):
 
 
 def start_run(args, hyper, model, resume: Path | None) -> Path:
-    """The run folder (the resumed run's, or a new ``{log-folder}/{algo}/{env}_{N}``) with the cloned actor,
-    ``config.yml`` and ``args.yml`` written."""
+    """A new run folder ``{log-folder}/{algo}/{env}_{N}`` with ``config.yml`` and ``args.yml``, and the cloned
+    actor of a new run or the best model of a resumed one (whose folder is never written to)."""
+    run_dir = next_run_dir(Path(args.log_folder), args.algo, args.env)
     if resume is not None:
-        run_dir = resume.parent
-    else:
-        run_dir = next_run_dir(Path(args.log_folder), args.algo, args.env)
-        if hyper.get("pretrain"):
-            model.save(run_dir / "pretrained.zip")
-        write_text_atomic(run_dir / "config.yml", yaml.safe_dump(hyper, sort_keys=True))
+        best = resume.parent / "best_model.zip"
+        if best.is_file():
+            write_bytes_atomic(run_dir / "best_model.zip", best.read_bytes())
+    elif hyper.get("pretrain"):
+        model.save(run_dir / "pretrained.zip")
+    write_text_atomic(run_dir / "config.yml", yaml.safe_dump(hyper, sort_keys=True))
     write_text_atomic(run_dir / "args.yml", yaml.safe_dump({k: v for k, v in vars(args).items() if k != "func"}))
     return run_dir
 
 
 def _nominal_env(args, hyper):
-    """A single env of the run's settings for the nominal paper scenario flown at each evaluation."""
-    return gym.make(args.env, **hyper["env_kwargs"])
+    """A single env of the run's settings for the nominal flight of each evaluation: the task's paper
+    scenario, or for maneuver sequences (which have none) the nominal aircraft on a fixed draw."""
+    env = gym.make(args.env, **hyper["env_kwargs"])
+    if env.unwrapped.config.sequence is None:
+        return env
+    env.close()
+    return gym.make(args.env, **{**hyper["env_kwargs"], "uncertainty": "none"})
 
 
-def create_callbacks(args, hyper, model, eval_env, run_dir: Path, expert, resumed: bool, evaluation=None) -> list:
-    """Checkpoints, evaluation on held-out draws (a resumed run continues its history and keeps its best
+def create_callbacks(args, hyper, model, eval_env, run_dir: Path, expert, history=None, evaluation=None) -> list:
+    """Checkpoints, evaluation on held-out draws (a resumed run continues its ``history`` and keeps its best
     model unless a better one comes; ``evaluation`` replaces that callback, as a trial's does), the critic
     warm-up and the expert anchor. Every file is written atomically (``agents.checkpoints``)."""
     n_envs = hyper["n_envs"]
@@ -296,7 +362,7 @@ def create_callbacks(args, hyper, model, eval_env, run_dir: Path, expert, resume
             ResumableEvalCallback(
                 eval_env,
                 run_dir,
-                resume=resumed,
+                history=history,
                 nominal_env=_nominal_env(args, hyper),
                 n_eval_episodes=args.eval_episodes,
                 eval_freq=max(args.eval_freq // n_envs, 1),
@@ -340,6 +406,17 @@ def _save_run(model, run_dir: Path, name: str, checkpoint: bool, buffer: bool) -
     return run_dir / f"rl_model_{steps}_steps.zip" if checkpoint else None
 
 
+def _save_error(model, run_dir: Path, buffer: bool) -> Path:
+    """The model (and with ``buffer`` its replay buffer) as ``error_{steps}_steps.zip`` when an unexpected error
+    stops training: written atomically, named so that it is never taken for a finished run's model."""
+    steps = model.num_timesteps
+    path = run_dir / f"error_{steps}_steps.zip"
+    model.save(path)
+    if buffer and hasattr(model, "replay_buffer"):
+        model.save_replay_buffer(run_dir / f"error_replay_buffer_{steps}_steps.pkl")
+    return path
+
+
 def _log_interval(model) -> dict:
     """SAC and TD3 log every ``log_interval`` episodes, checked once per ending sub-env: the sub-envs'
     episodes end together (fixed duration), so an interval that is a multiple of n_envs (and at least
@@ -375,6 +452,8 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
     if args.tensorboard_log:  # the run's TensorBoard folder is named as the run: {env}_{N}
         formats = ["stdout", "tensorboard"] if args.verbose else ["tensorboard"]
         model.set_logger(configure(str(Path(args.tensorboard_log) / run_dir.name), formats))
+    else:  # SB3's own default makes an empty SB3-{date} folder in the temp folder for each run
+        model.set_logger(Logger(None, [HumanOutputFormat(sys.stdout)] if args.verbose else []))
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if remaining > 0:
@@ -392,6 +471,13 @@ def learn_and_save(args, model, callbacks, run_dir: Path, n_timesteps: int, resu
         raise CLIError(
             f"could not write to {run_dir}: {exc.strerror or exc}; the files saved before are intact"
         ) from None
+    except Exception as exc:  # any other error: what was trained is saved, marked as such, then it is raised
+        with deferred_signals(received):
+            saved = _save_error(model, run_dir, args.save_replay_buffer)
+        print(
+            f"training stopped by {type(exc).__name__} at {model.num_timesteps} steps; saved {saved}", file=sys.stderr
+        )
+        raise
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -438,16 +524,22 @@ def train(args) -> int:
     folder is made, and the cloning happens in memory, so a rejected argument or an interrupted cloning
     leaves no folder behind."""
     torch.set_num_threads(1)  # small MLPs: one thread is fastest, and the env kernel keeps its own
-    check_args(args)
     resume = Path(args.resume) if args.resume else None
-    hyper = setup_hyperparams(args, resume)
+    config, recorded, history = None, None, None
+    if resume is not None:
+        check_agent_zip(resume)
+        config, recorded = recorded_run(resume)
+        history = load_history(resume.parent)  # a one-line error if it is unreadable, before anything is made
+    take_run_flags(args, recorded)
+    check_args(args)
+    hyper = setup_hyperparams(args, resume, config)
     env, eval_env = create_envs(args, hyper)
     expert = pretrain_expert(hyper.get("pretrain") or {}, env, args.algo)
     if args.verbose:
         print(describe_run(args, hyper, resume), flush=True)
     model = create_model(args, hyper, env, resume, expert)
     run_dir = start_run(args, hyper, model, resume)
-    callbacks = create_callbacks(args, hyper, model, eval_env, run_dir, expert, resume is not None)
+    callbacks = create_callbacks(args, hyper, model, eval_env, run_dir, expert, history)
     code = learn_and_save(args, model, callbacks, run_dir, hyper["n_timesteps"], resume is not None)
     env.close()
     eval_env.close()
@@ -472,7 +564,7 @@ def _objective(args, base: dict, folder: Path):
             evaluation = TrialEvalCallback(
                 eval_env, run_dir, trial, n_eval_episodes=args.eval_episodes, eval_freq=every, verbose=0
             )
-            callbacks = create_callbacks(args, hyper, model, eval_env, run_dir, expert, False, evaluation)
+            callbacks = create_callbacks(args, hyper, model, eval_env, run_dir, expert, None, evaluation)
             model.learn(hyper["n_timesteps"], callback=CallbackList(callbacks), **_log_interval(model))
         finally:
             env.close()
@@ -486,6 +578,7 @@ def _objective(args, base: dict, folder: Path):
 
 def optimize(args) -> int:
     """rl_zoo3's -optimize: an Optuna study of the recipe's hyperparameters and the residual knobs."""
+    take_run_flags(args, None)
     check_args(args)
     if args.resume:
         raise CLIError("-optimize starts its own runs; it takes no --resume")
@@ -498,6 +591,7 @@ def optimize(args) -> int:
             raise CLIError(f"{flag_name} must be >= 1, got {value}")
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    check_choices(args.sampler, args.pruner)
     base = setup_hyperparams(args, None)
     name = f"{args.algo}-{env_folder_name(args.env)}"
     folder = Path(

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .errors import CLIError
 
-__all__ = ["atomic_file", "write_text_atomic", "AtomicSaves", "output_file", "output_dir"]
+__all__ = ["atomic_file", "write_text_atomic", "write_bytes_atomic", "AtomicSaves", "output_file", "output_dir"]
 
 
 def _umask() -> int:
@@ -32,8 +32,8 @@ def atomic_file(path: str | Path):
     removed and ``path`` keeps what it held. A file the user cannot write is refused, not replaced
     (``PermissionError``)."""
     path = Path(path)
-    if path.exists() and not os.access(path, os.W_OK):
-        raise PermissionError(f"{path} is read-only; it is not replaced")
+    if path.exists() and not (os.access(path, os.W_OK) and path.stat().st_mode & 0o222):
+        raise PermissionError(f"{path} is read-only; it is not replaced")  # by its mode too (root may write)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
     os.close(fd)
@@ -52,6 +52,12 @@ def write_text_atomic(path: str | Path, text: str) -> None:
     truncated file under the real name."""
     with atomic_file(path) as tmp:
         tmp.write_text(text)
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+    """``write_text_atomic`` for bytes."""
+    with atomic_file(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def _with_suffix(path, suffix: str) -> Path:
@@ -90,6 +96,8 @@ def output_file(path: str | Path, flag: str) -> Path:
     path = Path(path)
     if path.is_dir():
         raise CLIError(f"{flag}: {path} is a folder; give a file path")
+    if path.exists() and not (os.access(path, os.W_OK) and path.stat().st_mode & 0o222):
+        raise CLIError(f"{flag}: {path} is read-only; it is not replaced")
     _writable_ancestor(path, flag)
     return path
 

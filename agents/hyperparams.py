@@ -44,13 +44,15 @@ def resolve_hyperparams(args) -> dict:
     conf = Path(args.conf_file) if args.conf_file else HYPERPARAMS / f"{args.algo}.yml"
     table = load_yml(conf)
     if args.env in table:
-        hyper = dict(table[args.env] or {})
-        args.recipe = f"{conf} (its entry for {args.env})"
+        key, args.recipe = args.env, f"{conf} (its entry for {args.env})"
     elif "default" in table:
-        hyper = dict(table["default"] or {})
-        args.recipe = f"{conf} (its default entry)"
+        key, args.recipe = "default", f"{conf} (its default entry)"
     else:
         raise CLIError(f"{conf}: no entry for {args.env!r} and no 'default' entry")
+    entry = table[key] or {}
+    if not isinstance(entry, dict):
+        raise CLIError(f"{conf}: its entry {key!r} is a {type(entry).__name__}; give a mapping of hyperparameters")
+    hyper = dict(entry)
     hyper.update(parse_kv(args.hyperparams, "--hyperparams"))
     return hyper
 

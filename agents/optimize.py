@@ -68,8 +68,11 @@ def make_storage(storage: str | None, folder: Path):
     else:
         retry = {"failed_trial_callback": optuna.storages.RetryFailedTrialCallback(max_retry=MAX_RETRY)}
 
+    if storage is not None and Path(storage).is_dir():
+        raise CLIError(f"--storage {storage}: a directory; give a journal file (*.log) or a database URL")
     if storage is not None and storage.endswith(".log"):
         Path(storage).parent.mkdir(parents=True, exist_ok=True)
+        _check_journal(Path(storage))
         return JournalStorage(JournalFileBackend(storage))
     if storage is None:
         folder.mkdir(parents=True, exist_ok=True)
@@ -88,6 +91,23 @@ def make_storage(storage: str | None, folder: Path):
             raise CLIError(f"--storage {masked(storage)}: {what}: {text}") from None
 
 
+def _check_journal(path: Path) -> None:
+    """Refuse a ``--storage`` file that is not Optuna's journal: each of its complete lines is a JSON object
+    (a last line without its newline is a write in progress, which Optuna skips too)."""
+    if not path.is_file():
+        return
+    with path.open("rb") as f:
+        for number, line in enumerate(f, 1):
+            if not line.endswith(b"\n"):
+                break
+            try:
+                ok = isinstance(json.loads(line), dict)
+            except ValueError:
+                ok = False
+            if not ok:
+                raise CLIError(f"--storage {path}: not an Optuna journal file (line {number} is not a JSON object)")
+
+
 def _hide(text: str, url: str) -> str:
     """``text`` with the URL's password (if any) replaced by ***."""
     try:
@@ -99,13 +119,18 @@ def _hide(text: str, url: str) -> str:
     return text.replace(str(password), "***") if password else text
 
 
-def make_study(storage, study_name: str, sampler: str, pruner: str, n_startup: int, n_evaluations: int, seed: int):
-    import optuna
-
+def check_choices(sampler: str, pruner: str) -> None:
+    """Refuse an unknown ``--sampler`` or ``--pruner`` (before any storage is made)."""
     if sampler not in SAMPLER_NAMES:
         raise CLIError(f"unknown --sampler {sampler!r}; valid choices are {list(SAMPLER_NAMES)}")
     if pruner not in PRUNER_NAMES:
         raise CLIError(f"unknown --pruner {pruner!r}; valid choices are {list(PRUNER_NAMES)}")
+
+
+def make_study(storage, study_name: str, sampler: str, pruner: str, n_startup: int, n_evaluations: int, seed: int):
+    import optuna
+
+    check_choices(sampler, pruner)
     samplers = {
         "tpe": lambda: optuna.samplers.TPESampler(n_startup_trials=n_startup, seed=seed),
         "random": lambda: optuna.samplers.RandomSampler(seed=seed),

@@ -771,10 +771,11 @@ def leaderboard_headline(results: dict) -> str:
         shown += by_kind.get("ceiling", [])
         for name in dict.fromkeys(shown):
             a, b, m = agg["methods"][name], agg["vs_best_non_learned"][name], results["methods"][name]
-            departed = sum(c["methods"][name]["departures"] for c in cells)
-            flown = sum(c["methods"][name]["episodes"] for c in cells)
+            departed = sum(c["methods"][name]["departures"] for c in cells if name in c["methods"])
+            flown = sum(c["methods"][name]["episodes"] for c in cells if name in c["methods"])
+            part = "" if a["cells"] == len(cells) else f" on {a['cells']} of {len(cells)} cells"
             lines.append(
-                f"| {task} | {_method_label(name, m['kind'])} | {a['iqm']:.3g} {ci(a['iqm_ci95'])} | "
+                f"| {task} | {_method_label(name, m['kind'])}{part} | {a['iqm']:.3g} {ci(a['iqm_ci95'])} | "
                 f"{b['iqm']:.3g} {ci(b['iqm_ci95'])} | {departed} / {flown} | "
                 f"{_seconds(m['compute_per_control_step_s'])} |"
             )

@@ -123,12 +123,24 @@ def agent_method(name: str, model, meta: dict) -> Method:
     return Method(name, lambda obs: model.predict(obs, deterministic=True)[0], kwargs)
 
 
+SUITE_CHUNK = 1024  # draws flown at once: the suite's memory stays that of one chunk, whatever the draws
+
+
 def run_method(
     method: Method, suite_kwargs: dict, seeds: list[int], options: dict | None = None, trace: int | None = None
 ) -> list[EpisodeRecord]:
-    """Fly one episode per seed, all at once in a batched env; ``trace`` = index of an episode whose
-    time history is kept (for the overlay plot)."""
+    """Fly one episode per seed, ``SUITE_CHUNK`` at a time in a batched env; ``trace`` = index of an episode
+    whose time history is kept (for the overlay plot). What is kept per draw is its ``EpisodeRecord``."""
     kwargs = {**method.env_kwargs, **suite_kwargs}
+    records: list[EpisodeRecord] = []
+    for start in range(0, len(seeds), SUITE_CHUNK):
+        chunk = seeds[start : start + SUITE_CHUNK]
+        kept = trace - start if trace is not None and 0 <= trace - start < len(chunk) else None
+        records += _run_chunk(method, kwargs, chunk, options, kept)
+    return records
+
+
+def _run_chunk(method: Method, kwargs: dict, seeds: list[int], options, trace: int | None) -> list[EpisodeRecord]:
     n = len(seeds)
     venv = ManeuverVectorEnv(n, autoreset_mode=AutoresetMode.DISABLED, **kwargs)
     obs, info = venv.reset(seed=seeds, options=options)
@@ -138,14 +150,14 @@ def run_method(
     while not done.all():
         actions = np.asarray(method.predict(obs), dtype=np.float32).reshape(n, 3)
         obs, _, term, trunc, info = venv.step(actions)
-        if hist is not None and not done[trace]:
-            hist["t"].append(info["t"][trace])
-            hist["x"].append(venv.states[trace])
+        if hist is not None and not done[trace]:  # copies of one row each (a row view would keep all N alive)
+            hist["t"].append(float(info["t"][trace]))
+            hist["x"].append(venv.states[trace].copy())
             hist["u"].append(info["u_applied"][trace].copy())
-            hist["yc"].append(venv.rate_commands[trace])
+            hist["yc"].append(venv.rate_commands[trace].copy())
             hist["err"].append(np.radians(info["tracking_error_deg"][trace]))
-            hist["ref"].append(venv.commanded[trace])
-            hist["task"].append(venv.active_tasks[trace])
+            hist["ref"].append(venv.commanded[trace].copy())
+            hist["task"].append(int(venv.active_tasks[trace]))
         ended = (term | trunc) & ~done
         for i in np.flatnonzero(ended):
             final[i] = EpisodeRecord(
@@ -159,6 +171,7 @@ def run_method(
                 tracked_errors=int(info["tracked_errors"][i]),
             )
         done |= term | trunc
+    venv.close()
     if hist is not None:
         final[trace].trace = {k: np.array(v) for k, v in hist.items()}
     return final

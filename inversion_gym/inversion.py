@@ -187,7 +187,8 @@ def integrate_over_rk4_step(task, stages, ref_start, ref_mid, ref_end, h, xi):
 
 @kernel
 def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, cth):
-    """Outer loop: (yc, yc_dot, xi_dot) into the output arrays; returns (status, nearness of G).
+    """Outer loop: (yc, yc_dot, xi_dot) into the output arrays; returns (status, nearness of G). On the
+    singular set (status M1 or M2) yc and yc_dot are zero.
 
     ``ref`` (9,) is the reference at the present time (``reference_kernel``); ``fd`` the design-model
     drift f(x), whose kinematic rows are x' along the design model; then sin, cos of phi and theta.
@@ -247,7 +248,10 @@ def outer_kernel(task, x, xi, ref, P, gains, fd, yc, ycd, xid, sphi, cphi, sth, 
     c02 = -g11 * g20
     det = c00 + g01 * c01 + g02 * c02
     nearness = abs(det) / ca
-    if not nearness >= gains[GAINS.singular_tol]:  # also catches NaN
+    if not nearness >= gains[GAINS.singular_tol]:  # also catches NaN; no command on the singular set
+        for i in range(3):
+            yc[i] = 0.0
+            ycd[i] = 0.0
         return (STATUS_M1 if task == TASK_PHI_ALPHA_BETA else STATUS_M2), nearness
     inv_det = 1.0 / det
     i00, i01, i02 = c00 * inv_det, -(g01 * g22) * inv_det, (g01 * g12 - g02 * g11) * inv_det

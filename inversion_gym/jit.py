@@ -1,17 +1,18 @@
-"""The numba decorator of the scalar kernels (Eq. 1, Eq. 40, the law and the env's sampled-data loop)."""
+"""The numba decorator of the scalar kernels (Eq. 1, Eq. 40, the law and the env's sampled-data loop), and
+the stamp their compiled cache is kept under."""
+
+import hashlib
+from pathlib import Path
 
 import numba
 from numba import njit
+from numba.core import caching
 
-__all__ = ["kernel", "OPTIONS", "TESTED_NUMBA"]
+__all__ = ["kernel", "OPTIONS", "TESTED_NUMBA", "PACKAGE_STAMP", "package_stamp"]
 
 #: Scalar kernels: compiled once and cached, numpy's error model (no division checks), and no reference
 #: counting of array views (numba's private ``_nrt`` option). The kernels never allocate and every array they
 #: touch outlives the call; with counting, the count updates on the views cost more than Eq. (1) itself.
-#: numba keys a cached kernel to its own module's source only: after editing a kernel that kernels of other
-#: modules call (``inversion.py``'s, called by ``law.py``, ``envs/stages.py`` and ``simulation.py``), delete
-#: the ``__pycache__`` folders or set ``NUMBA_CACHE_DIR`` to a fresh folder, or those callers keep the old
-#: compiled code.
 OPTIONS = {"cache": True, "error_model": "numpy", "_nrt": False}
 #: The numba releases this is tested with (pyproject.toml pins the same range); ``_nrt`` is private, so a
 #: release outside it is refused here rather than trusted to keep it (``tests/test_house.py`` checks that the
@@ -25,3 +26,43 @@ if not TESTED_NUMBA[0] <= _version < TESTED_NUMBA[1]:
         f"numba {numba.__version__} is installed: pip install 'numba>=0.59,<0.69'"
     )
 kernel = njit(**OPTIONS)
+
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+def package_stamp(folder: Path = PACKAGE_DIR) -> str:
+    """A digest of every module of the package (its path and content)."""
+    digest = hashlib.sha256()
+    for path in sorted(folder.rglob("*.py")):
+        digest.update(str(path.relative_to(folder)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+#: The stamp of every cached kernel of the package. numba stamps a cached kernel with its own module's file
+#: alone, while a kernel compiles in the kernels and the layout constants of other modules (``envs/stages.py``
+#: reads ``envs/layout.py``'s offsets): an edit there would leave it running on stale offsets. Stamped with
+#: the whole package, every kernel compiles anew after any edit, and is loaded from the cache otherwise.
+PACKAGE_STAMP = package_stamp()
+
+
+def _stamped(locator: type) -> type:
+    """numba's cache locator ``locator`` for this package's kernels, with ``PACKAGE_STAMP`` as their stamp."""
+
+    class Stamped(locator):
+        def get_source_stamp(self):
+            return PACKAGE_STAMP
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if not Path(py_file).resolve().is_relative_to(PACKAGE_DIR):
+                return None
+            return super().from_function(py_func, py_file)
+
+    Stamped.__name__ = Stamped.__qualname__ = f"PackageStamped{locator.__name__}"
+    return Stamped
+
+
+_LOCATORS = [caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator]
+caching.CacheImpl._locator_classes[:0] = [_stamped(locator) for locator in _LOCATORS]

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .inversion import TASKS
+
 __all__ = [
     "time_history_figure",
     "bifurcation_figure",
@@ -25,6 +27,7 @@ _ERR_LABELS = {
     "phi_alpha_beta": ("phi~", "alpha~", "beta~"),
     "phi_theta_beta": ("phi~", "theta~", "beta~"),
     "p_alpha_beta": ("alpha~", "beta~"),
+    "sequence": ("output 1~", "output 2~", "output 3~"),  # the outputs of the loop flying at each sample
 }
 
 
@@ -34,6 +37,28 @@ _REFERENCE_PANELS = {
     "phi_theta_beta": ((2, 5, "phi_c"), (2, 6, "theta_c"), (3, 4, "beta_c")),
     "p_alpha_beta": ((0, 0, "p* profile"), (3, 3, "alpha_c"), (3, 4, "beta_c")),
 }
+
+#: Where a sequence's commanded outputs are drawn: (panel, label, the (TASKS index, output slot) pairs
+#: that command it); each is drawn while a task that commands it flies.
+_SEQUENCE_REFERENCE = (
+    (2, "phi_c", ((0, 0), (1, 0))),
+    (2, "theta_c", ((1, 1),)),
+    (3, "alpha_c", ((0, 1), (2, 1))),
+    (3, "beta_c", ((0, 2), (1, 2), (2, 2))),
+    (0, "p* profile", ((2, 0),)),
+)
+
+
+def _sequence_reference(reference, tasks) -> list[tuple[int, np.ndarray, str]]:
+    """(panel, commanded values in rad or NaN where no flying task commands it, label) per output."""
+    ref, tasks = np.asarray(reference), np.asarray(tasks).reshape(-1)
+    out = []
+    for panel, label, pairs in _SEQUENCE_REFERENCE:
+        y = np.full(len(ref), np.nan)
+        for task, slot in pairs:
+            y = np.where(tasks == task, ref[:, slot], y)
+        out.append((panel, y, label))
+    return out
 
 
 _TITLES = (
@@ -148,9 +173,11 @@ def draw_aircraft(ax, phi, theta, alpha, beta, u) -> None:
     ax.set_yticks([])
 
 
-def panel_series(x, u, yc, tracking_error, task: str, reference=None) -> list[list]:
+def panel_series(x, u, yc, tracking_error, task: str, reference=None, tasks=None) -> list[list]:
     """Per panel a) to e), the run's curves in drawing order: (values in deg, label, (line style, colour,
-    width)). ``time_history_figure`` draws them; a renderer can update a drawn figure from them."""
+    width)). ``time_history_figure`` draws them; a renderer can update a drawn figure from them. With
+    ``task`` ``"sequence"``, ``tasks`` (the TASKS index flying at each sample) says which output each
+    column of ``reference`` commands."""
     d = np.degrees
     solid = [("-", f"C{i}", 1.5) for i in range(3)]
     panels = [
@@ -164,7 +191,10 @@ def panel_series(x, u, yc, tracking_error, task: str, reference=None) -> list[li
         [(d(x[:, 3]), "alpha", solid[0]), (d(x[:, 4]), "beta", solid[1])],
         [(d(u[:, i]), name, solid[i]) for i, name in enumerate(("da", "dr", "de"))],
     ]
-    if reference is not None:
+    if reference is not None and task == "sequence":
+        for panel, y, label in _sequence_reference(reference, tasks):
+            panels[panel].append((d(y), label, (":", "k", 1.2)))
+    elif reference is not None:
         for k, (panel, _, label) in enumerate(_REFERENCE_PANELS[task]):
             panels[panel].append((d(np.asarray(reference)[:, k]), label, (":", "k", 1.2)))
     return panels
@@ -196,6 +226,7 @@ def time_history_figure(
     reference=None,
     fast: bool = False,
     view: bool = False,
+    tasks=None,
 ):
     """A matplotlib Figure of one run. Arrays in rad (rad/s); plotted in degrees.
 
@@ -203,7 +234,8 @@ def time_history_figure(
     a list of them, drawn over the first in dashed, dash-dot and dotted lines (e.g. agents vs baseline).
     ``reference``: optional (n, 3) commanded outputs z_c(t), drawn dotted in black beside the outputs.
     ``fast``: a smaller figure for frames (rendering). ``view``: the sixth panel shows the aircraft at
-    the last sample (``draw_aircraft``) under the caption.
+    the last sample (``draw_aircraft``) under the caption. ``task`` ``"sequence"``: ``tasks`` gives the
+    TASKS index flying at each sample (``panel_series``).
     """
     from matplotlib.figure import Figure
 
@@ -212,7 +244,7 @@ def time_history_figure(
     axes = fig.subplots(3, 2).ravel()
     t = np.asarray(t)
     for ax, series, panel_title in zip(
-        axes, panel_series(x, u, yc, tracking_error, task, reference), _TITLES, strict=False
+        axes, panel_series(x, u, yc, tracking_error, task, reference, tasks), _TITLES, strict=False
     ):
         for y, label, style in series:
             ax.plot(t, y, style[0], color=style[1], lw=style[2], label=label)
@@ -285,8 +317,10 @@ class LiveFigure:
         self._key = None  # the limits the background was drawn with
         self._background = None
 
-    def _build(self, t, x, u, yc, err, ref, title) -> None:
-        self.fig = time_history_figure(t, x, u, yc, err, self.task, title, reference=ref, fast=True, view=True)
+    def _build(self, t, x, u, yc, err, ref, title, tasks) -> None:
+        self.fig = time_history_figure(
+            t, x, u, yc, err, self.task, title, reference=ref, fast=True, view=True, tasks=tasks
+        )
         from matplotlib.backends.backend_agg import FigureCanvasAgg
 
         FigureCanvasAgg(self.fig)
@@ -299,22 +333,23 @@ class LiveFigure:
         self._clock = view.text(0.02, 0.02, "", transform=view.transAxes, fontsize=9, animated=True)
         self._artists.append((view, self._clock))
 
-    def frame(self, t, x, u, yc, err, ref, title: str) -> np.ndarray:
+    def frame(self, t, x, u, yc, err, ref, title: str, tasks=None) -> np.ndarray:
         """The (H, W, 3) uint8 image of the run so far (arrays as ``time_history_figure`` takes them), the
         caption ``title`` over the aircraft and the present time under it."""
         if self.fig is None:
-            self._build(t, x, u, yc, err, ref, title)
+            self._build(t, x, u, yc, err, ref, title, tasks)
         axes = self.fig.axes
         t_now = float(t[-1])
         stride = -(-len(t) // self.MAX_POINTS)
         if stride > 1:
             keep = np.r_[np.arange(0, len(t) - 1, stride), len(t) - 1]
             t, yc, err, ref = t[keep], yc[keep], err[keep], ref[keep]
+            tasks = None if tasks is None else np.asarray(tasks)[keep]
             last_x, last_u = np.asarray(x)[-1], np.asarray(u)[-1]
             x, u = x[keep], u[keep]
         else:
             last_x, last_u = np.asarray(x)[-1], np.asarray(u)[-1]
-        series = panel_series(x, u, yc, err, self.task, ref)
+        series = panel_series(x, u, yc, err, self.task, ref, tasks)
         t0 = float(t[0])
         key = [(t0, t0 + max(self.window, float(t[-1]) - t0))]
         for ax, panel in zip(axes, series, strict=False):
@@ -323,7 +358,8 @@ class LiveFigure:
         for panel, floor in zip(series, FRAME_FLOORS, strict=True):
             key.append(nice_limits(np.concatenate([y for y, _, _ in panel]), floor))
         draw_aircraft(axes[5], last_x[5], last_x[6], last_x[3], last_x[4], last_u)
-        self._clock.set_text(f"t = {t_now:.2f} s")
+        flying = "" if tasks is None else f", flying {TASKS[int(np.asarray(tasks)[-1])].replace('_', ' ')}"
+        self._clock.set_text(f"t = {t_now:.2f} s{flying}")
         canvas = self.fig.canvas
         if key != self._key:
             for ax, limits in zip(axes[:5], key[1:], strict=True):

@@ -24,6 +24,8 @@ import dataclasses
 import math
 from collections.abc import Mapping
 
+import numpy as np
+
 from .validation import number
 
 __all__ = ["SensorNoise", "SENSORS", "TYPICAL", "TYPICAL_BIAS_DEG", "NOISE_CHANNEL", "BIAS_CHANNEL"]
@@ -74,15 +76,17 @@ class SensorNoise:
             raise ValueError(f"sensor_noise: unknown sensor(s) {unknown}; valid are {list(GROUPS)}")
         noise, bias = {}, {}
         for group, value in spec.items():
-            if isinstance(value, (int, float)) and not isinstance(value, bool):
-                noise[group], bias[group] = float(value), float(value)
-            else:
-                try:
-                    noise[group], bias[group] = (float(v) for v in value)
-                except (TypeError, ValueError):
-                    raise ValueError(
-                        f"sensor_noise[{group!r}] must be a noise sigma or (noise, bias), got {value!r}"
-                    ) from None
+            where = f"sensor_noise[{group!r}]"
+            if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)):
+                noise[group] = bias[group] = number(where, value, low=0.0, high=90.0)
+                continue
+            try:
+                items = () if isinstance(value, (str, bytes)) else tuple(value)
+            except TypeError:
+                items = ()
+            if len(items) != 2:
+                raise ValueError(f"{where} must be a noise sigma or (noise, bias), got {value!r}")
+            noise[group], bias[group] = (number(f"{where}[{i}]", v, low=0.0, high=90.0) for i, v in enumerate(items))
         return cls(tuple(noise.get(g, 0.0) for g in SENSORS), tuple(bias.get(g, 0.0) for g in SENSORS), tau, label)
 
     @classmethod

@@ -260,18 +260,36 @@ def _factor(m: np.ndarray) -> np.ndarray:
     return vecs * np.sqrt(np.clip(vals, 0.0, None))
 
 
+#: Van Loan's block exponential holds e^{-A dt}, which grows as e^{|lambda| dt}: beyond this |lambda|_max dt
+#: (fast rotary gusts of a tiny wingspan, a huge airspeed, a long control step) its product loses the
+#: digits it should keep, and the noise covariance is taken from the stationary one instead.
+VAN_LOAN_MAX = 1.0
+
+
 def discretize(turb: Turbulence, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(Ad, Ld, C, Lp) of the exact sampling at dt: x_{k+1} = Ad x_k + Ld e_k with e_k unit normal
-    (Ld Ld^T = integral_0^dt e^{A s} pi B B^T e^{A^T s} ds, Van Loan's method), gust_k = C x_k, and Lp a
-    square root of the stationary covariance (the initial state x_0 = Lp e)."""
+    (Ld Ld^T = Qd = integral_0^dt e^{A s} pi B B^T e^{A^T s} ds), gust_k = C x_k, and Lp a square root of the
+    stationary covariance P (the initial state x_0 = Lp e). Qd by Van Loan's method where the filter's
+    fastest pole times dt is at most ``VAN_LOAN_MAX``, else as P - Ad P Ad^T (the same integral for a stable
+    A, without exponentials that grow)."""
     a, b, c = shaping_filter(turb)
     n = a.shape[0]
-    m = np.zeros((2 * n, 2 * n))
-    m[:n, :n], m[:n, n:], m[n:, n:] = -a, NOISE_INTENSITY * b @ b.T, a.T
-    e = scipy.linalg.expm(m * dt)
-    ad = e[n:, n:].T
-    qd = ad @ e[:n, n:]
-    return ad, _factor(qd), c, _factor(stationary_covariance(a, b))
+    p = stationary_covariance(a, b)
+    if np.abs(np.linalg.eigvals(a)).max() * dt <= VAN_LOAN_MAX:
+        m = np.zeros((2 * n, 2 * n))
+        m[:n, :n], m[:n, n:], m[n:, n:] = -a, NOISE_INTENSITY * b @ b.T, a.T
+        e = scipy.linalg.expm(m * dt)
+        ad = e[n:, n:].T
+        qd = ad @ e[:n, n:]
+    else:
+        ad = scipy.linalg.expm(a * dt)
+        qd = p - ad @ p @ ad.T
+    if not (np.isfinite(ad).all() and np.isfinite(qd).all()):
+        raise ValueError(
+            f"turbulence {turb.label!r} at airspeed_ft_s {turb.airspeed_ft_s:g}, wingspan_ft {turb.wingspan_ft:g} "
+            f"cannot be sampled every {dt:g} s (its filter's exponential is not finite)"
+        )
+    return ad, _factor(qd), c, _factor(p)
 
 
 # ---- the counter-based normal generator and the sampled filter (numba) --------------------------------

@@ -10,6 +10,7 @@ import inversion_gym.agents
 import numpy as np
 import pytest
 import torch
+import yaml
 from inversion_gym.agents import IncrementalExpert, InversionExpert
 from inversion_gym.agents.bc import ExpertAnchor, behaviour_clone, collect_expert_data
 from inversion_gym.agents.errors import CLIError
@@ -313,7 +314,7 @@ def test_cli_errors_are_one_line(tmp_path):
     _one_line_error(_cli(train, "--algo", "sac", "--hyperparams", "learning_rate"), "malformed pair 'learning_rate'")
     _one_line_error(_cli(train, "--algo", "sac", "--env-kwargs", "task"), "malformed pair 'task'")
     _one_line_error(_cli(train, "--algo", "sac", "--conf-file", str(bad_yml)), "invalid yml")
-    _one_line_error(_cli(train, "--algo", "sac", "--env", "CartPole-v9"), "unknown env 'CartPole-v9'")
+    _one_line_error(_cli(train, "--algo", "sac", "--env", "CartPole-v9"), "'CartPole-v9' is not an inversion_gym env")
     _one_line_error(_cli(train, "--algo", "sac", "--env-kwargs", "task:roll", "-n", "10"), "unknown task 'roll'")
     _one_line_error(
         _cli(train, "--algo", "sac", "--hyperparams", "not_a_param:1", "-n", "10", "--log-folder", str(tmp_path)),
@@ -387,16 +388,23 @@ def test_train_cli_saves_run_and_resume_continues_the_count(tmp_path):
     assert logged and twice <= {"200", "400"}  # one block per log interval (and the evaluations' own)
     model, meta = load_agent(run / "InversionGym-PhiAlphaBeta-v0.zip")
     assert model.num_timesteps == 400 and meta["env_kwargs"]["duration"] == 0.2 and meta["algo"] == "sac"
-    proc = _cli(train, *common, "-n", "600", "--resume", str(run / "rl_model_200_steps.zip"), "--eval-freq", "200")
+    before = {p.name: p.read_bytes() for p in run.iterdir()}
+    buffer = run / "rl_model_replay_buffer_200_steps.pkl"
+    resume = ["--resume", str(run / "rl_model_200_steps.zip"), "--replay-buffer", str(buffer)]
+    proc = _cli(train, *common, "-n", "600", *resume, "--eval-freq", "200")
     assert proc.returncode == 0, proc.stderr
     assert "replay buffer restored" in proc.stdout
-    with np.load(run / "evaluations.npz") as ev:  # the resumed run appends to the history
+    resumed = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_2"  # a new run folder; the old one untouched
+    assert {p.name: p.read_bytes() for p in run.iterdir()} == before
+    with np.load(resumed / "evaluations.npz") as ev:  # the resumed run continues the history
         assert ev["timesteps"].tolist() == [200, 400, 400, 600] and len(ev["results"]) == 4
-    model, _ = load_agent(run / "InversionGym-PhiAlphaBeta-v0.zip")
+    model, _ = load_agent(resumed / "InversionGym-PhiAlphaBeta-v0.zip")
     assert model.num_timesteps == 600
+    kept, recorded = (yaml.safe_load((r / "config.yml").read_text()) for r in (resumed, run))
+    assert kept == {**recorded, "n_timesteps": 600}  # the run's settings, to its new total
     # a second run gets the next number
     proc = _cli(train, *common, "-n", "100", "--eval-freq", "-1", "--save-freq", "50")
-    second = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_2"
+    second = tmp_path / "sac" / "InversionGym-PhiAlphaBeta-v0_3"
     assert proc.returncode == 0 and second.is_dir()
     assert list(second.glob("rl_model_*_steps.zip")) and not list(second.glob("*.pkl"))  # buffers only when asked
 

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from inversion_gym.agents import benchmark as B
+from inversion_gym.agents import report
 from scipy.stats import trim_mean
 
 from . import cli
@@ -204,6 +205,31 @@ def test_the_cache_is_keyed_by_the_code_and_reused(tmp_path):
     for a, b in zip(first["cells"], second["cells"], strict=True):
         assert a["methods"]["inversion"]["episode_rms_deg"] == b["methods"]["inversion"]["episode_rms_deg"]
     assert B.code_revision() in str(first["code_revision"])
+
+
+def test_the_cached_ceiling_mode_flies_no_mpc_and_records_the_cells_it_has(tmp_path, monkeypatch):
+    """``ceiling="cached"`` takes the ceiling's cached cells and leaves the others out, saying which."""
+    protocol = B.load_protocol()
+    clean, real = protocol.cells(["phi_alpha_beta"], ["clean", "real"])
+    seed, episodes = int(protocol.draws["test_seed"]), 2
+    seeds = [seed, seed + 1]
+    row = B.run_cell(B._law_method("inversion"), clean, seeds, protocol.scored_task(clean.task))
+    planted = B._cache_path(tmp_path, "ceiling", clean, "offset_free_mpc", seed, episodes, B.ceiling_revision(protocol))
+    planted.parent.mkdir(parents=True, exist_ok=True)
+    planted.write_text(json.dumps(row))
+
+    def no_mpc(*args, **kwargs):
+        raise AssertionError("the cached mode started an MPC flight")
+
+    monkeypatch.setattr(B, "run_ceiling_cell", no_mpc)
+    kwargs = dict(tasks=["phi_alpha_beta"], conditions=["clean", "real"], episodes=episodes, workers=1, reps=50)
+    results = B.run_benchmark(protocol, [], ceiling="cached", cache=tmp_path, **kwargs)
+    assert results["methods"]["offset_free_mpc"]["cells"] == [clean.key]
+    by_key = {c["condition"]: c["methods"] for c in results["cells"]}
+    assert "offset_free_mpc" in by_key["clean"] and "offset_free_mpc" not in by_key["real"]
+    assert by_key["clean"]["offset_free_mpc"]["episode_rms_deg"] == row["episode_rms_deg"]
+    assert results["aggregates"]["tasks"]["phi_alpha_beta"]["methods"]["offset_free_mpc"]["cells"] == 1
+    assert "on 1 of 2 cells" in report.leaderboard_headline(results)
 
 
 @pytest.mark.parametrize(

@@ -86,11 +86,17 @@ def test_atomic_file_replaces_only_when_complete(tmp_path):
 
 def test_signals_wait_while_a_save_runs():
     received = []
-    with deferred_signals(received):
-        os.kill(os.getpid(), signal.SIGINT)  # a second Ctrl-C during the interrupt save
-        os.kill(os.getpid(), signal.SIGTERM)
-    assert received == [signal.SIGINT, signal.SIGTERM]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a shell's foreground (a background job ignores it)
+    try:
+        with deferred_signals(received):
+            os.kill(os.getpid(), signal.SIGINT)  # a second Ctrl-C during the interrupt save
+            os.kill(os.getpid(), signal.SIGTERM)
+        assert received == [signal.SIGINT, signal.SIGTERM]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, before[0])
+        signal.signal(signal.SIGTERM, before[1])
 
 
 # ---- resumed evaluation history --------------------------------------------------------------------------
@@ -104,7 +110,7 @@ def test_a_resumed_run_appends_to_its_evaluations_and_keeps_its_best(tmp_path):
         "nominal_rms_error_deg": [0.1, 0.1],
     }
     np.savez(tmp_path / "evaluations.npz", **history)
-    cb = ResumableEvalCallback(gym.make("InversionGym/Maneuver-v0"), tmp_path, resume=True)
+    cb = ResumableEvalCallback(gym.make("InversionGym/Maneuver-v0"), tmp_path, history=load_history(tmp_path))
     assert cb.best_key == (0, pytest.approx(0.3))  # fewest departures, then the lowest mean RMS error
     assert cb.history["timesteps"] == [100, 200] and cb.history["rms_error_deg"][1] == [0.2, 0.4]
     fresh = ResumableEvalCallback(gym.make("InversionGym/Maneuver-v0"), tmp_path)
@@ -211,6 +217,7 @@ def test_resume_refuses_another_env_and_changed_hyperparameters(tmp_path, capsys
     run.mkdir()
     model.save(run / "m.zip")
     (run / "config.yml").write_text("batch_size: 32\nn_envs: 1\n")
+    (run / "args.yml").write_text("seed: 0\n")
     assert cli.train_main([*BASE[:2], "--env", "InversionGym/PAlphaBeta-v0", "--resume", str(run / "m.zip")]) == 2
     assert "was trained on InversionGym/PhiAlphaBeta-v0" in capsys.readouterr().err
     assert cli.train_main([*BASE, "--resume", str(run / "m.zip"), "--hyperparams", "batch_size:64"]) == 2
@@ -224,11 +231,20 @@ def test_resume_from_a_truncated_replay_buffer_is_one_line(tmp_path, capsys):
     model.save(run / "rl_model_5_steps.zip")
     model.save_replay_buffer(run / "rl_model_replay_buffer_5_steps.pkl")
     (run / "config.yml").write_text("n_envs: 1\nenv_kwargs: {}\nbuffer_size: 200\nlearning_starts: 10\n")
+    (run / "args.yml").write_text("seed: 0\n")
     data = (run / "rl_model_replay_buffer_5_steps.pkl").read_bytes()
     (run / "rl_model_replay_buffer_5_steps.pkl").write_bytes(data[: len(data) // 2])
-    code = cli.train_main([*BASE, "--resume", str(run / "rl_model_5_steps.zip")])
+    code = cli.train_main(
+        [
+            *BASE,
+            "--resume",
+            str(run / "rl_model_5_steps.zip"),
+            "--replay-buffer",
+            str(run / "rl_model_replay_buffer_5_steps.pkl"),
+        ]
+    )
     err = capsys.readouterr().err
-    assert code == 2 and "replay buffer" in err and "unreadable" in err and len(err.strip().splitlines()) == 1
+    assert code == 2 and "--replay-buffer" in err and "unreadable" in err and len(err.strip().splitlines()) == 1
 
 
 # ---- foreign and damaged zips ------------------------------------------------------------------------------

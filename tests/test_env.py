@@ -778,7 +778,7 @@ def test_render_caption_and_reference_tell_what_is_flown():
     for _ in range(10):
         env.step(np.zeros(3))
     assert "nominal scenario" in env._caption() and "uniform" not in env._caption()
-    t, *_, commanded = env._history[-1]
+    t, *_, commanded, _ = env._history[-1]
     np.testing.assert_allclose(commanded, env.episode.reference(t)[0], rtol=0, atol=1e-12)
     env.reset(seed=3)
     assert "uncertainty uniform (spread 0.3)" in env._caption()

@@ -323,10 +323,12 @@ def test_an_interrupt_saves_a_checkpoint_and_resume_continues(tmp_path, sig, cod
     # the interrupt's own checkpoint holds every step: nothing lost (at most one interval in any case)
     assert int(newest.stem.split("_")[2]) == stopped_at
     assert (run / f"rl_model_replay_buffer_{stopped_at}_steps.pkl").is_file()
-    resumed = cli.run("train.py", *args[2:-2], "-n", stopped_at + 200, "--resume", newest, cwd=ROOT)
+    buffer = run / f"rl_model_replay_buffer_{stopped_at}_steps.pkl"
+    flags = [*args[2:-2], "-n", stopped_at + 200, "--resume", newest, "--replay-buffer", buffer]
+    resumed = cli.run("train.py", *flags, cwd=ROOT)
     assert resumed.returncode == 0, resumed.stderr
     assert "replay buffer restored" in resumed.stdout
-    assert load_agent(final)[0].num_timesteps == stopped_at + 200
+    assert load_agent(run.with_name(run.name[:-1] + "2") / final.name)[0].num_timesteps == stopped_at + 200
 
 
 # ---- wrong types, closed envs, bounded memory -------------------------------------------------------------

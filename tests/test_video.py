@@ -84,10 +84,10 @@ def test_the_trace_keeps_the_most_recent_samples_in_order():
     trace = Trace(maxlen=8, capacity=2)
     rows = [np.arange(20) + 100 * k for k in range(13)]
     for row in rows:
-        trace.append((row[0], row[1:8], row[8:11], row[11:14], row[14:17], row[17:20]))
+        trace.append((row[0], row[1:8], row[8:11], row[11:14], row[14:17], row[17:20], row[20 % 20]))
     kept = len(trace)
     assert 4 <= kept <= 8
-    t, x, u, yc, err, ref = trace.arrays()
+    t, x, u, yc, err, ref, _ = trace.arrays()
     np.testing.assert_array_equal(t, [r[0] for r in rows[-kept:]])
     np.testing.assert_array_equal(ref, [r[17:20] for r in rows[-kept:]])
     assert trace[-1][0] == rows[-1][0]

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
 
 import numba
 import numpy as np
@@ -13,12 +15,26 @@ from ..reference import reference_phase
 from ..scenarios import initial_state
 from ..turbulence import packed as turbulence_packed
 from . import kernel
-from .config import FAULT_TYPES, EnvConfig, Episode
+from .config import FAULT_TYPES, EnvConfig, Episode, episode_samples
 from .layout import OBS_DIM, OBS_MISMATCH_SIZE, OBS_SCALE, OUT, TERMINATION_REASONS, C, G, S
 from .sequence import next_switch, sequence_features, switch_row
 from .stages import R_OF_STATUS, state_size
 
 __all__ = ["EpisodeBatch", "info_from_out", "INFO_ARRAYS"]
+
+#: Serialises the parallel steps of envs stepped from several Python threads where numba runs on its
+#: workqueue layer (the one it falls back to without TBB or OpenMP), which aborts the process on concurrent
+#: use; the TBB and OpenMP layers are threadsafe and run concurrent steps side by side.
+_WORKQUEUE_LOCK = threading.Lock()
+
+
+def _parallel_guard():
+    try:
+        threadsafe = numba.threading_layer() in ("tbb", "omp")
+    except ValueError:  # no parallel region has run yet: the layer is not chosen
+        threadsafe = False
+    return contextlib.nullcontext() if threadsafe else _WORKQUEUE_LOCK
+
 
 #: info entries that are slices of an OUT row (name, OUT field).
 INFO_ARRAYS = (
@@ -45,6 +61,7 @@ def shared_constants(cfg: EnvConfig) -> np.ndarray:
     g[G.substeps] = cfg.substeps
     g[G.repeat] = cfg.action_repeat
     g[G.duration] = cfg.duration
+    g[G.samples] = episode_samples(cfg.duration, cfg.control_dt)
     g[G.mode] = 0.0 if cfg.action_mode == "residual" else 1.0
     g[G["residual_scale"]] = np.radians(cfg.residual_scale_deg)
     g[G["gate"]] = cfg.residual_gate_deg_s2 or (0.0, 0.0)
@@ -137,7 +154,8 @@ class EpisodeBatch:
         is not finite (nothing done)."""
         kobs = self._kernel_obs(obs)
         if parallel:
-            bad = kernel.step_parallel(self.S, self.C, self.G, A, kobs, out, 8 * numba.get_num_threads())
+            with _parallel_guard():
+                bad = kernel.step_parallel(self.S, self.C, self.G, A, kobs, out, 8 * numba.get_num_threads())
         else:
             bad = kernel.step_serial(self.S, self.C, self.G, A, kobs, out)
         if bad < 0 and self.cfg.sequence is not None:
@@ -169,7 +187,8 @@ class EpisodeBatch:
         ``sequence.switch_row``), then evaluate the new loop there (kernel.resample_rows): the kernel's
         observation and output rows are rewritten. A law singular after the switch ends the episode."""
         half = 0.5 * self.cfg.control_dt / self.cfg.substeps
-        due = rows[self.S[rows, S.t] >= self.S[rows, S.next_switch] - 1e-9]
+        elapsed = self.S[rows, S.n] * self.cfg.control_dt  # counted samples: no drift over long episodes
+        due = rows[elapsed >= self.S[rows, S.next_switch] - 1e-9]
         due = np.array([i for i in due if self.S[i, S.sequence_phase] + 1 < len(self.episodes[i].phases)], np.int64)
         if not due.size:
             return

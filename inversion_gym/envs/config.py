@@ -162,6 +162,13 @@ class Fault:
         raise ValueError(f"fault must be a Fault, a mapping or a 'type:surface[:time[:value]]' string, got {spec!r}")
 
 
+def episode_samples(duration: float, control_dt: float) -> int:
+    """The control samples of a whole episode: the first count whose time reaches ``duration`` (to 1e-9 of a
+    sample). The env counts samples and compares counts, so that an episode of a million samples ends on its
+    last one (a sum of dt would drift past it)."""
+    return int(math.ceil(duration / control_dt - 1e-9))
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """All arguments of the maneuver envs (see ``ManeuverEnv``'s card for their meaning)."""
@@ -337,7 +344,9 @@ class EnvConfig:
 
     @property
     def steps_per_episode(self) -> int:
-        return int(math.ceil(self.duration / (self.control_dt * self.action_repeat) - 1e-9))
+        """Agent steps of an episode that runs to its end: its control samples (``episode_samples``) in
+        steps of ``action_repeat``."""
+        return -(-episode_samples(self.duration, self.control_dt) // self.action_repeat)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -202,6 +202,7 @@ G = Layout(
         ("substeps", 1, "RK4 substeps per control step"),
         ("repeat", 1, "action_repeat"),
         ("duration", 1, "s"),
+        ("samples", 1, "the control samples of a whole episode: ceil(duration / dt), counted, not summed in time"),
         ("mode", 1, "0 residual, 1 direct"),
         ("residual_scale", NU, "rad"),
         ("gate", 2, "residual gate (low, high) deg/s^2; high 0 = off"),

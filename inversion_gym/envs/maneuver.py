@@ -20,11 +20,11 @@ RENDER_HISTORY = 20_000
 
 
 class Trace:
-    """The samples a rendering env keeps: time, state, surfaces, rate command, tracking errors and the
-    commanded outputs, in growing arrays. Past ``maxlen`` samples the oldest half is dropped, so between
-    ``maxlen // 2`` and ``maxlen`` of the most recent stay."""
+    """The samples a rendering env keeps: time, state, surfaces, rate command, tracking errors, the
+    commanded outputs and the TASKS index of the loop flying, in growing arrays. Past ``maxlen`` samples the
+    oldest half is dropped, so between ``maxlen // 2`` and ``maxlen`` of the most recent stay."""
 
-    FIELDS = (("t", 1), ("x", 7), ("u", 3), ("yc", 3), ("error", 3), ("commanded", 3))
+    FIELDS = (("t", 1), ("x", 7), ("u", 3), ("yc", 3), ("error", 3), ("commanded", 3), ("task", 1))
 
     def __init__(self, maxlen: int = RENDER_HISTORY, capacity: int = 2048):
         self.maxlen = maxlen
@@ -53,7 +53,7 @@ class Trace:
         out, at = [], 0
         for name, n in self.FIELDS:
             block = self._data[: self._n, at : at + n]
-            out.append(block[:, 0] if name == "t" else block)
+            out.append(block[:, 0] if name in ("t", "task") else block)
             at += n
         return out
 
@@ -61,7 +61,7 @@ class Trace:
         row = self._data[: self._n][i]
         out, at = [], 0
         for name, n in self.FIELDS:
-            out.append(row[at] if name == "t" else row[at : at + n])
+            out.append(row[at] if name in ("t", "task") else row[at : at + n])
             at += n
         return tuple(out)
 
@@ -436,6 +436,7 @@ class ManeuverEnv(gym.Env):
                 self.rate_command,
                 np.radians(out[OUT["error"]]),
                 commanded,
+                self._s[S.task],
             )
         )
 
@@ -447,6 +448,8 @@ class ManeuverEnv(gym.Env):
             flown = f"uncertainty uniform (spread {cfg.spread})"
         else:
             flown = f"uncertainty {cfg.uncertainty}"
+        if cfg.sequence is not None:
+            return f"sequence of outer loops, {flown}, actuators {cfg.actuators}"
         return f"{cfg.task}, {flown}, actuators {cfg.actuators}"
 
     def _figure(self):
@@ -454,13 +457,15 @@ class ManeuverEnv(gym.Env):
         from ..plotting import LiveFigure
 
         if self._frame is None or self._frame[0] is not self._history:
-            self._frame = (self._history, LiveFigure(self.config.task, self.config.duration))
+            task = "sequence" if self.config.sequence is not None else self.config.task
+            self._frame = (self._history, LiveFigure(task, self.config.duration))
         return self._frame[1]
 
     def _rgb(self) -> np.ndarray:
-        t, x, u, yc, err, ref = self._history.arrays()
-        err = err[:, tracked_slots(self.config.task)]
-        return self._figure().frame(t, x, u, yc, err, ref, self._caption())
+        t, x, u, yc, err, ref, tasks = self._history.arrays()
+        if self.config.sequence is None:
+            err, tasks = err[:, tracked_slots(self.config.task)], None
+        return self._figure().frame(t, x, u, yc, err, ref, self._caption(), tasks)
 
     def render(self):
         if self.render_mode is None:

@@ -101,6 +101,9 @@ def make_sb3_vec_env(
     ``seed`` seeds the first reset, ``reset_seed`` every reset."""
     import gymnasium as gym
 
+    if not (isinstance(env_id, str) and env_id.startswith("InversionGym/") and env_id in gym.registry):
+        ours = sorted(e for e in gym.registry if e.startswith("InversionGym/"))
+        raise ValueError(f"env_id {env_id!r} is not an inversion_gym env; its ids are {ours}")
     spec = gym.spec(env_id)
     kwargs = {**spec.kwargs, **env_kwargs}
     venv = ManeuverVectorEnv(num_envs=n_envs, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)

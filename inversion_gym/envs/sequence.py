@@ -108,9 +108,13 @@ class SequenceSpec:
                 raise ValueError("sequence phases must hold at least one phase")
             object.__setattr__(self, "phases", phases)
         object.__setattr__(self, "n_phases", integer("sequence n_phases", self.n_phases, low=1, high=100))
-        if isinstance(self.tasks, str) or not self.tasks:
+        try:
+            tasks = () if isinstance(self.tasks, (str, bytes)) else tuple(self.tasks)
+        except TypeError:
+            tasks = ()
+        if not tasks:
             raise ValueError(f"sequence tasks must be a non-empty list of tasks, got {self.tasks!r}")
-        object.__setattr__(self, "tasks", tuple(choice("sequence task", t, TASKS) for t in self.tasks))
+        object.__setattr__(self, "tasks", tuple(choice("sequence task", t, TASKS) for t in tasks))
 
     @classmethod
     def parse(cls, value) -> SequenceSpec | None:

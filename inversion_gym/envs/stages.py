@@ -118,13 +118,20 @@ def actuate(s, g, ucmd, applied):
 
 
 @kernel
+def elapsed(s, g):
+    """The time since the episode began, s, as the samples counted times dt: the decisions on time (a fault
+    striking, a phase switching, the episode's end) do not drift as a sum of dt would over long episodes."""
+    return s[S.n] * g[G.dt]
+
+
+@kernel
 def apply_fault(s, c, g, applied, effective):
     """The surfaces in effect (``effective``: what B multiplies) and, for stuck or floating surfaces, the
     positions applied, from the fault of the episode once it has struck."""
     ftype = int(c[C.fault_type])
     for i in range(NU):
         effective[i] = applied[i]
-    if ftype == F_NONE or s[S.t] < c[C.fault_time] - 1e-12:
+    if ftype == F_NONE or elapsed(s, g) < c[C.fault_time] - 1e-12:
         return
     j = int(c[C.fault_surface])
     if ftype == F_STUCK:  # where the surface was when the fault struck (or at the given deflection)
@@ -554,7 +561,7 @@ def write_observation(s, c, g, err, obs, w):
 def finish_step(s, c, g, obs, out, w, track, pen, reps, reason):
     """Reward, flags, info values and observation of an agent step of ``reps`` control steps."""
     reward = (track - pen * g[G.residual_penalty] / 3.0) / reps
-    truncated = reason == R_NONE and s[S.t] >= g[G.duration] - 1e-9
+    truncated = reason == R_NONE and s[S.n] >= g[G.samples]
     if reason != R_NONE:
         reward -= g[G.departure_penalty]
     out[OUT.reward] = reward

@@ -62,6 +62,7 @@ class ManeuverVectorEnv(VectorEnv):
         **kwargs,
     ):
         validation.integer("num_envs", num_envs, low=1, high=MAX_ENVS)
+        validation.integer("parallel_threshold", parallel_threshold, low=1)
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -125,10 +126,12 @@ class ManeuverVectorEnv(VectorEnv):
             raise ValueError(f"reset: {len(seeds)} seeds given for {self.num_envs} envs")
         return [validation.seed(f"reset seed[{i}]", s) for i, s in enumerate(seeds)]
 
-    def _seed(self, seeds: list) -> None:
-        for i, s in enumerate(seeds):
-            if s is not None or self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(s)
+    def _seed(self, seeds: list, rows: np.ndarray) -> None:
+        """Seed the sub-envs of ``rows`` (the ones reset): a sub-env outside a reset mask keeps its own
+        stream, as in gymnasium's ``SyncVectorEnv``."""
+        for i in rows:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
 
     def _reset_rows(self, rows: np.ndarray, obs: np.ndarray, out: np.ndarray, options) -> None:
         for i in rows:
@@ -145,7 +148,7 @@ class ManeuverVectorEnv(VectorEnv):
         rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
         saved = self._snapshot()
         try:
-            self._seed(seeds)
+            self._seed(seeds, rows)
             out = np.zeros((self.num_envs, OUT.size))
             obs = self._obs.copy()
             self._reset_rows(rows, obs, out, options)
