@@ -58,8 +58,9 @@ python evaluate.py suite [--agent PATH ...] --episodes N --seed S [--uncertainty
     A held-out robustness suite of the baseline and each agent (see README).
 
 python evaluate.py enjoy --agent ZIP [--episodes N] [--seed S] [--video DIR]
-    Fly a saved agent and the paper's law on the same held-out draws of the env the agent was trained
-    on (rl_zoo3's enjoy); with --video, an animated GIF of each episode's time histories.
+python evaluate.py enjoy --algo sac --env ID [-f logs] [--exp-id N] [--load-best | --load-checkpoint STEPS]
+    Fly a saved agent and its base law on the same held-out draws of the env the agent was trained on
+    (rl_zoo3's enjoy, and its flags); with --video, an animated GIF of each episode, in real time.
 
 python evaluate.py seeds --group NAME ZIP ZIP ... [--group ...] --episodes N --seed S [--json PATH]
     Several training seeds of each recipe on the same held-out draws, aggregated with rliable: IQM, mean
@@ -248,7 +249,15 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
     seeds.add_argument("--plot", metavar="PNG", help="write the performance profile to PNG")
     seeds.set_defaults(command_name="run_seeds")
     enjoy = sub.add_parser("enjoy", help="fly a saved agent beside its base law (rl_zoo3's enjoy)")
-    enjoy.add_argument("--agent", required=True, metavar="ZIP", help="SB3 model zip (load only files you trust)")
+    enjoy.add_argument("--agent", metavar="ZIP", help="SB3 model zip (load only files you trust)")
+    zoo = enjoy.add_argument_group("rl_zoo3's way to name the zip (instead of --agent)")
+    zoo.add_argument("--algo", help="the run's algorithm")
+    zoo.add_argument("--env", help="the run's env id")
+    zoo.add_argument("-f", "--folder", default="logs", help="the log folder (default: logs)")
+    zoo.add_argument("--exp-id", type=int, default=0, help="the run's number N of {env}_{N} (default 0: the latest)")
+    zoo.add_argument("--load-best", action="store_true", help="its best_model.zip")
+    zoo.add_argument("--load-checkpoint", type=int, metavar="STEPS", help="its rl_model_{STEPS}_steps.zip")
+    zoo.add_argument("--load-last-checkpoint", action="store_true", help="its last rl_model_*_steps.zip")
     enjoy.add_argument("--episodes", type=int, default=3, help="held-out draws (default: 3)")
     enjoy.add_argument("--seed", type=int, default=TEST_SEED, help=f"first held-out seed (default: {TEST_SEED})")
     enjoy.add_argument("--video", metavar="DIR", help="write an animated GIF of each episode into DIR")

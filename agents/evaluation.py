@@ -431,6 +431,41 @@ def _frame_taker(frames: list, every: int):
     return take
 
 
+def enjoy_zip(args) -> str:
+    """The zip ``enjoy`` flies: ``--agent``, or rl_zoo3's ``--algo --env -f --exp-id`` run folder's final model
+    (``--load-best``: its best, ``--load-checkpoint N`` / ``--load-last-checkpoint``: a checkpoint)."""
+    if args.agent:
+        if args.algo or args.env:
+            raise CLIError("--agent names the zip; drop --algo/--env (rl_zoo3's way to name it)")
+        return args.agent
+    if not (args.algo and args.env):
+        raise CLIError("give --agent ZIP, or --algo and --env (with -f and --exp-id) as rl_zoo3's enjoy takes them")
+    from .experiment import env_folder_name, highest_run
+
+    name = env_folder_name(args.env)
+    base = Path(args.folder) / args.algo
+    exp_id = args.exp_id or highest_run(base, name)
+    run = base / f"{name}_{exp_id}"
+    if not exp_id or not run.is_dir():
+        raise CLIError(
+            f"-f {args.folder}: no run folder {run} (train one with train.py --algo {args.algo} --env {args.env})"
+        )
+    if args.load_best:
+        path = run / "best_model.zip"
+    elif args.load_checkpoint is not None:
+        path = run / f"rl_model_{args.load_checkpoint}_steps.zip"
+    elif args.load_last_checkpoint:
+        steps = [int(p.stem.split("_")[2]) for p in run.glob("rl_model_*_steps.zip")]
+        if not steps:
+            raise CLIError(f"--load-last-checkpoint: {run} holds no rl_model_*_steps.zip")
+        path = run / f"rl_model_{max(steps)}_steps.zip"
+    else:
+        path = run / f"{name}.zip"
+    if not path.is_file():
+        raise CLIError(f"{path} does not exist")
+    return str(path)
+
+
 def run_enjoy(args) -> int:
     """rl_zoo3's enjoy: the agent beside its base law (the agent's env flown with a zero residual: the paper's law
     or the saturation-aware law the agent sits on) on the same draws; GIFs in real time, labelled."""
@@ -439,6 +474,7 @@ def run_enjoy(args) -> int:
     from .loading import load  # Stable-Baselines3 and torch: only where an agent is loaded
 
     check_draws(args)
+    args.agent = enjoy_zip(args)
     if not (math.isfinite(args.frame_interval) and 0.0 < args.frame_interval <= 60.0):
         raise CLIError(f"--frame-interval must be a number of seconds in (0, 60], got {args.frame_interval}")
     video = output_dir(args.video, "--video") if args.video else None

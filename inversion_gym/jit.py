@@ -2,13 +2,14 @@
 the stamp their compiled cache is kept under."""
 
 import hashlib
+import sys
 from pathlib import Path
 
 import numba
 from numba import njit
 from numba.core import caching
 
-__all__ = ["kernel", "OPTIONS", "TESTED_NUMBA", "PACKAGE_STAMP", "package_stamp"]
+__all__ = ["kernel", "OPTIONS", "TESTED_NUMBA", "PACKAGE_STAMP", "package_stamp", "is_cold", "announce_compile"]
 
 #: Scalar kernels: compiled once and cached, numpy's error model (no division checks), and no reference
 #: counting of array views (numba's private ``_nrt`` option). The kernels never allocate and every array they
@@ -66,3 +67,34 @@ def _stamped(locator: type) -> type:
 
 _LOCATORS = [caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator]
 caching.CacheImpl._locator_classes[:0] = [_stamped(locator) for locator in _LOCATORS]
+
+
+def is_cold(dispatcher) -> bool:
+    """Whether a kernel's first call compiles: nothing compiled in this process and no version cached for
+    this code (numba's cache index is empty for a new ``PACKAGE_STAMP``). False where numba's cache cannot be
+    read (its layout is numba's own)."""
+    if dispatcher.overloads:
+        return False
+    try:
+        return not dispatcher._cache._cache_file._load_index()
+    except Exception:  # another numba's internals: say nothing rather than guess
+        return False
+
+
+_announced = [False]
+
+
+def announce_compile(dispatcher) -> bool:
+    """Say once per process, on stderr where it is a terminal, that the env's kernels are compiling (a fresh
+    install or a new code version; about 30 s of CPU, cached afterwards). Returns whether it said so."""
+    if _announced[0] or not sys.stderr.isatty() or not is_cold(dispatcher):
+        return False
+    _announced[0] = True
+    where = getattr(getattr(dispatcher, "_cache", None), "cache_path", "numba's cache")
+    print(
+        f"inversion_gym: compiling the env's numba kernels for this code version (once; about 30 s of CPU, "
+        f"then cached in {where})",
+        file=sys.stderr,
+        flush=True,
+    )
+    return True

@@ -17,6 +17,8 @@ __all__ = [
     "aircraft_segments",
     "project",
     "draw_aircraft",
+    "attitude_indicator",
+    "commanded_attitude",
     "LiveFigure",
     "nice_limits",
     "sequence_figure",
@@ -142,6 +144,109 @@ def aircraft_segments(phi, theta, alpha, beta, u) -> dict[str, np.ndarray]:
     return out
 
 
+# ---- the attitude indicator ------------------------------------------------------------------------------
+#: Where the indicator sits in the view's axes (its centre, radius) and the 3-D view beside it (its offset,
+#: scale); the pitch scale (view units per rad) and the pitch ladder's rungs (deg).
+INDICATOR_CENTRE, INDICATOR_RADIUS = np.array([-1.45, -0.15]), 1.05
+VIEW_OFFSET, VIEW_SCALE = np.array([1.35, -0.1]), 0.62
+PITCH_SCALE = INDICATOR_RADIUS / np.radians(40.0)
+_RUNGS = (-30, -20, -10, 10, 20, 30)
+_ROLL_TICKS = (-60, -45, -30, -20, -10, 0, 10, 20, 30, 45, 60)
+
+
+def _rotate(points: np.ndarray, angle: float) -> np.ndarray:
+    c, s_ = np.cos(angle), np.sin(angle)
+    return points @ np.array([[c, s_], [-s_, c]])
+
+
+def attitude_indicator(phi: float, theta: float, phi_c: float, theta_c: float) -> dict[str, np.ndarray]:
+    """Polylines (n, 2), in the view's axes, of an attitude indicator at bank ``phi`` and pitch ``theta``
+    (rad) with the commanded attitude (``phi_c``, ``theta_c``): the ground (below the horizon, a polygon), the
+    pitch ladder, the bank pointer, and the commanded horizon and bank pointer (keys ``ai_*``). The aircraft symbol is
+    fixed at the centre; the horizon lies ``PITCH_SCALE * theta`` below it and is turned by ``phi`` (a right
+    bank raises its right end, as a pilot sees the world turn)."""
+
+    def world(points):  # horizon-frame points (x along the horizon, y up from it) of an attitude
+        return lambda ph, th: _rotate(np.asarray(points, float) - [0.0, PITCH_SCALE * th], ph) + INDICATOR_CENTRE
+
+    out = {"ai_ground": world([(-4, 0), (4, 0), (4, -8), (-4, -8), (-4, 0)])(phi, theta)}
+    ladder = []
+    for deg in _RUNGS:
+        half = 0.32 if deg % 20 == 0 else 0.2
+        y = PITCH_SCALE * np.radians(deg)
+        ladder += [(-half, y), (half, y), (np.nan, np.nan)]
+    out["ai_ladder"] = world(ladder)(phi, theta)
+    out["ai_horizon"] = world([(-4, 0), (4, 0)])(phi, theta)
+    out["ai_horizon_c"] = world([(-4, 0), (4, 0)])(phi_c, theta_c)
+    r = INDICATOR_RADIUS
+    pointer = np.array([(0.0, 0.86 * r), (-0.07, 0.74 * r), (0.07, 0.74 * r), (0.0, 0.86 * r)])
+    out["ai_bank"] = _rotate(pointer, phi) + INDICATOR_CENTRE
+    out["ai_bank_c"] = _rotate(pointer, phi_c) + INDICATOR_CENTRE
+    return out
+
+
+def _indicator_static(ax) -> None:
+    """The indicator's fixed parts: the sky disc, the roll scale and the aircraft symbol's frame."""
+    from matplotlib.patches import Circle
+
+    c, r = INDICATOR_CENTRE, INDICATOR_RADIUS
+    ax.add_patch(Circle(c, r, facecolor="#8fc3ea", edgecolor="k", lw=1.2, zorder=1, gid="ai_sky"))
+    for deg in _ROLL_TICKS:
+        a = np.radians(deg)
+        inner = 0.9 if deg % 30 == 0 else 0.94
+        tick = np.array([(0.0, inner * r), (0.0, r)]) @ np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        ax.plot(*(tick + c).T, color="k", lw=1.0, zorder=6)
+    ax.text(0.99, 0.02, "magenta: commanded", transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="m")
+
+
+def _draw_indicator(ax, phi, theta, phi_c, theta_c) -> None:
+    """Draw (or update in place) the indicator's moving parts, clipped to its disc."""
+    parts = attitude_indicator(phi, theta, phi_c, theta_c)
+    artists = {a.get_gid(): a for a in [*ax.get_lines(), *ax.patches]}
+    if "ai_ground" in artists:
+        artists["ai_ground"].set_xy(parts["ai_ground"])
+        for name in ("ai_ladder", "ai_horizon", "ai_horizon_c", "ai_bank", "ai_bank_c"):
+            artists[name].set_data(parts[name][:, 0], parts[name][:, 1])
+        return
+    from matplotlib.patches import Polygon
+
+    _indicator_static(ax)
+    disc = artists.get("ai_sky") or next(p for p in ax.patches if p.get_gid() == "ai_sky")
+    ground = Polygon(parts["ai_ground"], closed=True, facecolor="#a9784f", edgecolor="none", zorder=2, gid="ai_ground")
+    ax.add_patch(ground)
+    ground.set_clip_path(disc)
+    styles = {
+        "ai_ladder": {"color": "w", "lw": 1.0, "zorder": 3},
+        "ai_horizon": {"color": "w", "lw": 1.6, "zorder": 3},
+        "ai_horizon_c": {"color": "m", "lw": 1.6, "ls": "--", "zorder": 4},
+        "ai_bank": {"color": "k", "lw": 1.2, "zorder": 6},
+        "ai_bank_c": {"color": "m", "lw": 1.6, "zorder": 6},
+    }
+    for name, style in styles.items():
+        (line,) = ax.plot(parts[name][:, 0], parts[name][:, 1], gid=name, **style)
+        if name in ("ai_ladder", "ai_horizon", "ai_horizon_c"):
+            line.set_clip_path(disc)
+    c = INDICATOR_CENTRE
+    symbol = np.array([(-0.55, 0.0), (-0.18, 0.0), (-0.08, -0.08), (0.0, 0.0), (0.08, -0.08), (0.18, 0.0), (0.55, 0.0)])
+    ax.plot(*(symbol + c).T, color="#f5c400", lw=2.6, zorder=5, gid="ai_symbol")
+    ax.plot(*(symbol + c).T, color="k", lw=0.8, zorder=5, gid="ai_symbol_edge")
+
+
+def commanded_attitude(task: str, x, reference) -> tuple[float, float]:
+    """The commanded (phi_c, theta_c) of an outer loop at one sample (rad): the commanded outputs where the
+    task commands them, else the aircraft's own (the p task commands p, the (phi, alpha, beta) task no
+    theta)."""
+    phi, theta = float(x[5]), float(x[6])
+    if reference is None:
+        return phi, theta
+    ref = np.asarray(reference)
+    if task == "phi_theta_beta":
+        return float(ref[0]), float(ref[1])
+    if task == "phi_alpha_beta":
+        return float(ref[0]), theta
+    return phi, theta
+
+
 _VIEW_STYLE = {
     "horizon": {"color": "0.7", "lw": 0.8, "ls": "--"},
     "fuselage": {"color": "k", "lw": 2.5},
@@ -156,9 +261,13 @@ _VIEW_STYLE = {
 }
 
 
-def draw_aircraft(ax, phi, theta, alpha, beta, u) -> None:
-    """Draw (or, on an axes it was drawn on, update in place) the aircraft view."""
-    segments = aircraft_segments(phi, theta, alpha, beta, u)
+def draw_aircraft(ax, phi, theta, alpha, beta, u, commanded=None) -> None:
+    """Draw (or, on an axes it was drawn on, update in place) the aircraft view: the attitude indicator
+    (``attitude_indicator``, the commanded attitude ``commanded`` = (phi_c, theta_c) in magenta; the
+    aircraft's own where None) and beside it the aircraft from a chase camera, its surfaces and velocity."""
+    phi_c, theta_c = (phi, theta) if commanded is None else commanded
+    _draw_indicator(ax, phi, theta, phi_c, theta_c)
+    segments = {k: v * VIEW_SCALE + VIEW_OFFSET for k, v in aircraft_segments(phi, theta, alpha, beta, u).items()}
     lines = {line.get_gid(): line for line in ax.get_lines()}
     if "fuselage" in lines:
         for name, xy in segments.items():
@@ -167,7 +276,7 @@ def draw_aircraft(ax, phi, theta, alpha, beta, u) -> None:
     for name, xy in segments.items():
         ax.plot(xy[:, 0], xy[:, 1], gid=name, **_VIEW_STYLE[name])
     ax.set_xlim(-2.6, 2.6)
-    ax.set_ylim(-2.0, 2.0)
+    ax.set_ylim(-1.55, 1.15)
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
@@ -200,7 +309,7 @@ def panel_series(x, u, yc, tracking_error, task: str, reference=None, tasks=None
     return panels
 
 
-def _caption_panel(ax, x, u, title: str, view: bool) -> None:
+def _caption_panel(ax, x, u, title: str, view: bool, commanded=None) -> None:
     """The sixth panel: the caption, or the aircraft at the run's last sample under the caption."""
     if not view:
         if ax.texts:
@@ -210,7 +319,7 @@ def _caption_panel(ax, x, u, title: str, view: bool) -> None:
             ax.text(0.0, 0.5, title, fontsize=12, va="center", wrap=True)
         return
     last = np.asarray(x)[-1]
-    draw_aircraft(ax, last[5], last[6], last[3], last[4], np.asarray(u)[-1])
+    draw_aircraft(ax, last[5], last[6], last[3], last[4], np.asarray(u)[-1], commanded)
     ax.set_title(title, fontsize=9)
 
 
@@ -260,7 +369,11 @@ def time_history_figure(
             axes[4].plot(t2, d(u2[:, i]), color=f"C{i}", **style)
         axes[2].plot(t2, d(x2[:, 5]), color="C0", label=f"phi ({label})", **style)
         axes[3].plot(t2, d(x2[:, 3]), color="C0", label=f"alpha ({label})", **style)
-    _caption_panel(axes[5], x, u, title, view)
+    commanded = None
+    if view and reference is not None:
+        active = TASKS[int(np.asarray(tasks)[-1])] if task == "sequence" else task
+        commanded = commanded_attitude(active, np.asarray(x)[-1], np.asarray(reference)[-1])
+    _caption_panel(axes[5], x, u, title, view, commanded)
     for ax in axes[:5]:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="upper right" if fast else "best")  # "best" searches: slow for frames
@@ -326,9 +439,10 @@ class LiveFigure:
         FigureCanvasAgg(self.fig)
         self._artists = []
         for ax in self.fig.axes:
-            for line in ax.get_lines():
-                line.set_animated(True)
-                self._artists.append((ax, line))
+            moving = [*ax.get_lines(), *(p for p in ax.patches if p.get_gid() == "ai_ground")]
+            for artist in sorted(moving, key=lambda a: a.get_zorder()):  # drawn over the background in order
+                artist.set_animated(True)
+                self._artists.append((ax, artist))
         view = self.fig.axes[5]
         self._clock = view.text(0.02, 0.02, "", transform=view.transAxes, fontsize=9, animated=True)
         self._artists.append((view, self._clock))
@@ -352,12 +466,14 @@ class LiveFigure:
         series = panel_series(x, u, yc, err, self.task, ref, tasks)
         t0 = float(t[0])
         key = [(t0, t0 + max(self.window, float(t[-1]) - t0))]
-        for ax, panel in zip(axes, series, strict=False):
+        for ax, panel in zip(axes[:5], series, strict=True):
             for line, (y, _, _) in zip(ax.get_lines(), panel, strict=True):
                 line.set_data(t, y)
         for panel, floor in zip(series, FRAME_FLOORS, strict=True):
             key.append(nice_limits(np.concatenate([y for y, _, _ in panel]), floor))
-        draw_aircraft(axes[5], last_x[5], last_x[6], last_x[3], last_x[4], last_u)
+        active = TASKS[int(np.asarray(tasks)[-1])] if tasks is not None else self.task
+        commanded = commanded_attitude(active, last_x, np.asarray(ref)[-1])
+        draw_aircraft(axes[5], last_x[5], last_x[6], last_x[3], last_x[4], last_u, commanded)
         flying = "" if tasks is None else f", flying {TASKS[int(np.asarray(tasks)[-1])].replace('_', ' ')}"
         self._clock.set_text(f"t = {t_now:.2f} s{flying}")
         canvas = self.fig.canvas

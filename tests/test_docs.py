@@ -46,11 +46,18 @@ def test_the_env_card_is_the_docstring():
     assert report.env_card() in (ROOT / "docs" / "env.md").read_text()
 
 
-def test_the_headline_table_reads_the_suite_json():
-    suite = json.loads((ROOT / "docs" / "results" / "suite.json").read_text())
+def test_the_headline_reads_the_benchmark_json():
+    """Per task, the README's headline shows the best agent and the best non-learned method of
+    docs/results/benchmark.json (by IQM score, picked here from the record's own aggregates)."""
+    results = json.loads((ROOT / "docs" / "results" / "benchmark.json").read_text())
     readme = (ROOT / "README.md").read_text()
-    for method, r in suite["methods"].items():
-        assert f"| {report.label(method)} | {r['rms_error_deg']:.4g} " in readme
+    for task, agg in results["aggregates"]["tasks"].items():
+        for kind, tag in (("agent", "agent"), ("non_learned", "non-learned")):
+            names = [n for n in agg["methods"] if results["methods"][n]["kind"] == kind]
+            if not names:
+                continue
+            best = min(names, key=lambda n: agg["methods"][n]["iqm"])
+            assert f"| {task} | `{best}` ({tag}) | {agg['methods'][best]['iqm']:.3g} [" in readme, (task, best)
 
 
 def test_readme_is_a_short_front_door():

@@ -195,3 +195,33 @@ def test_the_kernels_count_no_references(tmp_path):
     assert "NRT_" not in uncounted.inspect_llvm(uncounted.signatures[0])
     low, high = jit.TESTED_NUMBA
     assert low <= tuple(int(v) for v in numba.__version__.split(".")[:2]) < high
+
+
+def test_a_first_compile_is_announced_once_on_a_terminal(monkeypatch, capsys):
+    """A kernel this process has compiled is not cold (numba's own record of it); a cold one is announced
+    once, on a terminal only."""
+    import io
+
+    import numpy as np
+
+    from inversion_gym import jit
+    from inversion_gym.envs import ManeuverEnv
+    from inversion_gym.envs.kernel import step_single
+
+    env = ManeuverEnv()
+    env.reset(seed=0)
+    env.step(np.zeros(3))
+    assert step_single.overloads and not jit.is_cold(step_single)
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(jit, "is_cold", lambda dispatcher: True)
+    monkeypatch.setattr(jit, "_announced", [False])
+    monkeypatch.setattr(jit.sys, "stderr", Terminal())
+    assert jit.announce_compile(step_single) and not jit.announce_compile(step_single)
+    assert "compiling the env's numba kernels" in jit.sys.stderr.getvalue()
+    monkeypatch.setattr(jit, "_announced", [False])
+    monkeypatch.setattr(jit.sys, "stderr", io.StringIO())  # a pipe or a log file: nothing said
+    assert not jit.announce_compile(step_single)

@@ -91,3 +91,57 @@ def test_the_trace_keeps_the_most_recent_samples_in_order():
     np.testing.assert_array_equal(t, [r[0] for r in rows[-kept:]])
     np.testing.assert_array_equal(ref, [r[17:20] for r in rows[-kept:]])
     assert trace[-1][0] == rows[-1][0]
+
+
+# ---- the attitude indicator ------------------------------------------------------------------------------
+def _angle_of(line: np.ndarray) -> float:
+    d = line[-1] - line[0]
+    return float(np.arctan2(d[1], d[0]))
+
+
+@pytest.mark.parametrize("phi_deg", [-75.0, -30.0, 0.0, 20.0, 60.0])
+def test_the_indicators_horizon_turns_as_the_pilot_sees_the_earths(phi_deg):
+    """At zero pitch the horizon, as seen along the body x axis (screen right = body y, up = -body z), makes
+    the angle the earth's east axis makes there: body_to_earth's rotation, independent of the indicator."""
+    from inversion_gym.plotting import attitude_indicator, body_to_earth
+
+    phi = np.radians(phi_deg)
+    east_in_body = body_to_earth(phi, 0.0).T @ np.array([0.0, 1.0, 0.0])
+    seen = np.arctan2(-east_in_body[2], east_in_body[1])
+    drawn = _angle_of(attitude_indicator(phi, 0.0, phi, 0.0)["ai_horizon"])
+    assert drawn == pytest.approx(seen, abs=1e-12)
+
+
+@pytest.mark.parametrize("theta_deg", [-25.0, -5.0, 5.0, 30.0])
+def test_the_indicators_horizon_lies_below_the_nose_by_its_elevation(theta_deg):
+    """Wings level, the horizon lies the nose's elevation (from body_to_earth) below the aircraft symbol, on
+    the pitch scale, and the symbol is on the sky side exactly when the nose is above the horizon."""
+    from matplotlib.path import Path as MplPath
+
+    from inversion_gym.plotting import INDICATOR_CENTRE, PITCH_SCALE, attitude_indicator, body_to_earth
+
+    theta = np.radians(theta_deg)
+    nose = body_to_earth(0.0, theta) @ np.array([1.0, 0.0, 0.0])
+    elevation = np.arcsin(-nose[2])
+    parts = attitude_indicator(0.0, theta, 0.0, theta)
+    assert INDICATOR_CENTRE[1] - parts["ai_horizon"][0, 1] == pytest.approx(PITCH_SCALE * elevation, abs=1e-12)
+    in_ground = MplPath(parts["ai_ground"]).contains_point(INDICATOR_CENTRE)
+    assert in_ground == (elevation < 0)
+
+
+@pytest.mark.parametrize("task", ["phi_alpha_beta", "phi_theta_beta", "p_alpha_beta"])
+def test_the_commanded_horizon_is_the_actual_one_when_the_outputs_are_on_command(task):
+    """A reference equal to the task's outputs (OUTPUT_INDEX) draws the commanded horizon on the actual one;
+    a commanded bank 10 deg more turns it by 10 deg where the task commands the bank."""
+    from inversion_gym.inversion import OUTPUT_INDEX, task_index
+    from inversion_gym.plotting import attitude_indicator, commanded_attitude
+
+    x = np.radians([5.0, 2.0, -1.0, 6.0, 1.0, 35.0, 12.0])
+    ref = x[OUTPUT_INDEX[task_index(task)]]
+    parts = attitude_indicator(x[5], x[6], *commanded_attitude(task, x, ref))
+    np.testing.assert_allclose(parts["ai_horizon_c"], parts["ai_horizon"], atol=1e-12)
+    turned = ref.copy()
+    turned[0] += np.radians(10.0)
+    phi_c, _ = commanded_attitude(task, x, turned)
+    expected = 10.0 if task != "p_alpha_beta" else 0.0  # the p task commands the roll rate, not the bank
+    assert np.degrees(phi_c - x[5]) == pytest.approx(expected, abs=1e-9)

@@ -8,6 +8,7 @@ from gymnasium import spaces
 
 from .. import validation
 from ..inversion import tracked_slots
+from ..jit import announce_compile
 from .batch import EpisodeBatch, info_from_out
 from .config import EnvConfig, draw_episode
 from .kernel import step_single
@@ -265,9 +266,11 @@ class ManeuverEnv(gym.Env):
       ``control_dt * action_repeat`` no longer than ``duration``); beyond it the argument is a ValueError
       naming it, within it the output is finite.
     * ``render_mode``: ``"rgb_array"`` returns the episode so far (at least its last 10,000 samples, at
-      most ``RENDER_HISTORY`` = 20,000) as paper-style time histories with the commanded outputs, beside a
-      view of the aircraft at the present sample (its attitude from phi and theta seen by a chase camera,
-      the velocity vector from alpha and beta, the surfaces' deflections drawn 3x); ``"human"`` shows them
+      most ``RENDER_HISTORY`` = 20,000) as paper-style time histories with the commanded outputs, beside an
+      attitude indicator (the horizon and pitch ladder against a fixed aircraft symbol, the bank pointer,
+      and in magenta the commanded attitude: the horizon the aircraft would see on command) and the
+      aircraft seen by a chase camera (its attitude, the velocity vector from alpha and beta, the surfaces'
+      deflections drawn 3x), with the time and, in a sequence, the loop flying; ``"human"`` shows them
       in a matplotlib window. ``metadata["render_fps"]`` is the agent's rate, 1 / (control_dt *
       action_repeat), so that gymnasium's ``RecordVideo`` (``pip install moviepy``, in the ``[video]``
       extra) plays an episode in real time; frames after the first are blitted (``plotting.LiveFigure``).
@@ -295,6 +298,7 @@ class ManeuverEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid choices are {self.metadata['render_modes']}")
         self.config = EnvConfig.from_kwargs(**kwargs)
+        announce_compile(step_single)  # a fresh install or a new code version compiles the kernels once
         self.render_mode = render_mode
         # frames at the agent's rate: a recorded video (gymnasium's RecordVideo) plays in real time
         step = self.config.control_dt * self.config.action_repeat

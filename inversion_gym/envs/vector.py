@@ -9,8 +9,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .. import validation
+from ..jit import announce_compile
 from .batch import INFO_ARRAYS, INFO_FINAL_ARRAYS, EpisodeBatch
 from .config import EnvConfig, draw_episode
+from .kernel import step_serial
 from .layout import OBS_CLIP, OUT, TERMINATION_REASONS, S
 from .maneuver import ManeuverEnv, check_action
 
@@ -71,6 +73,7 @@ class ManeuverVectorEnv(VectorEnv):
         if render_mode is not None:
             raise ValueError("ManeuverVectorEnv does not render; use a single ManeuverEnv with render_mode")
         self.config = EnvConfig.from_kwargs(**kwargs)
+        announce_compile(step_serial)  # a fresh install or a new code version compiles the kernels once
         self.num_envs = int(num_envs)
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.render_mode = None
