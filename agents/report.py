@@ -782,6 +782,43 @@ def leaderboard_headline(results: dict) -> str:
     return "\n".join(lines)
 
 
+def leaderboard_replication(first: dict, second: dict) -> str:
+    """Per task, the best agent and the best non-learned method (by IQM score) on two sets of draws, each
+    with its IQM against the best non-learned method of each cell, and the cells where an agent beats that
+    method (no more departures and a lower mean episode RMS) on both sets."""
+    lines = [
+        f"| task | method | IQM vs best non-learned, seed {first['seed']:,} | the same, seed {second['seed']:,} |",
+        "|---|---|---|---|",
+    ]
+    for task, agg in first["aggregates"]["tasks"].items():
+        other = second["aggregates"]["tasks"][task]
+        for kind in ("agent", "non_learned"):
+            names = [n for n in agg["methods"] if first["methods"][n]["kind"] == kind]
+            if names:
+                best = min(names, key=lambda n: agg["methods"][n]["iqm"])
+                a, b = agg["vs_best_non_learned"][best], other["vs_best_non_learned"][best]
+                label = _method_label(best, kind)
+                lines.append(
+                    f"| {task} | {label} | {a['iqm']:.3g} {ci(a['iqm_ci95'])} | {b['iqm']:.3g} {ci(b['iqm_ci95'])} |"
+                )
+    both = sorted(set(_agent_wins(first)) & set(_agent_wins(second)))
+    lines.append("")
+    wins = "; ".join(f"{t} {c}: `{n}`" for t, c, n in both) or "none"
+    lines.append(f"Cells where an agent beats the cell's best non-learned method on both sets: {wins}.")
+    return "\n".join(lines)
+
+
+def _agent_wins(results: dict) -> list[tuple[str, str, str]]:
+    out = []
+    for cell in results["cells"]:
+        best = cell["methods"][cell["best_non_learned"]]
+        for name, m in cell["methods"].items():
+            fewer = m["departures"] <= best["departures"]
+            if m["kind"] == "agent" and fewer and m["mean_episode_rms_error_deg"] < best["mean_episode_rms_error_deg"]:
+                out.append((cell["task"], cell["condition"], name))
+    return out
+
+
 def leaderboard_commands(results: dict) -> str:
     """The command that flies each row, and the tasks it is scored on."""
     lines = ["| method | tasks | command |", "|---|---|---|"]

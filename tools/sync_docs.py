@@ -111,6 +111,9 @@ RENDER = {
     "leaderboard-overall": lambda: report.leaderboard_overall(_benchmark()),
     "leaderboard-tasks": _leaderboard_tasks,
     "leaderboard-commands": lambda: report.leaderboard_commands(_benchmark()),
+    "leaderboard-replication": lambda: report.leaderboard_replication(
+        _benchmark(), _load(RESULTS / "benchmark_2.json")
+    ),
     "leaderboard-protocol": _protocol,
 }
 
