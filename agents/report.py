@@ -782,6 +782,20 @@ def leaderboard_headline(results: dict) -> str:
     return "\n".join(lines)
 
 
+def cold_start(r: dict) -> str:
+    """bench/cold_start.py's medians: the first make/reset/step and the main job, cold and warm."""
+    c, w, goals = r["first_step_cold"], r["first_step_warm"], r["goals"]
+    return (
+        f"First `gym.make`, `reset` and `step` from a fresh interpreter: {c['wall_s']:.1f} s with an empty numba "
+        f"cache (import {c['import_s']:.1f} s, make {c['make_s']:.1f} s, reset {c['reset_s']:.1f} s and step "
+        f"{c['step_s']:.1f} s, the last two compiling the kernels), {w['wall_s']:.1f} s warm (x "
+        f"{r['cold_over_warm_first_step']:.1f}); goal {goals['first_step_cold_s']:g} s. The main job "
+        f"(`evaluate.py paper`): {r['main_job_cold_s']:.1f} s cold, {r['main_job_warm_s']:.1f} s warm; goal "
+        f"{goals['main_job_cold_s']:g} s. Medians of {r['repeats']} runs on {r['cpus']} cores, load average "
+        f"{r['load_average_at_end'][0]:.1f} at the end (`bench/results/cold_start.json`)."
+    )
+
+
 def leaderboard_replication(first: dict, second: dict) -> str:
     """Per task, the best agent and the best non-learned method (by IQM score) on two sets of draws, each
     with its IQM against the best non-learned method of each cell, and the cells where an agent beats that

@@ -106,6 +106,7 @@ RENDER = {
     "seeds": lambda: report.seeds_docs_table(_load(RESULTS / "seeds.json"), "docs/results/seeds.json"),
     "optuna-study": lambda: report.optuna_study(_load(RESULTS / "optuna_study.json")),
     "video-timing": lambda: report.video_timing(_load(BENCH / "video_timing.json")),
+    "cold-start": lambda: report.cold_start(_load(BENCH / "cold_start.json")),
     "tried": lambda: READ.add(LEDGER) or ledger.tried_table(ledger.read(LEDGER)),
     "leaderboard-headline": lambda: report.leaderboard_headline(_benchmark()),
     "leaderboard-overall": lambda: report.leaderboard_overall(_benchmark()),
