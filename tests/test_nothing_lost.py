@@ -235,8 +235,10 @@ def test_the_suites_memory_grows_only_by_the_draws_results(monkeypatch):
 
 @pytest.mark.slow
 def test_an_interrupted_suite_stops_within_seconds(tmp_path):
-    warm = run_cli.run("evaluate.py", "suite", "--episodes", "2", "--no-plots")  # compiled (a fresh cache compiles
-    assert warm.returncode == 0, warm.stderr  # for seconds in C, where no signal is seen), so the flying is timed
+    # compiled first, with as many draws as the batched kernel's parallel step needs (a fresh cache compiles for
+    # seconds in C, where no signal is seen), so that it is the flying that is interrupted
+    warm = run_cli.run("evaluate.py", "suite", "--episodes", "64", "--no-plots")
+    assert warm.returncode == 0, warm.stderr
     proc = subprocess.Popen(
         [sys.executable, "evaluate.py", "suite", "--episodes", "50000", "--no-plots"],
         cwd=ROOT,
