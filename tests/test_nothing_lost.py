@@ -245,6 +245,8 @@ def test_an_interrupted_suite_stops_within_seconds(tmp_path):
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
+        # Ctrl-C reaches it as in a terminal (a background job's children start with SIGINT ignored)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     time.sleep(8.0)
     sent = time.perf_counter()
