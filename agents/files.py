@@ -25,6 +25,12 @@ def _umask() -> int:
     return mask
 
 
+def read_only(path: Path) -> bool:
+    """Whether ``path`` exists and its user may not replace it: by its access or by its mode bits (root may
+    write any file, and a mode of 444 still says not to)."""
+    return path.exists() and not (os.access(path, os.W_OK) and path.stat().st_mode & 0o222)
+
+
 @contextlib.contextmanager
 def atomic_file(path: str | Path):
     """Yield a temporary path beside ``path`` (same folder and suffix) to write; on success it replaces
@@ -32,8 +38,8 @@ def atomic_file(path: str | Path):
     removed and ``path`` keeps what it held. A file the user cannot write is refused, not replaced
     (``PermissionError``)."""
     path = Path(path)
-    if path.exists() and not (os.access(path, os.W_OK) and path.stat().st_mode & 0o222):
-        raise PermissionError(f"{path} is read-only; it is not replaced")  # by its mode too (root may write)
+    if read_only(path):
+        raise PermissionError(f"{path} is read-only; it is not replaced")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
     os.close(fd)
@@ -96,7 +102,7 @@ def output_file(path: str | Path, flag: str) -> Path:
     path = Path(path)
     if path.is_dir():
         raise CLIError(f"{flag}: {path} is a folder; give a file path")
-    if path.exists() and not (os.access(path, os.W_OK) and path.stat().st_mode & 0o222):
+    if read_only(path):
         raise CLIError(f"{flag}: {path} is read-only; it is not replaced")
     _writable_ancestor(path, flag)
     return path

@@ -81,15 +81,17 @@ def is_cold(dispatcher) -> bool:
         return False
 
 
-_announced = [False]
+_announced = [False]  # whether this process has looked (and said so where the kernels were cold)
 
 
 def announce_compile(dispatcher) -> bool:
     """Say once per process, on stderr where it is a terminal, that the env's kernels are compiling (a fresh
     install or a new code version; about 30 s of CPU, cached afterwards). Returns whether it said so."""
-    if _announced[0] or not sys.stderr.isatty() or not is_cold(dispatcher):
+    if _announced[0]:
         return False
-    _announced[0] = True
+    _announced[0] = True  # looked at once per process: later envs read no cache index
+    if not sys.stderr.isatty() or not is_cold(dispatcher):
+        return False
     where = getattr(getattr(dispatcher, "_cache", None), "cache_path", "numba's cache")
     print(
         f"inversion_gym: compiling the env's numba kernels for this code version (once; about 30 s of CPU, "

@@ -185,18 +185,21 @@ def attitude_indicator(phi: float, theta: float, phi_c: float, theta_c: float) -
     return out
 
 
-def _indicator_static(ax) -> None:
-    """The indicator's fixed parts: the sky disc, the roll scale and the aircraft symbol's frame."""
+def _indicator_static(ax):
+    """The indicator's fixed parts, the sky disc (returned: the moving parts are clipped to it) and the roll
+    scale."""
     from matplotlib.patches import Circle
 
     c, r = INDICATOR_CENTRE, INDICATOR_RADIUS
-    ax.add_patch(Circle(c, r, facecolor="#8fc3ea", edgecolor="k", lw=1.2, zorder=1, gid="ai_sky"))
+    disc = Circle(c, r, facecolor="#8fc3ea", edgecolor="k", lw=1.2, zorder=1, gid="ai_sky")
+    ax.add_patch(disc)
     for deg in _ROLL_TICKS:
         a = np.radians(deg)
         inner = 0.9 if deg % 30 == 0 else 0.94
-        tick = np.array([(0.0, inner * r), (0.0, r)]) @ np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        tick = _rotate(np.array([(0.0, inner * r), (0.0, r)]), -a)
         ax.plot(*(tick + c).T, color="k", lw=1.0, zorder=6)
     ax.text(0.99, 0.02, "magenta: commanded", transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="m")
+    return disc
 
 
 def _draw_indicator(ax, phi, theta, phi_c, theta_c) -> None:
@@ -210,8 +213,7 @@ def _draw_indicator(ax, phi, theta, phi_c, theta_c) -> None:
         return
     from matplotlib.patches import Polygon
 
-    _indicator_static(ax)
-    disc = artists.get("ai_sky") or next(p for p in ax.patches if p.get_gid() == "ai_sky")
+    disc = _indicator_static(ax)
     ground = Polygon(parts["ai_ground"], closed=True, facecolor="#a9784f", edgecolor="none", zorder=2, gid="ai_ground")
     ax.add_patch(ground)
     ground.set_clip_path(disc)
