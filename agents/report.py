@@ -783,13 +783,19 @@ def leaderboard_headline(results: dict) -> str:
 
 
 def cold_start(r: dict) -> str:
-    """bench/cold_start.py's medians: the first make/reset/step and the main job, cold and warm."""
-    c, w, goals = r["first_step_cold"], r["first_step_warm"], r["goals"]
+    """bench/cold_start.py's medians: the first make/reset/step (a fresh install flying interpreted while
+    its kernels compile in the background, warm, and compiled in the process) and the main job."""
+    c, w, i, goals = r["first_step_cold"], r["first_step_warm"], r["first_step_cold_inline"], r["goals"]
     return (
-        f"First `gym.make`, `reset` and `step` from a fresh interpreter: {c['wall_s']:.1f} s with an empty numba "
-        f"cache (import {c['import_s']:.1f} s, make {c['make_s']:.1f} s, reset {c['reset_s']:.1f} s and step "
-        f"{c['step_s']:.1f} s, the last two compiling the kernels), {w['wall_s']:.1f} s warm (x "
-        f"{r['cold_over_warm_first_step']:.1f}); goal {goals['first_step_cold_s']:g} s. The main job "
+        f"First `gym.make`, `reset` and `step` from a fresh interpreter with an empty numba cache: "
+        f"{c['first_step_s']:.2f} s (import {c['import_s']:.2f} s, make {c['make_s']:.2f} s, reset "
+        f"{c['reset_s']:.3f} s, step {c['step_s']:.3f} s); goal {goals['first_step_cold_s']:g} s. Its next steps "
+        f"took {c['next_steps_ms']:.1f} ms each, interpreted, and the compiled kernels took over "
+        f"{c['compiled_after_s']:.1f} s after the interpreter started (its first compiled step "
+        f"{c['first_compiled_step_s']:.2f} s, loading them). Warm: {w['first_step_s']:.2f} s, then "
+        f"{w['next_steps_ms']:.3f} ms a step. Compiled in the process instead "
+        f"(`INVERSION_GYM_BACKGROUND_COMPILE=0`): {i['first_step_s']:.1f} s (reset {i['reset_s']:.1f} s, step "
+        f"{i['step_s']:.1f} s), x {r['inline_over_cold_first_step']:.1f} the fresh install's. The main job "
         f"(`evaluate.py paper`): {r['main_job_cold_s']:.1f} s cold, {r['main_job_warm_s']:.1f} s warm; goal "
         f"{goals['main_job_cold_s']:g} s. Medians of {r['repeats']} runs on {r['cpus']} cores, load average "
         f"{r['load_average_at_end'][0]:.1f} at the end (`bench/results/cold_start.json`)."

@@ -2,14 +2,31 @@
 the stamp their compiled cache is kept under."""
 
 import hashlib
+import os
+import subprocess
 import sys
+import types
 from pathlib import Path
 
 import numba
+import numpy as np
 from numba import njit
 from numba.core import caching
+from numba.core.registry import CPUDispatcher
 
-__all__ = ["kernel", "OPTIONS", "TESTED_NUMBA", "PACKAGE_STAMP", "package_stamp", "is_cold", "announce_compile"]
+__all__ = [
+    "kernel",
+    "OPTIONS",
+    "TESTED_NUMBA",
+    "PACKAGE_STAMP",
+    "package_stamp",
+    "is_cold",
+    "announce_compile",
+    "interpreted",
+    "Tiered",
+    "BackgroundCompile",
+    "BACKGROUND_ENV",
+]
 
 #: Scalar kernels: compiled once and cached, numpy's error model (no division checks), and no reference
 #: counting of array views (numba's private ``_nrt`` option). The kernels never allocate and every array they
@@ -100,3 +117,104 @@ def announce_compile(dispatcher) -> bool:
         flush=True,
     )
     return True
+
+
+# ---- the first steps of a fresh install: interpreted while a background process compiles ---------------
+#: Set to 0 to compile a fresh install's kernels in the calling process instead (the first call then waits).
+BACKGROUND_ENV = "INVERSION_GYM_BACKGROUND_COMPILE"
+
+_interpreted: dict = {}
+
+
+def interpreted(dispatcher):
+    """The plain-Python function of a kernel, calling the plain-Python functions of the kernels it calls:
+    the same source run by the interpreter (numba's ``prange`` is ``range`` there). Memoized."""
+    if not isinstance(dispatcher, CPUDispatcher):
+        return dispatcher
+    if dispatcher in _interpreted:
+        return _interpreted[dispatcher]
+    py = dispatcher.py_func
+    scope: dict = {}
+    function = types.FunctionType(py.__code__, scope, py.__name__, py.__defaults__, py.__closure__)
+    _interpreted[dispatcher] = function
+    for name, value in py.__globals__.items():
+        scope[name] = interpreted(value) if isinstance(value, CPUDispatcher) else value
+    return function
+
+
+class BackgroundCompile:
+    """One process per interpreter that compiles the kernels into numba's cache (``python -m module``),
+    started where ``probe`` is cold. ``compiling()`` says whether it still runs: while it does, the
+    ``Tiered`` kernels run interpreted; once it has ended they load the compiled kernels from the cache (or,
+    if it failed, compile them in this process as before). Off with ``INVERSION_GYM_BACKGROUND_COMPILE=0``."""
+
+    def __init__(self, module: str, probe):
+        self.module, self.probe = module, probe
+        self._looked = False
+        self._process: subprocess.Popen | None = None
+
+    def compiling(self) -> bool:
+        if self._process is None:
+            if self._looked:
+                return False
+            self._looked = True
+            if os.environ.get(BACKGROUND_ENV, "1") == "0" or not is_cold(self.probe):
+                return False
+            try:
+                self._process = subprocess.Popen(
+                    [sys.executable, "-m", self.module],
+                    stdin=subprocess.DEVNULL,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            except OSError:  # no process to spare: compile here
+                return False
+            _announce(
+                f"inversion_gym: compiling the env's numba kernels in a background process (once for this code "
+                f"version; about 30 s of CPU, then cached in {_cache_path(self.probe)}); until then the env runs "
+                f"the same kernels interpreted"
+            )
+        if self._process.poll() is None:
+            return True
+        self._process = None
+        return False
+
+
+class Tiered:
+    """A kernel called from Python: interpreted while ``background`` compiles (``interpreted``; every array
+    argument is copied first and restored should the interpreter raise, e.g. a math domain error numba
+    would turn into a NaN, and the compiled kernel is then called instead), compiled otherwise. ``promote``:
+    the positions of read-only float32 arguments, read as float64 in the interpreter as numba does."""
+
+    def __init__(self, dispatcher, background: BackgroundCompile, promote: tuple[int, ...] = ()):
+        self.dispatcher, self.background, self.promote = dispatcher, background, promote
+        self._compiled = False
+
+    def __call__(self, *args):
+        if not self._compiled:
+            if self.background.compiling():
+                return self._interpret(args)
+            self._compiled = True  # compiled from now on
+        return self.dispatcher(*args)
+
+    def _interpret(self, args):
+        saved = [a.copy() if isinstance(a, np.ndarray) else None for a in args]
+        call = [np.asarray(a, np.float64) if i in self.promote else a for i, a in enumerate(args)]
+        try:
+            with np.errstate(all="ignore"):
+                return interpreted(self.dispatcher)(*call)
+        except Exception:  # numba's semantics differ here: the compiled kernel on the restored arguments
+            for a, copy in zip(args, saved, strict=True):
+                if copy is not None:
+                    a[...] = copy
+            self._compiled = True
+            return self.dispatcher(*args)
+
+
+def _cache_path(dispatcher) -> str:
+    return getattr(getattr(dispatcher, "_cache", None), "cache_path", "numba's cache")
+
+
+def _announce(message: str) -> None:
+    if sys.stderr.isatty():
+        print(message, file=sys.stderr, flush=True)

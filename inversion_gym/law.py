@@ -64,6 +64,7 @@ def law_at_sample(
     xi,
     commanded,
     refp,
+    t,
     tau,
     kappa,
     govern,
@@ -86,8 +87,8 @@ def law_at_sample(
     """The law at one sample (the module docstring's steps 1-6).
 
     In: the TASKS index ``task``; the state x as the law sees it, with sin, cos of phi and theta there; the
-    integrators xi; the commanded reference's values ``commanded`` (``RV``), the packed reference ``refp``
-    and the governor's (tau, kappa), which with the governor (and ``govern``) replace it; the design model
+    integrators xi; the commanded reference's values ``commanded`` (``RV``) at time t, the packed reference
+    ``refp`` and the governor's (tau, kappa), which with the governor (and ``govern``) replace it; the design model
     ``P``, ``gains`` (``GAINS``) and ``sat`` (``SAT``); whether the surface monitor has found the elevator
     out, and the measured surface positions (the elevator-out law reads them).
 
@@ -110,7 +111,7 @@ def law_at_sample(
         status, near_d, near_g = control_given_trig(
             task, x, xi, law_ref, P, gains, u, yc, ycd, xid, fd, sphi, cphi, sth, cth
         )
-    excess, held, target = saturation_response(u, sat)  # the law's command, before the allocation
+    excess, held, target = saturation_response(u, t - tau, sat)  # the law's command, before the allocation
     prioritized_allocation(u, x, P, sat)
     hold = held or protected or reconfigured
     if hold:
@@ -226,7 +227,8 @@ class InversionController:
     @governor_state.setter
     def governor_state(self, value) -> None:
         tau, kappa = (number(f"governor_state[{i}]", v) for i, v in enumerate(value))
-        self._governor = (tau, number("governor_state[1] (kappa)", kappa, low=0.0, high=1.0))
+        high = self.saturation.governor_kappa_max
+        self._governor = (tau, number("governor_state[1] (kappa)", kappa, low=0.0, high=high))
 
     @property
     def elevator_out(self) -> bool:
@@ -240,9 +242,10 @@ class InversionController:
         self._elevator_out = flag("elevator_out", value)
 
     # evaluation ---------------------------------------------------------------------------------
-    def _evaluate(self, x, commanded, xi, surfaces=None, govern: bool = True):
-        """The law at state x with the commanded reference values ``commanded`` (9,), governed with the
-        governor unless ``govern`` is False: (status, ControlOutput)."""
+    def _evaluate(self, x, t, commanded, xi, surfaces=None, govern: bool = True):
+        """The law at state x with the commanded reference values ``commanded`` (9,) at time t (None: the
+        references' own time tau), governed with the governor unless ``govern`` is False:
+        (status, ControlOutput)."""
         x = np.asarray(x, dtype=np.float64)
         if x.shape != (7,) or not np.all(np.isfinite(x)):
             raise ValueError(f"state x must be a finite array of shape (7,), got {x!r}")
@@ -262,6 +265,7 @@ class InversionController:
             xi,
             np.asarray(commanded, dtype=np.float64),
             self._refp,
+            tau if t is None else float(t),
             tau,
             kappa,
             govern,
@@ -304,7 +308,7 @@ class InversionController:
 
         Raises ``SingularSetError`` naming the set when D1, G1 or G2 is (near) singular.
         """
-        return self._checked(*self._evaluate(x, self._commanded(t), xi, surfaces), t)
+        return self._checked(*self._evaluate(x, t, self._commanded(t), xi, surfaces), t)
 
     def command_with_reference(self, x, reference_values, xi=None) -> ControlOutput:
         """Evaluate the law with the reference given as values: a (3, 3) array of the outputs'
@@ -312,11 +316,11 @@ class InversionController:
         ref = np.asarray(reference_values, dtype=np.float64)
         if ref.shape != (3, 3) or not np.all(np.isfinite(ref)):
             raise ValueError(f"reference values must be a finite (3, 3) array, got shape {ref.shape}")
-        return self._checked(*self._evaluate(x, ref.ravel(), xi, govern=False), None)
+        return self._checked(*self._evaluate(x, None, ref.ravel(), xi, govern=False), None)
 
     def margins(self, x, t: float = 0.0) -> dict:
         """Nearness of the state to the singular sets of the active law (1 at trim, 0 on the set)."""
-        return self._evaluate(x, self._commanded(t), None)[1].nearness
+        return self._evaluate(x, t, self._commanded(t), None)[1].nearness
 
     # command selector (Fig. 1) ------------------------------------------------------------------
     def switch(

@@ -55,6 +55,7 @@ def _law_at(task, t, s, refp, Pdesign, gains, sat, u, yc, ycd, xid):
         xi,
         commanded,
         refp,
+        t,
         tau,
         kappa,
         True,

@@ -79,6 +79,19 @@ def test_the_readme_snippets_run():
     assert namespace["summary"]["episodes"] == 20 and namespace["action"].shape == (3,)
 
 
+@pytest.mark.parametrize("page", sorted(p.name for p in (ROOT / "docs").glob("*.md") if "```python" in p.read_text()))
+def test_the_docs_snippets_run(page, tmp_path, monkeypatch):
+    """Each page's Python blocks, in order and in one namespace, in an empty folder (what they write goes
+    there)."""
+    text = (ROOT / "docs" / page).read_text()
+    code = "\n".join(re.findall(r"```python\n(.*?)```", text, re.S))
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(code, page, "exec"), namespace)
+    assert "env" in namespace
+    namespace["env"].close()
+
+
 def test_the_ledger_follows_its_schema_and_the_tried_table_is_drawn_from_it():
     entries = ledger.read(ROOT / "docs" / "ledger.jsonl")
     assert len(entries) > 40

@@ -1,16 +1,18 @@
 """Every shell command of the README and docs/: each parses with the CLI it names (a flag the docs show
-and the code no longer takes fails here), and the README's own run at their smallest size."""
+and the code no longer takes fails here), and each runs, at its smallest size, in a sandbox."""
 
 import argparse
+import contextlib
+import filecmp
+import io
 import re
 import shlex
+import shutil
 from pathlib import Path
 
 import pytest
 from inversion_gym.agents import cli as project_cli
 from inversion_gym.agents import dagger, ensemble, selection
-
-from tests import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -94,34 +96,166 @@ def test_every_documented_command_parses(page, command, monkeypatch):
             pytest.fail(f"{page}: {command}: the CLI refused it (exit {exc.code})")
 
 
-def _readme(command_start: str) -> list[str]:
-    hits = [shlex.split(c)[1:] for p, c in COMMANDS if p == "README.md" and c.startswith(command_start)]
-    assert hits, command_start
-    return hits[0]
+# ---- every documented command runs, at its smallest ---------------------------------------------------
+#: The documented placeholders: files the sandbox holds under their names, copies of shipped agents (the
+#: seed runs of one recipe are copies of one zip).
+PLACEHOLDERS = {
+    "path/to/agent.zip": "sac_residual_p_alpha_beta.zip",
+    "RUN1.zip": "sac_residual_phi_alpha_beta.zip",
+    "RUN2.zip": "sac_residual_phi_alpha_beta.zip",
+    "RUN3.zip": "sac_residual_phi_alpha_beta.zip",
+    "A.zip": "sac_direct_phi_alpha_beta.zip",
+    "B.zip": "sac_direct_phi_alpha_beta.zip",
+}
+#: Run elsewhere: the test command itself, and the docs' generator (``test_docs`` runs it on every block).
+ELSEWHERE = ("python -m pytest", "python tools/sync_docs.py")
+#: Per CLI and subcommand, the flags set to their smallest (a flag the command has keeps its place).
+SMALLEST = {
+    "train.py": {
+        "-n": 64,
+        "--eval-freq": 32,
+        "--eval-episodes": 1,
+        "--n-eval-envs": 1,
+        "--save-freq": 32,
+        "--n-envs": 2,
+        "--n-trials": 1,
+        "--n-evaluations": 1,
+    },
+    "suite": {"--episodes": 2, "--video-episodes": 1},
+    "seeds": {"--episodes": 2},
+    "enjoy": {"--episodes": 1},
+    "benchmark": {"--episodes": 1, "--workers": 1},
+    "inversion_gym.agents.selection": {"--episodes": 2},
+    "inversion_gym.agents.dagger": {
+        "--iterations": 1,
+        "--episodes": 1,
+        "--validation-episodes": 1,
+        "--epochs": 1,
+        "--workers": 1,
+    },
+}
+#: The smallest training: a short buffer and warm-up, and behaviour cloning on a few samples where the
+#: recipe clones (``pretrain``).
+SMALL_HYPERPARAMS = ["buffer_size:2000", "learning_starts:16", "batch_size:16", "gradient_steps:1"]
+SMALL_PRETRAIN = "pretrain:{expert: incremental, samples: 64, epochs: 1, anchor_steps: 1}"
+ALIASES = {"-n": ("--n-timesteps", "--timesteps"), "--hyperparams": ("-params",)}
 
 
-def _smaller(args: list[str], **values) -> list[str]:
-    """``args`` with each ``--flag value`` of ``values`` (underscores for dashes) replaced."""
-    args = list(args)
-    for flag, value in values.items():
-        flag = "--" + flag.replace("_", "-")
-        if flag in args:
-            args[args.index(flag) + 1] = str(value)
+def _set(args: list[str], flag: str, value) -> list[str]:
+    """``args`` with ``flag``'s value (or an alias's) set to ``value``, appended where it has none."""
+    for name in (flag, *ALIASES.get(flag, ())):
+        if name in args:
+            args[args.index(name) + 1] = str(value)
+            return args
+    return args + [flag, str(value)]
+
+
+def _extend(args: list[str], flag: str, items: list[str]) -> list[str]:
+    """``items`` added to a many-valued ``flag`` (after its values where the command has it)."""
+    for name in (flag, *ALIASES.get(flag, ())):
+        if name in args:
+            i = args.index(name) + 1
+            while i < len(args) and not args[i].startswith("-"):
+                i += 1
+            return args[:i] + items + args[i:]
+    return args + [flag, *items]
+
+
+def smallest(command: str, sandbox: Path) -> tuple[str, list[str]]:
+    """The documented command as run here: its CLI and arguments, placeholders filled, brace lists
+    expanded to the files the run before it made, and its sizes at their smallest."""
+    name, args = _target(shlex.split(command))
+    expanded = []
+    for a in args:
+        braces = re.fullmatch(r"(.*)\{(\d+)\.\.(\d+)\}(.*)", a)
+        if braces:  # a shell brace list of a run's files: those this smaller run wrote
+            head, _, _, tail = braces.groups()
+            expanded += sorted(str(p.relative_to(sandbox)) for p in sandbox.glob(f"{head}*{tail}"))
         else:
-            args += [flag, str(value)]
-    return args
+            expanded.append(a)
+    args = expanded
+    key = name if name != "evaluate.py" else args[0]
+    for flag, value in SMALLEST.get(key, {}).items():
+        if flag in ("--n-trials", "--n-evaluations") and "-optimize" not in args:
+            continue
+        if flag == "--video-episodes" and "--video" not in args:
+            continue
+        args = _set(args, flag, value)
+    if key == "benchmark" and "--tasks" not in args:  # an agent's own task (the ceiling: test_benchmark)
+        args += ["--tasks", "p_alpha_beta"]
+    if name == "train.py":
+        conf = args[args.index("--conf-file") + 1] if "--conf-file" in args else None
+        extra = SMALL_HYPERPARAMS + ([SMALL_PRETRAIN] if conf and "pretrain:" in (ROOT / conf).read_text() else [])
+        args = _extend(args, "--hyperparams", extra) + ["--no-progress"]
+    return name, args
+
+
+def _sandbox(tmp_path: Path) -> Path:
+    """A folder that looks like the repository to the commands: the recipes, copies of the shipped agents
+    (a command that writes one writes the copy) and the folders the docs write to."""
+    (tmp_path / "agents").mkdir()
+    (tmp_path / "agents" / "hyperparams").symlink_to(ROOT / "agents" / "hyperparams")
+    shutil.copytree(ROOT / "agents" / "pretrained", tmp_path / "agents" / "pretrained")
+    for folder in ("docs/results", "docs/figures", "results", "figures", "logs"):
+        (tmp_path / folder).mkdir(parents=True)
+    for placeholder, shipped in PLACEHOLDERS.items():
+        (tmp_path / placeholder).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(ROOT / "agents" / "pretrained" / shipped, tmp_path / placeholder)
+    return tmp_path
+
+
+def _run(name: str, args: list[str], cwd: Path) -> tuple[int, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), contextlib.chdir(cwd):
+        try:
+            code = MAINS[name](args)
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+    return code or 0, err.getvalue()[-2000:]
+
+
+PAGES_WITH_COMMANDS = sorted({p for p, c in COMMANDS if not c.startswith(ELSEWHERE)})
 
 
 @pytest.mark.slow
-def test_the_readmes_evaluate_commands_run_at_their_smallest(tmp_path):
-    enjoy = _smaller(_readme("python evaluate.py enjoy"), episodes=1, video=tmp_path / "gifs")
-    proc = cli.run(*enjoy, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    assert list((tmp_path / "gifs").glob("*.gif"))
-    suite = _smaller(_readme("python evaluate.py suite --agent"), episodes=2) + ["--no-plots"]
-    proc = cli.run(*suite, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    sequence = _smaller(_readme("python evaluate.py suite --task sequence"), episodes=1, video=tmp_path / "mp4")
-    proc = cli.run(*sequence, "--video-episodes", "1", "--no-plots", cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    assert len(list((tmp_path / "mp4").glob("*.mp4"))) >= 1
+@pytest.mark.parametrize("page", PAGES_WITH_COMMANDS)
+def test_every_documented_command_runs_at_its_smallest(page, tmp_path):
+    """The page's commands in their order (a run a later command reads is made by an earlier one), each at
+    its smallest size, in a sandbox: every one exits 0."""
+    sandbox = _sandbox(tmp_path)
+    failures = []
+    for _, command in [(p, c) for p, c in COMMANDS if p == page and not c.startswith(ELSEWHERE)]:
+        name, args = smallest(command, sandbox)
+        code, err = _run(name, args, sandbox)
+        if code != 0:
+            failures.append(f"{command}\n  ran as {name} {shlex.join(args)}\n  exit {code}: {err}")
+    assert not failures, "\n".join(failures)
+    if page == "README.md":  # the enjoy GIFs and the sequence's MP4s, into the README's videos/
+        assert list((sandbox / "videos").glob("*.gif")) and list((sandbox / "videos").glob("*.mp4"))
+    assert filecmp.cmp(
+        ROOT / "agents" / "pretrained" / "sac_residual_p_alpha_beta.zip",
+        sandbox / "agents" / "pretrained" / "sac_residual_p_alpha_beta.zip",
+        shallow=False,
+    )
+
+
+def test_the_smallest_run_keeps_the_command_and_only_shrinks_it(tmp_path):
+    name, args = smallest(
+        "python train.py --algo sac --env InversionGym/PhiAlphaBeta-v0 -n 200000 --seed 0 --hyperparams "
+        'learning_rate:0.0003 "policy_kwargs:{net_arch: [128, 128]}" --eval-freq 25000',
+        tmp_path,
+    )
+    assert name == "train.py"
+    assert args[: args.index("-n") + 2] == ["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0", "-n", "64"]
+    hp = args.index("--hyperparams")
+    assert args[hp + 1 : hp + 3] == ["learning_rate:0.0003", "policy_kwargs:{net_arch: [128, 128]}"]
+    assert "buffer_size:2000" in args and args[args.index("--eval-freq") + 1] == "32"
+    assert not any(a.startswith("pretrain:") for a in args)  # the command's recipe clones nothing
+    (tmp_path / "logs" / "d").mkdir(parents=True)
+    for i in (11, 12):
+        (tmp_path / "logs" / "d" / f"student_{i}.zip").touch()
+    name, args = smallest("python -m inversion_gym.agents.ensemble --out x.zip logs/d/student_{11..25}.zip", tmp_path)
+    assert args == ["--out", "x.zip", "logs/d/student_11.zip", "logs/d/student_12.zip"]
+    name, args = smallest("python evaluate.py benchmark --agent path/to/agent.zip --json my.json", tmp_path)
+    assert args[:3] == ["benchmark", "--agent", "path/to/agent.zip"]
+    assert args[args.index("--episodes") + 1] == "1" and args[args.index("--tasks") + 1] == "p_alpha_beta"

@@ -207,10 +207,11 @@ def test_a_first_compile_is_announced_once_on_a_terminal(monkeypatch, capsys):
     from inversion_gym import jit
     from inversion_gym.envs import ManeuverEnv
     from inversion_gym.envs.kernel import step_single
+    from inversion_gym.envs.layout import OUT
 
     env = ManeuverEnv()
     env.reset(seed=0)
-    env.step(np.zeros(3))
+    step_single(env._s, env._c, env._g, np.zeros(3), np.empty(36, np.float32), np.empty(OUT.size), env._w)
     assert step_single.overloads and not jit.is_cold(step_single)
 
     class Terminal(io.StringIO):

@@ -79,13 +79,57 @@ def test_anti_windup_holds_the_integrators_only_while_a_surface_saturates():
     assert all(not np.array_equal(a[3], b[3]) for a, b in zip(paper[:-1], paper[1:], strict=False))
 
 
+NO_CATCH_UP = {"governor": True, "governor_catch_up": 0.0}
+
+
 def test_governor_slows_the_reference_only_while_a_surface_saturates():
-    rows = fly(ManeuverEnv(saturation="governor", actuators="realistic"), 400, {"reference": HARD_ROLL})
+    rows = fly(ManeuverEnv(saturation=NO_CATCH_UP, actuators="realistic"), 400, {"reference": HARD_ROLL})
     lag = np.array([r[1]["t"] - r[1]["reference_time"] for r in rows])
     assert lag[0] == 0.0 and lag[-1] > 0.1  # the roll was slowed
-    assert np.all(np.diff(lag) >= -1e-12)  # tau never runs ahead of t
-    calm = fly(ManeuverEnv(saturation="governor", actuators="realistic"), 400, {"scenario": "nominal"})
-    assert max(abs(r[1]["t"] - r[1]["reference_time"]) for r in calm) < 1e-9
+    assert np.all(np.diff(lag) >= -1e-12)  # without the catch-up tau never runs ahead of t
+    for sat in ("governor", NO_CATCH_UP):
+        calm = fly(ManeuverEnv(saturation=sat, actuators="realistic"), 400, {"scenario": "nominal"})
+        assert max(abs(r[1]["t"] - r[1]["reference_time"]) for r in calm) < 1e-9
+
+
+def test_the_governors_lag_decays_as_its_critically_damped_equation_says():
+    """Within the limits, kappa' = (1 + c lag - kappa) / T and lag' = 1 - kappa give T lag'' + lag' + c lag
+    = 0: the continuous closed loop's lag after its last saturated sample, by finite differences of
+    t - tau. Without the catch-up the lag stays."""
+    design = load_condition("I").design_model()
+    roll = Reference((0.0, D * 1.5, 0.0), (math.pi, D * 5, 0.0), 3.0)
+    lim = np.radians(Saturation().limits_deg)
+    h = 1e-3
+    for catch_up, stays in ((5.0, False), (0.0, True)):
+        sat = {"governor": True, "anti_windup": True, "governor_catch_up": catch_up}
+        r = simulate(design, design, "phi_alpha_beta", roll, duration=2.0, sample_dt=h, saturation=sat)
+        lag = r.t - r.tau
+        last = np.flatnonzero(np.any(np.abs(r.u) > lim, axis=1)).max()
+        assert 0.1 < r.t[last] < 1.0 and lag[last] > 5e-3  # the roll saturated, and the governor slowed it
+        if stays:
+            assert lag[-1] >= lag[last] and lag[-1] == pytest.approx(lag.max(), abs=1e-12)  # it never decreases
+            continue
+        window = slice(last + 20, last + 600)
+        d1 = (lag[2:] - lag[:-2])[window] / (2 * h)
+        d2 = (lag[2:] - 2 * lag[1:-1] + lag[:-2])[window] / h**2
+        residual = 0.05 * d2 + d1 + catch_up * lag[1:-1][window]
+        assert np.abs(residual).max() < 1e-3 * catch_up * lag[last]
+        assert abs(lag[-1]) < 1e-3 * lag[last]  # caught up
+
+
+def test_the_governor_keeps_up_under_gyro_noise():
+    """The nominal maneuver with the typical sensor set: the noisy command grazes the limits now and then.
+    Without the catch-up each graze adds to the references' lag and the governed law's error is far above
+    the anti-windup law's alone; with it the two are close."""
+
+    def nominal(sat):
+        env = ManeuverEnv(saturation=sat, actuators="realistic", sensor_noise="typical")
+        return fly(env, 2000, {"scenario": "nominal"})[-1][1]["rms_error_deg"]
+
+    alone = nominal("anti_windup")
+    caught_up = nominal("anti_windup+governor")
+    lagging = nominal({**NO_CATCH_UP, "anti_windup": True})
+    assert lagging > 1.5 * alone and caught_up < 1.1 * alone
 
 
 def test_the_score_is_against_the_commanded_maneuver():

@@ -11,7 +11,6 @@ import numpy as np
 
 from ..dynamics import SURFACES
 from ..inversion import TASKS, Gains, task_index
-from ..reference import reference_phase
 from ..scenarios import initial_state
 from ..turbulence import packed as turbulence_packed
 from . import kernel
@@ -118,7 +117,7 @@ class EpisodeBatch:
         c[C["design"]] = ep.design.array
         c[C["reference"]] = ep.reference.packed
         half = 0.5 * self.cfg.control_dt / self.cfg.substeps
-        reference_phase(c[C["reference"]], half, c[C["half_step"]])
+        kernel.TIERED["reference_phase"](c[C["reference"]], half, c[C["half_step"]])
         f = ep.fault
         c[C.fault_type : C.size] = 0.0
         if f is not None:
@@ -138,7 +137,7 @@ class EpisodeBatch:
         """Start the loaded episodes of ``rows``: their observations (N, obs_dim) and outputs written."""
         status = np.zeros(len(rows), dtype=np.int64)
         kobs = self._kernel_obs(obs)
-        kernel.reset_rows(self.S, self.C, self.G, kobs, out, rows, status)
+        kernel.TIERED["reset_rows"](self.S, self.C, self.G, kobs, out, rows, status)
         bad = np.flatnonzero(status)
         if bad.size:
             i = int(rows[bad[0]])
@@ -201,7 +200,7 @@ class EpisodeBatch:
         kept = slice(OBS_DIM, OBS_DIM + OBS_MISMATCH_SIZE * self.cfg.observe_mismatch)
         mismatch = kobs[due, kept].copy()  # the model mismatch does not depend on the loop
         status = np.zeros(len(due), dtype=np.int64)
-        kernel.resample_rows(self.S, self.C, self.G, kobs, out, due, status)
+        kernel.TIERED["resample_rows"](self.S, self.C, self.G, kobs, out, due, status)
         kobs[due, kept] = mismatch
         for i, st in zip(due, status, strict=True):
             if st:

@@ -4,7 +4,9 @@ run them over the rows of one env or a batch (one code path for 1 or N envs, num
 * ``step_single``: one env's rows; ``step_serial`` and ``step_parallel``: every row of a batch, one after the
   other or in parallel threads (numba's ``prange``); each refuses a non-finite action before doing anything;
 * ``reset_rows``: start the episodes of some rows (their x0 written in S already);
-* ``resample_rows``: after a sequence's switch, the law and the observation again at the same sample.
+* ``resample_rows``: after a sequence's switch, the law and the observation again at the same sample;
+* ``TIERED``: the entry points and the kernels the env calls from Python, as ``jit.Tiered``: while a fresh
+  install compiles them in a background process (``envs.compile``), the same source runs interpreted.
 """
 
 from __future__ import annotations
@@ -14,9 +16,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..dynamics import U
-from ..jit import kernel
-from ..reference import PHASE, REF, RV, reference_phase
+from ..dynamics import U, trig
+from ..jit import BackgroundCompile, Tiered, kernel
+from ..law import law_at_sample
+from ..reference import PHASE, REF, RV, reference_from_phase, reference_phase
 from ..saturation import SAT
 from .layout import NU, NX, NXI, OUT, C, G, S, W
 from .stages import (
@@ -48,7 +51,7 @@ from .stages import (
     write_stats,
 )
 
-__all__ = ["step_single", "step_serial", "step_parallel", "reset_rows", "resample_rows"]
+__all__ = ["step_single", "step_serial", "step_parallel", "reset_rows", "resample_rows", "BACKGROUND", "TIERED"]
 
 
 @kernel
@@ -220,3 +223,18 @@ def resample_rows(ss, cc, g, observations, outs, rows, status):
     for k in range(rows.shape[0]):
         n = rows[k]
         status[k] = resample_one(ss[n], cc[n], g, observations[n], outs[n], w)
+
+
+#: The background compile of a fresh install, started by the first tiered call where ``step_single`` is cold.
+BACKGROUND = BackgroundCompile("inversion_gym.envs.compile", step_single)
+#: The kernels the env calls from Python, tiered (``jit.Tiered``); the action (``step_single``'s fourth
+#: argument) may be float32, which numba reads as float64.
+TIERED = {
+    "step_single": Tiered(step_single, BACKGROUND, promote=(3,)),
+    "reset_rows": Tiered(reset_rows, BACKGROUND),
+    "resample_rows": Tiered(resample_rows, BACKGROUND),
+    "reference_phase": Tiered(reference_phase, BACKGROUND),
+    "reference_from_phase": Tiered(reference_from_phase, BACKGROUND),
+    "law_at_sample": Tiered(law_at_sample, BACKGROUND),
+    "trig": Tiered(trig, BACKGROUND),
+}

@@ -8,10 +8,9 @@ from gymnasium import spaces
 
 from .. import validation
 from ..inversion import tracked_slots
-from ..jit import announce_compile
 from .batch import EpisodeBatch, info_from_out
 from .config import EnvConfig, draw_episode
-from .kernel import step_single
+from .kernel import TIERED
 from .layout import OBS, OBS_CLIP, OBS_SCALE_TEXT, OUT, S, W
 
 __all__ = ["ManeuverEnv", "check_action", "RENDER_HISTORY"]
@@ -196,7 +195,7 @@ class ManeuverEnv(gym.Env):
 
     ```python
     gym.make("InversionGym/Maneuver-v0", task="phi_alpha_beta", uncertainty="none", spread=0.3,
-             action_mode="residual", actuators="ideal", render_mode=None, **more)
+             action_mode="residual", actuators="ideal", render_mode=None)  # and any argument below
     ```
 
     * ``task``: one of the three above. Per-task ids ``InversionGym/PhiAlphaBeta-v0``,
@@ -298,7 +297,6 @@ class ManeuverEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid choices are {self.metadata['render_modes']}")
         self.config = EnvConfig.from_kwargs(**kwargs)
-        announce_compile(step_single)  # a fresh install or a new code version compiles the kernels once
         self.render_mode = render_mode
         # frames at the agent's rate: a recorded video (gymnasium's RecordVideo) plays in real time
         step = self.config.control_dt * self.config.action_repeat
@@ -418,7 +416,7 @@ class ManeuverEnv(gym.Env):
         obs = np.empty(self.observation_space.shape, np.float32)
         out = np.empty(OUT.size)
         kobs = obs if self.config.sequence is None else np.empty(self.config.kernel_obs_dim, np.float32)
-        if not step_single(self._s, self._c, self._g, a, kobs, out, self._w):
+        if not TIERED["step_single"](self._s, self._c, self._g, a, kobs, out, self._w):
             raise ValueError(f"action must be finite, got {np.asarray(action).tolist()}")
         if self.config.sequence is not None:  # the selector: a due switch, then the sequence's entries
             if out[OUT.terminated] == 0.0 and out[OUT.truncated] == 0.0:

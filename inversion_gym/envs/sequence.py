@@ -22,12 +22,12 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ..dynamics import trig
 from ..inversion import GAINS, OUTPUT_INDEX, TASKS, task_index
-from ..law import bumpless_integrators, law_at_sample
-from ..reference import ROLL_RATE, RV, Reference, reference_from_phase, reference_phase
+from ..law import bumpless_integrators
+from ..reference import ROLL_RATE, RV, Reference
 from ..saturation import SAT
 from ..validation import choice, integer, number, numbers
+from .kernel import TIERED
 from .layout import NTASK, C, G, S
 
 __all__ = ["Phase", "SequenceSpec", "draw_phases", "phase_reference", "switch_row", "sequence_features"]
@@ -206,10 +206,10 @@ def switch_row(s: np.ndarray, c: np.ndarray, g: np.ndarray, phase: Phase, half: 
     ref = phase_reference(phase, x[OUTPUT_INDEX[task]], float(yc_old[0]), t0)
     packed = ref.packed
     c[C["reference"]] = packed
-    reference_phase(packed, half, c[C["half_step"]])
+    TIERED["reference_phase"](packed, half, c[C["half_step"]])
     s[S["phase"]] = (1.0, 1.0, 0.0, 1.0)  # tau = 0 of the new filters: the commanded maneuver starts now
     commanded = np.empty(RV.size)
-    reference_from_phase(packed, 1.0, 1.0, 0.0, 1.0, commanded)
+    TIERED["reference_from_phase"](packed, 1.0, 1.0, 0.0, 1.0, commanded)
     s[S["ref"]] = commanded
     s[S.task] = task
     xi = bumpless_row_integrators(s, c, g, task, x, yc_old)
@@ -226,16 +226,17 @@ def bumpless_row_integrators(s, c, g, task: int, x, yc_old) -> np.ndarray | None
     sat = np.ascontiguousarray(g[G["saturation"]])
     commanded, surfaces = s[S["ref"]].copy(), s[S["applied"]].copy()
     law_ref, u, yc, ycd, xid, fd = (np.empty(n) for n in (RV.size, 3, 3, 3, 4, 7))
-    tau, kappa, elevator_out = float(s[S.tau]), float(s[S.kappa]), bool(s[S.elevator_out] > 0.0)
-    sphi, cphi, sth, cth = trig(x)
+    now, tau, kappa, elevator_out = float(s[S.t]), float(s[S.tau]), float(s[S.kappa]), bool(s[S.elevator_out] > 0.0)
+    sphi, cphi, sth, cth = TIERED["trig"](x)
 
     def rate_command(xi) -> np.ndarray | None:
-        status = law_at_sample(
+        status = TIERED["law_at_sample"](
             task,
             x,
             xi,
             commanded,
             refp,
+            now,
             tau,
             kappa,
             True,

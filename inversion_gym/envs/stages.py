@@ -397,6 +397,7 @@ def evaluate_law(s, c, g, w):
         s[S.xi : S.xi + NXI],
         s[S.ref : S.ref + RV.size],
         c[C.reference : C.reference + REF.size],
+        s[S.t],
         s[S.tau],
         s[S.kappa],
         True,

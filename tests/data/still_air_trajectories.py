@@ -14,7 +14,12 @@ import inversion_gym  # noqa: F401
 
 CONFIGS = {
     "default_uniform_realistic": dict(uncertainty="uniform", actuators="realistic"),
-    "governed": dict(uncertainty="uniform", actuators="realistic", saturation="anti_windup+governor"),
+    # the governor as recorded, before its catch-up (``Saturation.governor_catch_up``) existed
+    "governed": dict(
+        uncertainty="uniform",
+        actuators="realistic",
+        saturation={"anti_windup": True, "governor": True, "governor_catch_up": 0.0},
+    ),
     "p_task_gated": dict(
         task="p_alpha_beta", uncertainty="uniform", observe_mismatch=True, residual_gate_deg_s2=(1.0, 5.0)
     ),
