@@ -227,8 +227,7 @@ class InversionController:
     @governor_state.setter
     def governor_state(self, value) -> None:
         tau, kappa = (number(f"governor_state[{i}]", v) for i, v in enumerate(value))
-        high = self.saturation.governor_kappa_max
-        self._governor = (tau, number("governor_state[1] (kappa)", kappa, low=0.0, high=high))
+        self._governor = (tau, number("governor_state[1] (kappa)", kappa, low=0.0, high=2.0))
 
     @property
     def elevator_out(self) -> bool:

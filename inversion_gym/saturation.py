@@ -11,15 +11,18 @@ aircraft than the law's own design model:
 * a **reference governor** that slows the Eq. (40) filter while the surfaces saturate: the references run
   on their own time tau, ``tau' = kappa``, and kappa follows ``kappa* = clip(1 - gain (e - 1), 0, 1)``
   with time constant ``T``, ``kappa' = (kappa* - kappa) / T``. The law flies ``z_c(tau)`` with the
-  derivatives ``kappa z_c'(tau)`` and ``kappa^2 z_c''(tau)``. Once the surfaces are back within their
-  limits the references catch up with the commanded time: kappa* is the governor's target times
-  ``max(1 + c (t - tau), 0)``, at most ``kappa_max`` (``governor_catch_up`` c, 1/s;
-  ``governor_kappa_max``), so that a lag the governor built decays instead of staying for the rest of the
-  maneuver (under gyro noise the command grazes a limit now and then, and each graze would add to it).
-  Within the limits the lag then obeys ``T lag'' + lag' + c lag = 0``: the default c = 1 / (4 T) = 5 /s
-  is its critical damping, the fastest decay without overshoot. c = 0 is the governor without the
-  catch-up. Without saturation kappa stays 1, tau = t and the law is the paper's. The maneuver is still
-  scored against the commanded ``z_c(t)``;
+  derivatives ``kappa z_c'(tau)`` and ``kappa^2 z_c''(tau)``. A small lag is then caught up: kappa*
+  is the governor's target times ``1 + c lag max(1 - |lag| / L, 0)``, lag = t - tau (``governor_catch_up``
+  c = 5 /s, ``governor_catch_up_lag`` L = 0.05 s). Under gyro noise the command grazes a limit now and
+  then, and without the catch-up each graze adds a few ms to a lag that stays for the rest of the
+  maneuver (the nominal maneuver's error with the typical sensor set: 0.254 deg against 0.148 for the
+  anti-windup law alone; with the catch-up 0.157). Within the limits a small lag obeys
+  ``T lag'' + lag' + c lag = 0``, critically damped at c = 1 / (4 T). A lag beyond L, what a roll beyond
+  the aileron's authority builds, is left as it is: catching it up re-accelerates a roll the aircraft
+  could not fly (on 100 validation draws of the full (phi, alpha, beta) envelope, catching up every lag
+  raised the departures from 1 to 5, L = 0.2 s to 4, L = 0.05 s left them at 1). c = 0 is the governor
+  without the catch-up. Without saturation kappa stays 1, tau = t and the law is the paper's. The
+  maneuver is still scored against the commanded ``z_c(t)``;
 * **prioritized allocation** of the lateral surfaces: Eq. (6) solves the (p, r) rows of D1 for
   (aileron, rudder) together, so the rudder it commands assumes the aileron's yawing moment at the
   commanded aileron. Where that aileron is beyond its limit the aircraft gets the limit instead, and the
@@ -128,7 +131,7 @@ SAT = Layout(
         ("governor_gain", 1, "the governor's gain"),
         ("governor_time_constant", 1, "its time constant T, s"),
         ("governor_catch_up", 1, "c, the rate at which tau catches up with t within the limits, 1/s"),
-        ("governor_kappa_max", 1, "the largest kappa while it catches up"),
+        ("governor_catch_up_lag", 1, "L, the lag beyond which it does not catch up, s"),
         ("allocation", 1, "1 with the prioritized allocation"),
         ("attitude", 1, "1 with the pitch-attitude protection"),
         ("theta_on", 1, "theta_on, rad"),
@@ -160,7 +163,7 @@ class Saturation:
     governor_gain: float = 1.0
     governor_time_constant: float = 0.05
     governor_catch_up: float = 5.0
-    governor_kappa_max: float = 1.5
+    governor_catch_up_lag: float = 0.05
     allocation: bool = False
     attitude: bool = False
     theta_on_deg: float = 70.0
@@ -220,8 +223,8 @@ class Saturation:
         object.__setattr__(self, "governor_time_constant", tc)
         catch_up = number("Saturation.governor_catch_up", self.governor_catch_up, low=0.0, high=1e3)
         object.__setattr__(self, "governor_catch_up", catch_up)
-        kappa_max = number("Saturation.governor_kappa_max", self.governor_kappa_max, low=1.0, high=10.0)
-        object.__setattr__(self, "governor_kappa_max", kappa_max)
+        small = number("Saturation.governor_catch_up_lag", self.governor_catch_up_lag, low=0.0, low_open=True, high=1e3)
+        object.__setattr__(self, "governor_catch_up_lag", small)
 
     @property
     def active(self) -> bool:
@@ -241,7 +244,7 @@ class Saturation:
         out[SAT.governor_gain] = self.governor_gain
         out[SAT.governor_time_constant] = self.governor_time_constant
         out[SAT.governor_catch_up] = self.governor_catch_up
-        out[SAT.governor_kappa_max] = self.governor_kappa_max
+        out[SAT.governor_catch_up_lag] = self.governor_catch_up_lag
         out[SAT.theta_on] = math.radians(self.theta_on_deg)
         out[SAT.attitude_gain] = self.attitude_gain
         for name in ("beta_hold", "alpha_band", "alpha_rate", "roll_rate_max", "monitor_tol"):
@@ -292,10 +295,11 @@ def command_excess(u, sat):
 def governor_target(excess, lag, sat):
     """kappa* at the command excess e and the references' lag ``t - tau`` (s): the governor's
     ``clip(1 - gain (e - 1), 0, 1)`` (1 within the limits, 0 at e >= 1 + 1 / gain) times the catch-up
-    ``max(1 + c lag, 0)``, at most kappa_max. Continuous in e and lag (a jump at e = 1 would chatter);
+    ``1 + c lag max(1 - lag / L, 0)`` of a lag below L. Continuous in e and lag (a jump would chatter);
     with c = 0 it is the governor's alone."""
     slow = 1.0 if not excess > 1.0 else max(1.0 - sat[SAT.governor_gain] * (excess - 1.0), 0.0)
-    return min(slow * max(1.0 + sat[SAT.governor_catch_up] * lag, 0.0), sat[SAT.governor_kappa_max])
+    small = sat[SAT.governor_catch_up_lag]
+    return slow * (1.0 + sat[SAT.governor_catch_up] * lag * max(1.0 - abs(lag) / small, 0.0))
 
 
 @kernel

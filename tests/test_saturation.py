@@ -93,9 +93,9 @@ def test_governor_slows_the_reference_only_while_a_surface_saturates():
 
 
 def test_the_governors_lag_decays_as_its_critically_damped_equation_says():
-    """Within the limits, kappa' = (1 + c lag - kappa) / T and lag' = 1 - kappa give T lag'' + lag' + c lag
-    = 0: the continuous closed loop's lag after its last saturated sample, by finite differences of
-    t - tau. Without the catch-up the lag stays."""
+    """Within the limits, kappa' = (1 + c lag (1 - lag / L) - kappa) / T and lag' = 1 - kappa give
+    T lag'' + lag' + c lag (1 - lag / L) = 0 for a lag below L: the continuous closed loop's lag after its
+    last saturated sample, by finite differences of t - tau. Without the catch-up the lag stays."""
     design = load_condition("I").design_model()
     roll = Reference((0.0, D * 1.5, 0.0), (math.pi, D * 5, 0.0), 3.0)
     lim = np.radians(Saturation().limits_deg)
@@ -112,7 +112,10 @@ def test_the_governors_lag_decays_as_its_critically_damped_equation_says():
         window = slice(last + 20, last + 600)
         d1 = (lag[2:] - lag[:-2])[window] / (2 * h)
         d2 = (lag[2:] - 2 * lag[1:-1] + lag[:-2])[window] / h**2
-        residual = 0.05 * d2 + d1 + catch_up * lag[1:-1][window]
+        small = Saturation().governor_catch_up_lag
+        assert lag[last] < small
+        mid = lag[1:-1][window]
+        residual = 0.05 * d2 + d1 + catch_up * mid * (1.0 - np.abs(mid) / small)
         assert np.abs(residual).max() < 1e-3 * catch_up * lag[last]
         assert abs(lag[-1]) < 1e-3 * lag[last]  # caught up
 
