@@ -26,6 +26,7 @@ __all__ = [
     "Tiered",
     "BackgroundCompile",
     "BACKGROUND_ENV",
+    "cache_path",
 ]
 
 #: Scalar kernels: compiled once and cached, numpy's error model (no division checks), and no reference
@@ -109,12 +110,9 @@ def announce_compile(dispatcher) -> bool:
     _announced[0] = True  # looked at once per process: later envs read no cache index
     if not sys.stderr.isatty() or not is_cold(dispatcher):
         return False
-    where = getattr(getattr(dispatcher, "_cache", None), "cache_path", "numba's cache")
-    print(
+    _announce(
         f"inversion_gym: compiling the env's numba kernels for this code version (once; about 30 s of CPU, "
-        f"then cached in {where})",
-        file=sys.stderr,
-        flush=True,
+        f"then cached in {cache_path(dispatcher)})"
     )
     return True
 
@@ -171,7 +169,7 @@ class BackgroundCompile:
                 return False
             _announce(
                 f"inversion_gym: compiling the env's numba kernels in a background process (once for this code "
-                f"version; about 30 s of CPU, then cached in {_cache_path(self.probe)}); until then the env runs "
+                f"version; about 30 s of CPU, then cached in {cache_path(self.probe)}); until then the env runs "
                 f"the same kernels interpreted"
             )
         if self._process.poll() is None:
@@ -211,8 +209,9 @@ class Tiered:
             return self.dispatcher(*args)
 
 
-def _cache_path(dispatcher) -> str:
-    return getattr(getattr(dispatcher, "_cache", None), "cache_path", "numba's cache")
+def cache_path(dispatcher, default: str | None = "numba's cache") -> str | None:
+    """The folder numba caches ``dispatcher`` in (``default`` where its cache cannot be read)."""
+    return getattr(getattr(dispatcher, "_cache", None), "cache_path", default)
 
 
 def _announce(message: str) -> None:

@@ -227,7 +227,9 @@ class InversionController:
     @governor_state.setter
     def governor_state(self, value) -> None:
         tau, kappa = (number(f"governor_state[{i}]", v) for i, v in enumerate(value))
-        self._governor = (tau, number("governor_state[1] (kappa)", kappa, low=0.0, high=2.0))
+        sat = self.saturation  # kappa* is at most 1 + c L / 4 (saturation.governor_target)
+        high = 1.0 + sat.governor_catch_up * sat.governor_catch_up_lag / 4.0
+        self._governor = (tau, number("governor_state[1] (kappa)", kappa, low=0.0, high=high))
 
     @property
     def elevator_out(self) -> bool:

@@ -295,8 +295,8 @@ def command_excess(u, sat):
 def governor_target(excess, lag, sat):
     """kappa* at the command excess e and the references' lag ``t - tau`` (s): the governor's
     ``clip(1 - gain (e - 1), 0, 1)`` (1 within the limits, 0 at e >= 1 + 1 / gain) times the catch-up
-    ``1 + c lag max(1 - lag / L, 0)`` of a lag below L. Continuous in e and lag (a jump would chatter);
-    with c = 0 it is the governor's alone."""
+    ``1 + c lag max(1 - |lag| / L, 0)`` of a lag below L (at most 1 + c L / 4). Continuous in e and lag
+    (a jump would chatter); with c = 0 it is the governor's alone."""
     slow = 1.0 if not excess > 1.0 else max(1.0 - sat[SAT.governor_gain] * (excess - 1.0), 0.0)
     small = sat[SAT.governor_catch_up_lag]
     return slow * (1.0 + sat[SAT.governor_catch_up] * lag * max(1.0 - abs(lag) / small, 0.0))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..jit import BACKGROUND_ENV, is_cold
+from ..jit import BACKGROUND_ENV, cache_path, is_cold
 from . import kernel
 from .batch import EpisodeBatch
 from .config import EnvConfig, draw_episode
@@ -45,7 +45,7 @@ def compile_single_env() -> None:
 
 
 def _lock_path() -> Path:
-    cache = getattr(getattr(kernel.step_single, "_cache", None), "cache_path", None)
+    cache = cache_path(kernel.step_single, None)
     folder = Path(cache) if cache and os.access(cache, os.W_OK) else Path(tempfile.gettempdir())
     return folder / "inversion_gym-compile.lock"
 
