@@ -383,6 +383,12 @@ def _non_learned_job(job) -> tuple[str, str, dict]:
     return name, cell.key, run_cell(_law_method(name), cell, seeds, scored)
 
 
+def _flown_here(job) -> tuple[str, str, dict]:
+    """A non-learned row flown in this process (``workers`` 1: no pool, the process's own threads)."""
+    name, cell, seeds, scored = job
+    return name, cell.key, run_cell(_law_method(name), cell, seeds, scored)
+
+
 def run_benchmark(
     protocol: Protocol,
     agents: list[tuple[str, Method, tuple[str, ...], str]],
@@ -398,12 +404,12 @@ def run_benchmark(
     conditions: list[str] | None = None,
 ) -> dict:
     """Fly the protocol: every cell of ``tasks`` (all by default) with the non-learned rows (the protocol's,
-    and ``baselines``; in ``workers`` processes), the ceiling where the protocol has it (``ceiling``; its draws
-    in ``workers`` processes; with ``ceiling="cached"`` only the cells its cache holds, the record listing
-    them), and each agent ``(name, method, its tasks, the command that flies it)`` on its
-    tasks' cells (in this process). ``progress(done, total, what)`` hears each row; ``reps`` is the bootstrap's
-    replications; ``conditions`` narrows the cells (development; the record says which were flown). Returns the results
-    record (``evaluate.py benchmark --json``)."""
+    and ``baselines``; in ``workers`` processes, or in this one with ``workers`` 1), the ceiling where the
+    protocol has it (``ceiling``; its draws in ``workers`` processes; with ``ceiling="cached"`` only the cells
+    its cache holds, the record listing them), and each agent ``(name, method, its tasks, the command that
+    flies it)`` on its tasks' cells (in this process). ``progress(done, total, what)`` hears each row;
+    ``reps`` is the bootstrap's replications; ``conditions`` narrows the cells (development; the record says
+    which were flown). Returns the results record (``evaluate.py benchmark --json``)."""
     tasks = list(protocol.tasks) if tasks is None else list(tasks)
     episodes = int(protocol.draws["episodes"]) if episodes is None else int(episodes)
     seed = int(protocol.draws["test_seed"]) if seed is None else int(seed)
@@ -446,8 +452,9 @@ def run_benchmark(
                 jobs.append((e.name, cell, seeds, protocol.scored_task(cell.task)))
     if jobs:
         by_key = {c.key: c for c in cells}
-        with Pool(min(workers, len(jobs))) as pool:
-            for name, key, row in pool.imap_unordered(_non_learned_job, jobs):
+        with Pool(min(workers, len(jobs))) if workers > 1 else contextlib.nullcontext() as pool:
+            flown = pool.imap_unordered(_non_learned_job, jobs) if pool is not None else map(_flown_here, jobs)
+            for name, key, row in flown:
                 p = path("non_learned", by_key[key], name)
                 if p is not None:
                     write_text_atomic(p, json.dumps(row, allow_nan=False))
@@ -549,11 +556,12 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
 
 def agent_tasks(protocol: Protocol, meta: dict) -> tuple[str, ...]:
     """The protocol's tasks an agent is scored on: its own task's (both (phi, alpha, beta) envelopes for a
-    (phi, alpha, beta) agent), or every task for an agent trained on maneuver sequences."""
+    (phi, alpha, beta) agent), or the sequences for an agent trained on maneuver sequences (its observation
+    holds the sequence's entries, which a single task's env does not write)."""
     kwargs = meta.get("env_kwargs") or {}
     env_id = meta.get("env_id")
     spec = gym.spec(env_id).kwargs if env_id in gym.registry else {}
     if kwargs.get("sequence", spec.get("sequence")) is not None:
-        return tuple(protocol.tasks)
+        return tuple(t for t, settings in protocol.tasks.items() if settings.get("sequence") is not None)
     task = kwargs.get("task") or spec.get("task") or "phi_alpha_beta"
     return tuple(t for t, settings in protocol.tasks.items() if settings.get("task") == task)

@@ -9,7 +9,10 @@ argument or an interrupted cloning leaves no folder behind. ``hyperparameters_op
 A run folder holds the final model ``{env}.zip``, ``best_model.zip`` (on held-out evaluation draws),
 checkpoints ``rl_model_{steps}_steps.zip`` (and, with ``--save-replay-buffer``, the SAC/TD3 replay buffers),
 ``pretrained.zip`` (the actor behaviour-cloned from an expert before RL, with the ``pretrain``
-hyperparameter), ``config.yml``, ``args.yml`` and ``evaluations.npz``.
+hyperparameter), ``config.yml``, ``args.yml`` and ``evaluations.npz``; with the recipe's ``select``, the
+checkpoint chosen on the benchmark's validation draws (``selected_model.zip``, ``selection.json``: see
+``agents.validation``). A recipe's ``conditions`` (the benchmark's condition names, or ``all``) trains on
+those conditions side by side (``envs.sb3.ConcatVecEnv``), ``n_envs`` shared among them.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Check
 from stable_baselines3.common.logger import HumanOutputFormat, Logger, configure
 from stable_baselines3.common.vec_env import VecMonitor
 
-from inversion_gym.envs.sb3 import make_sb3_vec_env
+from inversion_gym.envs.sb3 import make_sb3_concat_env, make_sb3_vec_env
 
 from .bc import ExpertAnchor, behaviour_clone, collect_expert_data
 from .checkpoints import ResumableEvalCallback, deferred_signals, load_history
@@ -253,11 +256,36 @@ def setup_hyperparams(args, resume: Path | None, config: dict | None = None) -> 
     return hyper
 
 
+def condition_parts(hyper) -> list[tuple[int, dict]] | None:
+    """With ``conditions``: each benchmark condition's share of the training envs and its env settings (the
+    run's, with the condition's turbulence, sensors and fault), else None."""
+    names = hyper.get("conditions")
+    if not names:
+        return None
+    from .benchmark import load_protocol
+
+    protocol = load_protocol()
+    share = hyper["n_envs"] // len(names)
+    parts = []
+    for name in names:
+        spec = protocol.conditions[name]
+        kwargs = {**hyper["env_kwargs"], **(spec.get("env") or {})}
+        if spec.get("fault"):
+            kwargs["fault"] = spec["fault"]
+        parts.append((share, kwargs))
+    return parts
+
+
 def create_envs(args, hyper):
-    """The training env and the evaluation env (its own seeds, reset to the same draws every evaluation)."""
+    """The training env (with ``conditions``, one part per benchmark condition side by side) and the evaluation
+    env (its own seeds, reset to the same draws every evaluation)."""
     kwargs = hyper["env_kwargs"]
+    parts = condition_parts(hyper)
     try:
-        env = VecMonitor(make_sb3_vec_env(args.env, n_envs=hyper["n_envs"], seed=args.seed, **kwargs))
+        if parts is not None:
+            env = VecMonitor(make_sb3_concat_env(args.env, parts, seed=args.seed))
+        else:
+            env = VecMonitor(make_sb3_vec_env(args.env, n_envs=hyper["n_envs"], seed=args.seed, **kwargs))
         eval_env = VecMonitor(
             make_sb3_vec_env(args.env, n_envs=args.n_eval_envs, reset_seed=args.seed + EVAL_SEED_OFFSET, **kwargs)
         )
@@ -373,6 +401,12 @@ def create_callbacks(args, hyper, model, eval_env, run_dir: Path, expert, histor
     warmup = int(hyper.get("warmup_steps", 0) or 0)
     if warmup > 0:
         callbacks.append(ActorWarmup(warmup, verbose=args.verbose))
+    select = hyper.get("select")
+    if select:
+        from .validation import BenchmarkSelection
+
+        meta = getattr(model, META_KEY)
+        callbacks.append(BenchmarkSelection(run_dir, meta, select["every"], select["episodes"], verbose=args.verbose))
     spec = hyper.get("pretrain") or {}
     if expert is not None and int(spec.get("anchor_steps", 0) or 0) > 0:
         callbacks.append(

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from inversion_gym.aircraft import load_condition
-from inversion_gym.dynamics import B, X
+from inversion_gym.dynamics import X
 from inversion_gym.envs.config import OBS_WIDTHS, SEQUENCE_OBS
 from inversion_gym.envs.layout import OBS, OBS_COMMAND_SIZE, OBS_DIM_MISMATCH, OBS_SCALE
+from inversion_gym.incremental import incremental_corrections
 
 __all__ = ["InversionExpert", "IncrementalExpert", "EXPERTS"]
 
@@ -72,15 +73,14 @@ class IncrementalExpert:
 
     def __init__(self, residual_scale_deg, design_condition: str = "I"):
         self.scale = np.radians(np.asarray(residual_scale_deg, dtype=float).reshape(3))
-        self._p = load_condition(design_condition).design_model()
+        self._p = load_condition(design_condition).design_model().array
 
     def correction(self, obs: np.ndarray) -> np.ndarray:
-        """The surface correction (rad), shape (N, 3), from observations (N, 39)."""
-        x = np.zeros((len(obs), 7))
-        x[:, X.alpha] = obs[:, _ALPHA].astype(float) * _SCALE[_ALPHA]  # B(x) depends on alpha alone
-        b = B(x, self._p)[:, :3, :]  # the (p, q, r) rows: D1 of Eq. (4)
+        """The surface correction (rad), shape (N, 3), from observations (N, 39), each entry within the
+        residual scale (``inversion_gym.incremental``, the env's ``incremental_deg`` law)."""
+        alpha = obs[:, _ALPHA].astype(float) * _SCALE[_ALPHA]  # B(x) depends on alpha alone
         mismatch = obs[:, _MISMATCH].astype(float) * _SCALE[_MISMATCH]
-        return -np.linalg.solve(b, mismatch[:, :, None])[:, :, 0]
+        return incremental_corrections(alpha, mismatch, self._p, self.scale)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)

@@ -34,6 +34,8 @@ SPECIAL_KEYS = (
     "warmup_steps",
     "initial_log_std",
     "pretrain",
+    "conditions",
+    "select",
 )
 PRETRAIN_KEYS = ("expert", "samples", "epochs", "learning_rate", "anchor_steps", "anchor_learning_rate")
 _ACTIVATIONS = {"relu": "ReLU", "tanh": "Tanh", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
@@ -140,11 +142,45 @@ def check_hyperparams(hyper: dict) -> None:
         _check_net_arch(kwargs["net_arch"])
     if not isinstance(hyper.get("env_kwargs") or {}, dict):
         raise CLIError(f"env_kwargs must be a mapping, got {hyper['env_kwargs']!r}")
+    _check_conditions(hyper)
+    _check_select(hyper)
     spec = hyper.get("pretrain")
     if isinstance(spec, dict):
         for key, (kind, bounds) in _PRETRAIN_RANGES.items():
             if key in spec:
                 spec[key] = _checked(f"pretrain.{key}", spec[key], kind, **bounds)
+
+
+def _check_conditions(hyper: dict) -> None:
+    """``conditions``: the benchmark protocol's condition names the training envs fly, side by side (``n_envs``
+    a multiple of their count), or ``all`` for every one of them."""
+    names = hyper.get("conditions")
+    if names is None:
+        return
+    from .benchmark import load_protocol
+
+    valid = list(load_protocol().conditions)
+    if names == "all":
+        names = hyper["conditions"] = valid
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise CLIError(f"hyperparameter conditions must be 'all' or a list of the protocol's {valid}, got {names!r}")
+    unknown = [n for n in names if n not in valid]
+    if unknown:
+        raise CLIError(f"hyperparameter conditions: unknown {unknown}; valid are {valid}")
+    n_envs = int(hyper.get("n_envs", 1))
+    if n_envs % len(names):
+        raise CLIError(f"n_envs {n_envs} must be a multiple of the {len(names)} training conditions")
+
+
+def _check_select(hyper: dict) -> None:
+    """``select``: ``{episodes, every}`` of the in-run selection on the benchmark's validation draws."""
+    spec = hyper.get("select")
+    if spec is None:
+        return
+    if not isinstance(spec, dict) or set(spec) - {"episodes", "every"}:
+        raise CLIError(f"hyperparameter select must be a mapping of episodes and every, got {spec!r}")
+    spec["episodes"] = _checked("select.episodes", spec.get("episodes", 20), "int", low=1, high=1000)
+    spec["every"] = _checked("select.every", spec.get("every", 50_000), "int", low=0)
 
 
 def policy_kwargs_from(raw) -> dict:

@@ -918,3 +918,42 @@ def benchmark_compute_figure(results: dict, path: Path) -> None:
     ax.grid(True, alpha=0.3, which="both")
     fig.tight_layout()
     fig.savefig(path)
+
+
+def learning_bases(r: dict) -> str:
+    """The bases an agent may fly on, with a zero action, on the benchmark's validation draws against each
+    cell's best non-learned controller (``docs/results/learning_bases.json``)."""
+    tasks = r["tasks"]
+    lines = [
+        "| base (zero action) | " + " | ".join(f"{t}: IQM vs best non-learned [95 % CI]" for t in tasks)
+        + " | departures | more than the cell's best non-learned |",
+        "|---|" + "---|" * len(tasks) + "---|---|",
+    ]
+    for name, row in r["bases"].items():
+        cells = " | ".join(f"{row['tasks'][t]['iqm']:.3g} {ci(row['tasks'][t]['iqm_ci95'])}" for t in tasks)
+        lines.append(f"| {row['label']} | {cells} | {row['departures']} | {row['excess_departures']} |")
+    lines += ["", f"{r['episodes']} validation draws a cell from seed {r['seed']:,} ({r['cells']} cells); source: "
+              "`docs/results/learning_bases.json`."]
+    return "\n".join(lines)
+
+
+def learning_runs(r: dict) -> str:
+    """Each training run's candidates on the validation draws, as the in-run selection scored them
+    (``docs/results/learning_runs.json``: the runs' ``selection.json`` records)."""
+    lines = [
+        "| run | steps | IQM vs best non-learned per task [95 % CI] | departures | more than the cell's best | "
+        "nominal within 5 % of the base | selected |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for run in r["runs"]:
+        for c in run["candidates"]:
+            per = "; ".join(f"{t} {v['iqm']:.3g} {ci(v['iqm_ci95'])}" for t, v in c["tasks"].items())
+            deps = sum(cell["departures"] for cell in c["cells"].values())
+            chosen = "yes" if c["steps"] == run["selected_steps"] else ""
+            nominal = "yes" if c["nominal_within_5_percent"] else "no"
+            lines.append(
+                f"| `{run['name']}` | {c['steps']:,} | {per} | {deps} | {c['excess_departures']} | {nominal} | {chosen} |"
+            )
+    lines += ["", f"{r['episodes']} validation draws a cell from seed {r['seed']:,}; source: "
+              "`docs/results/learning_runs.json`."]
+    return "\n".join(lines)

@@ -18,13 +18,73 @@ ENV_IDS = {
 #: The envs the shipped agents (``agents/pretrained``) were trained on, each under an id of its own, so that a
 #: zip flies with plain Stable-Baselines3 on ``gym.make`` of the id it records. "Authority": rolls to +-180 deg
 #: at lambda_c 1 to 1.5; "FullRoll": lambda_c 1 to 2; "Hedged": the anti-windup + governor law as the base;
-#: "Allocation": the prioritized allocation as the base; "Direct": the agent commands the surfaces.
+#: "Allocation": the prioritized allocation as the base; "Incremental": the base law with the incremental
+#: correction at every control sample (``incremental_deg``); "Direct": the agent commands the surfaces.
 _AGENT_COMMON = {"uncertainty": "uniform", "spread": 0.3, "actuators": "realistic", "action_repeat": 4}
 _RESIDUAL = {"clip_command": True, "observe_mismatch": True, "residual_scale_deg": [5, 5, 5]}
 _GATED = {**_RESIDUAL, "residual_gate_deg_s2": [1.0, 5.0], "residual_penalty": 0.01}
 _AUTHORITY = {"envelope": {"phi": [-180, 180], "lambda_c": [1, 1.5]}}
 _REAL = {"turbulence": "moderate", "sensor_noise": "typical"}
+#: The incremental agents' settings: the base law with its incremental correction (20 deg per surface, the
+#: incremental expert's), a gated 5 deg residual, the model mismatch and the commanded maneuver observed.
+_INCREMENTAL = {
+    "uncertainty": "uniform",
+    "spread": 0.3,
+    "actuators": "realistic",
+    "action_repeat": 4,
+    "clip_command": True,
+    "observe_mismatch": True,
+    "observe_command": True,
+    "incremental_deg": [20, 20, 20],
+    "residual_scale_deg": [5, 5, 5],
+    "residual_gate_deg_s2": [1.0, 5.0],
+    "residual_penalty": 0.01,
+}
+#: Each incremental agent's env settings, its recipe's env_kwargs (agents/hyperparams/<zip name>.yml).
+INCREMENTAL_AGENTS = {
+    "InversionGym/PhiAlphaBetaIncrementalReconfigureResidual-v0": {
+        **_INCREMENTAL,
+        "incremental_hold": True,
+        "saturation": "anti_windup+governor+attitude+reconfigure",
+        "reward_error_scale_deg": [2.0, 0.1, 0.1],
+    },
+    "InversionGym/PhiAlphaBetaIncrementalHedgedResidual-v0": {
+        **_INCREMENTAL,
+        "saturation": "anti_windup+governor",
+        "reward_error_scale_deg": [2.0, 0.1, 0.1],
+    },
+    "InversionGym/PhiThetaBetaIncrementalAllocationResidual-v0": {
+        **_INCREMENTAL,
+        "saturation": "anti_windup+allocation",
+        "reward_error_scale_deg": [0.5, 0.1, 0.1],
+    },
+    "InversionGym/PAlphaBetaIncrementalHedgedResidual-v0": {
+        **_INCREMENTAL,
+        "saturation": "anti_windup+governor",
+        "reward_error_scale_deg": 0.1,
+    },
+}
+#: The same interface on the law that departs least under the benchmark's faults (anti-windup, governor,
+#: attitude protection and the elevator-out reconfiguration), without the incremental correction: the
+#: residual (10 deg) learns what the mismatch calls for.
+RECONFIGURE_AGENTS = {
+    "InversionGym/PhiAlphaBetaReconfigureResidual-v0": {
+        **{k: v for k, v in _INCREMENTAL.items() if k not in ("incremental_deg", "residual_scale_deg")},
+        "residual_scale_deg": [10, 10, 10],
+        "saturation": "anti_windup+governor+attitude+reconfigure",
+        "reward_error_scale_deg": [2.0, 0.1, 0.1],
+    },
+}
+_TASK_OF = {"PhiAlphaBeta": "phi_alpha_beta", "PhiThetaBeta": "phi_theta_beta", "PAlphaBeta": "p_alpha_beta"}
 AGENT_ENV_IDS = {
+    **{
+        env_id: {"task": _TASK_OF[env_id.split("/")[1].split("Incremental")[0]], **kwargs}
+        for env_id, kwargs in INCREMENTAL_AGENTS.items()
+    },
+    "InversionGym/PhiAlphaBetaReconfigureResidual-v0": {
+        "task": "phi_alpha_beta",
+        **RECONFIGURE_AGENTS["InversionGym/PhiAlphaBetaReconfigureResidual-v0"],
+    },
     "InversionGym/PhiAlphaBetaAuthorityResidual-v0": {
         "task": "phi_alpha_beta",
         **_AGENT_COMMON,
@@ -111,5 +171,6 @@ __all__ = [
     "TASKS",
     "ENV_IDS",
     "AGENT_ENV_IDS",
+    "INCREMENTAL_AGENTS",
     "load_condition",
 ]

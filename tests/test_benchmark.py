@@ -265,4 +265,4 @@ def test_the_agents_tasks():
         "phi_alpha_beta_authority",
     )
     assert B.agent_tasks(protocol, {"env_id": "InversionGym/PAlphaBeta-v0", "env_kwargs": {}}) == ("p_alpha_beta",)
-    assert B.agent_tasks(protocol, {"env_id": "InversionGym/Sequence-v0", "env_kwargs": {}}) == tuple(protocol.tasks)
+    assert B.agent_tasks(protocol, {"env_id": "InversionGym/Sequence-v0", "env_kwargs": {}}) == ("sequence",)

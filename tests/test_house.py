@@ -26,7 +26,7 @@ LAYERS = [
     {"dynamics"},
     {"reference"},
     {"saturation"},
-    {"inversion"},
+    {"inversion", "incremental"},
     {"law"},
     {"scenarios"},
     {"simulation", "plotting"},
@@ -41,9 +41,9 @@ AGENT_LAYERS = [
     {"residual"},
     {"loading"},
     {"suite"},
-    {"checkpoints", "bc", "mpc", "seeds_study", "video", "report", "hyperparams", "ledger"},
-    {"optimize", "dagger", "selection", "ensemble", "benchmark"},
-    {"evaluation", "experiment"},
+    {"checkpoints", "bc", "mpc", "seeds_study", "video", "report", "ledger"},
+    {"optimize", "dagger", "selection", "ensemble", "benchmark", "hyperparams"},
+    {"evaluation", "experiment", "validation"},
     {"cli"},
 ]
 

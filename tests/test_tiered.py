@@ -16,7 +16,8 @@ from inversion_gym.envs import kernel as env_kernel
 
 REALISTIC = dict(uncertainty="uniform", spread=0.3, actuators="realistic")
 #: Every stage of the kernels: each task and the sequence, every saturation option, turbulence, sensors,
-#: each fault type, the residual gate, the observed mismatch and command, direct actions, a delay.
+#: each fault type, the residual gate, the incremental base, the observed mismatch and command, direct actions,
+#: a delay.
 CONFIGS = [
     {},
     {**REALISTIC, "task": "phi_theta_beta", "saturation": "anti_windup+allocation"},
@@ -25,6 +26,7 @@ CONFIGS = [
     {**REALISTIC, "turbulence": "moderate", "sensor_noise": "typical", "observe_mismatch": True},
     {**REALISTIC, "fault": "stuck:aileron:0.5", "residual_gate_deg_s2": [1.0, 5.0], "observe_mismatch": True},
     {**REALISTIC, "fault": "loss_of_effectiveness:rudder:0.5:0.3", "action_repeat": 4},
+    {**REALISTIC, "sensor_noise": "typical", "incremental_deg": [20, 20, 20], "residual_gate_deg_s2": [1.0, 5.0]},
     {**REALISTIC, "action_mode": "direct", "turbulence": "severe", "delay_steps": 2},
     {**REALISTIC, "sequence": "random", "duration": 6.0, "saturation": "anti_windup+governor"},
     {**REALISTIC, "sequence": "random", "duration": 6.0, "sensor_noise": "typical", "observe_command": True},

@@ -116,6 +116,8 @@ RENDER = {
         _benchmark(), _load(RESULTS / "benchmark_2.json")
     ),
     "leaderboard-protocol": _protocol,
+    "learning-bases": lambda: report.learning_bases(_load(RESULTS / "learning_bases.json")),
+    "learning-runs": lambda: report.learning_runs(_load(RESULTS / "learning_runs.json")),
 }
 
 

@@ -64,6 +64,9 @@ def shared_constants(cfg: EnvConfig) -> np.ndarray:
     g[G.mode] = 0.0 if cfg.action_mode == "residual" else 1.0
     g[G["residual_scale"]] = np.radians(cfg.residual_scale_deg)
     g[G["gate"]] = cfg.residual_gate_deg_s2 or (0.0, 0.0)
+    if cfg.incremental_deg is not None:
+        g[G["incremental"]] = np.radians(cfg.incremental_deg)
+        g[G.incremental_hold] = 1.0 if cfg.incremental_hold else 0.0
     g[G["limits"]] = np.radians(cfg.position_limits_deg)
     g[G["rate_limits"]] = np.radians(cfg.rate_limits_deg_s)
     g[G.lag] = 1.0 - math.exp(-cfg.control_dt / cfg.actuator_tau)

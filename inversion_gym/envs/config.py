@@ -80,6 +80,7 @@ ENVELOPE_BOUNDS = {
 #: configuration gives finite output.
 BOUNDS = {
     "residual_scale_deg": {"low": 0.0, "high": 90.0},
+    "incremental_deg": {"low": 0.0, "low_open": True, "high": 90.0},
     "position_limits_deg": {"low": 0.0, "low_open": True, "high": 90.0},
     "rate_limits_deg_s": {"low": 0.0, "low_open": True, "high": 2000.0},
     "actuator_tau": {"low": 0.0, "low_open": True, "high": 10.0},
@@ -182,6 +183,8 @@ class EnvConfig:
     action_mode: str = _agent("residual")
     residual_scale_deg: tuple[float, float, float] = _agent((4.0, 4.0, 4.0))
     residual_gate_deg_s2: tuple[float, float] | None = _agent(None)
+    incremental_deg: tuple[float, float, float] | None = _agent(None)
+    incremental_hold: bool = _agent(False)
     actuators: str = "ideal"
     clip_command: bool = _agent(False)
     clip_inversion: bool = _agent(False)
@@ -228,6 +231,13 @@ class EnvConfig:
         for name in ("residual_scale_deg", "position_limits_deg", "rate_limits_deg_s"):
             object.__setattr__(self, name, _triplet(name, getattr(self, name)))
         object.__setattr__(self, "residual_gate_deg_s2", self._checked_gate(self.residual_gate_deg_s2))
+        if self.incremental_deg is not None:
+            if self.action_mode != "residual":
+                raise ValueError("incremental_deg applies to action_mode='residual' only")
+            object.__setattr__(self, "incremental_deg", _triplet("incremental_deg", self.incremental_deg))
+        object.__setattr__(self, "incremental_hold", flag("incremental_hold", self.incremental_hold))
+        if self.incremental_hold and self.incremental_deg is None:
+            raise ValueError("incremental_hold applies with incremental_deg only")
         object.__setattr__(
             self,
             "reward_error_scale_deg",

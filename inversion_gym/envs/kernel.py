@@ -35,6 +35,7 @@ from .stages import (
     clip_action,
     evaluate_law,
     finish_step,
+    incremental_stage,
     integrate,
     measure,
     model_mismatch,
@@ -62,7 +63,9 @@ def step_one(s, c, g, a_in, obs, out, w):
     applied, effective = w[W.applied : W.applied + NU], w[W.effective : W.effective + NU]
     asq = clip_action(a_in, a)
     gated = g[G.gate + 1] > 0.0
-    sensing = g[G.sensor_noise] > 0.0 and (gated or g[G.observe] > 0.0)  # the filters run every sample
+    incremental = g[G.incremental] > 0.0
+    mismatched = gated or incremental  # the mismatch is needed at every sample
+    sensing = g[G.sensor_noise] > 0.0 and (mismatched or g[G.observe] > 0.0)  # the filters run every sample
     pen, track, reps, reason = 0.0, 0.0, 0, R_NONE
     for _rep in range(int(g[G.repeat])):
         gate = s[S.gate]
@@ -89,11 +92,13 @@ def step_one(s, c, g, a_in, obs, out, w):
             measure(s, c, g, int(s[S.n]) + 1)
         if sensing:
             sensed_mismatch(s, c, g, applied, w)
-        if gated:  # the state is finite here (restored if need be)
+        if mismatched:  # the state is finite here (restored if need be)
             model_mismatch(s, c, g, applied, effective, w)
-            if reason != R_NONFINITE:
+            if gated and reason != R_NONFINITE:
                 update_residual_gate(s, g, w)
         status = evaluate_law(s, c, g, w)
+        if incremental:
+            incremental_stage(s, c, g, w)
         if reason == R_NONE:
             reason = R_NONFINITE if status < 0 else R_OF_STATUS[status]
         track += score_sample(s, g, w[W.error : W.error + 3])
@@ -131,9 +136,11 @@ def reset_one(s, c, g, obs, out, w):
         out[OUT.gust + i] = s[S.gust + i]
     s[S.gate] = 0.0 if g[G.gate + 1] > 0.0 else 1.0
     out[OUT.gate] = s[S.gate]
-    if g[G.observe] > 0.0:  # at rest in trim: the surfaces (s's applied, zeroed above) are zero
+    if g[G.observe] > 0.0 or g[G.incremental] > 0.0:  # at rest in trim: the surfaces (zeroed above) are zero
         zero = s[S.applied : S.applied + NU]
         model_mismatch(s, c, g, zero, zero, w)
+        if g[G.incremental] > 0.0:
+            incremental_stage(s, c, g, w)
     err = w[W.error : W.error + 3]
     output_errors(s, g, err)
     write_stats(s, g, err, out, False)

@@ -91,6 +91,7 @@ S = Layout(
         ("n_tracked", 1, "the tracked-angle errors counted in sum_sq_tracked"),
         ("sequence_phase", 1, "the index of a sequence's phase flying now"),
         ("next_switch", 1, "the time of a sequence's next switch, s (its duration after the last)"),
+        ("incremental", NU, "the incremental correction of the base law at the present sample, rad (incremental_deg)"),
         ("fifo", 0, "transport-delay FIFO, 3 x delay_steps (sized per config)"),
     ),
 )
@@ -229,6 +230,8 @@ G = Layout(
         ("sensor_sigma", NX, "white-noise standard deviation per measured state, rad or rad/s"),
         ("bias_sigma", NX, "bias standard deviation per measured state"),
         ("accel_filter", 1, "low-pass of the measured accelerations over a control step, 1 - exp(-dt / tau)"),
+        ("incremental", NU, "the incremental correction's bound per surface, rad (incremental_deg; 0 = off)"),
+        ("incremental_hold", 1, "1: the correction is zero while the anti-windup holds the integrators"),
     ),
 )
 

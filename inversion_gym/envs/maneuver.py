@@ -128,6 +128,14 @@ class ManeuverEnv(gym.Env):
       (the design model fed the measured state and surface positions). Once engaged it stays engaged
       (``info["residual_gate"]``). On the nominal aircraft the design model's moment equations are
       exact, m = 0 and any action is the baseline. Default None: no gate, authority 1.
+      ``incremental_deg=(da, dr, de)`` adds to the base law the incremental correction of every control
+      sample (``inversion_gym.incremental``): ``-D1_d(alpha)^-1 m`` with m the mismatch at the sample (as
+      for the gate) and D1_d the design model's (p, q, r) rows of B, each surface's entry within the given
+      bound (deg). A zero action then flies the incremental expert at the control rate, whatever
+      ``action_repeat``; the gate scales the residual only. Default None: no correction.
+      ``incremental_hold=True`` zeroes it while the anti-windup holds the integrators (the law commanding a
+      surface beyond its limit; with a ``saturation`` that has the anti-windup), so that it acts within the
+      surfaces' authority only. Default False.
     * ``action_mode="direct"``: surface command = ``action * position_limits_deg``.
     * ``clip_command=True`` clips the total command to ``position_limits_deg`` (default False; the
       realistic actuators limit the position in any case). ``clip_inversion=True`` (residual mode)
@@ -256,8 +264,8 @@ class ManeuverEnv(gym.Env):
       ``task`` and ``envelope`` are then not read. ``info["rms_error_deg"]`` pools every tracked-angle
       error of every phase (``info["tracked_errors"]`` of them on the last step); the per-output entries
       are slot by slot across phases.
-    * ``residual_scale_deg``, ``residual_gate_deg_s2``, ``reward_error_scale_deg``, ``reward_rate_scale_deg_s``,
-      ``residual_penalty``, ``departure_penalty``, ``alpha_limit_deg``, ``beta_limit_deg``,
+    * ``residual_scale_deg``, ``residual_gate_deg_s2``, ``incremental_deg``, ``incremental_hold``, ``reward_error_scale_deg``,
+      ``reward_rate_scale_deg_s``, ``residual_penalty``, ``departure_penalty``, ``alpha_limit_deg``, ``beta_limit_deg``,
       ``theta_limit_deg``, ``singular_tol``, ``envelope``, ``fault``: as above.
     * Every numeric argument has a physical range (``inversion_gym.envs.config.BOUNDS``,
       ``INTEGER_BOUNDS``, ``ENVELOPE_BOUNDS``, ``FAULT_BOUNDS``; for example ``control_dt`` in [1e-5, 1] s,

@@ -16,7 +16,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from .vector import ManeuverVectorEnv
 
-__all__ = ["SB3VecEnv", "make_sb3_vec_env"]
+__all__ = ["SB3VecEnv", "ConcatVecEnv", "make_sb3_vec_env", "make_sb3_concat_env"]
 
 _INFO_KEYS = ("termination", "rms_error_deg", "nmae")
 
@@ -108,6 +108,89 @@ def make_sb3_vec_env(
     kwargs = {**spec.kwargs, **env_kwargs}
     venv = ManeuverVectorEnv(num_envs=n_envs, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
     env = SB3VecEnv(venv, reset_seed=reset_seed)
+    if seed is not None:
+        env.seed(seed)
+    return env
+
+
+class ConcatVecEnv(VecEnv):
+    """``SB3VecEnv``s of one interface side by side as one ``VecEnv``: sub-env ``offset_k + i`` is part k's
+    sub-env i. A run trained across conditions (each part its own turbulence, sensors or fault) steps them
+    all at once. ``venv`` is the first part's batched env (its config is every part's interface)."""
+
+    def __init__(self, parts: list[SB3VecEnv]):
+        if not parts:
+            raise ValueError("ConcatVecEnv needs at least one part")
+        first = parts[0]
+        for k, part in enumerate(parts[1:], 1):
+            if part.observation_space != first.observation_space or part.action_space != first.action_space:
+                raise ValueError(
+                    f"ConcatVecEnv: part {k}'s spaces ({part.observation_space}, {part.action_space}) differ from "
+                    f"part 0's ({first.observation_space}, {first.action_space})"
+                )
+        self.parts = list(parts)
+        self.offsets = np.cumsum([0] + [p.num_envs for p in parts])
+        self.venv = first.venv
+        super().__init__(int(self.offsets[-1]), first.observation_space, first.action_space)
+        self._actions = None
+
+    def seed(self, seed: int | None = None):
+        """Part k's sub-envs take seeds ``seed + offset_k + i`` (SB3's ``seed + index``)."""
+        return [
+            s for k, p in enumerate(self.parts) for s in p.seed(None if seed is None else seed + int(self.offsets[k]))
+        ]
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        for k, part in enumerate(self.parts):
+            part.set_options(
+                options if not isinstance(options, list) else options[self.offsets[k] : self.offsets[k + 1]]
+            )
+
+    def reset(self) -> np.ndarray:
+        return np.concatenate([p.reset() for p in self.parts])
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = [], [], [], []
+        for k, part in enumerate(self.parts):
+            part.step_async(self._actions[self.offsets[k] : self.offsets[k + 1]])
+            o, r, d, i = part.step_wait()
+            obs.append(o), rewards.append(r), dones.append(d), infos.extend(i)
+        return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), infos
+
+    def close(self) -> None:
+        for part in self.parts:
+            part.close()
+
+    def _part_indices(self, indices):
+        idx = range(self.num_envs) if indices is None else [indices] if isinstance(indices, int) else indices
+        return [int(np.searchsorted(self.offsets, i, side="right") - 1) for i in idx]
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        return [getattr(self.parts[k].venv, attr_name) for k in self._part_indices(indices)]
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        for k in set(self._part_indices(indices)):
+            self.parts[k].set_attr(attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        return [
+            getattr(self.parts[k].venv, method_name)(*method_args, **method_kwargs) for k in self._part_indices(indices)
+        ]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._part_indices(indices)]
+
+    def get_images(self):
+        return [None for _ in range(self.num_envs)]
+
+
+def make_sb3_concat_env(env_id: str, parts: list[tuple[int, dict]], seed: int | None = None) -> ConcatVecEnv:
+    """A ``ConcatVecEnv`` of ``make_sb3_vec_env(env_id, n, **kwargs)`` for each ``(n, kwargs)`` of ``parts``;
+    ``seed`` seeds the first reset (part k's sub-env i with ``seed + offset_k + i``)."""
+    env = ConcatVecEnv([make_sb3_vec_env(env_id, n_envs=n, **kwargs) for n, kwargs in parts])
     if seed is not None:
         env.seed(seed)
     return env

@@ -2,8 +2,9 @@
 
 One agent step is ``action_repeat`` control steps of ``dt``; each control step runs these stages, in order:
 
-1. ``surface_command``: the inversion command computed at the sample (Eqs. 6-39, design model) plus the
-   agent's residual times the gate, or the agent's direct command; optionally clipped;
+1. ``surface_command``: the inversion command computed at the sample (Eqs. 6-39, design model), with
+   ``incremental_deg`` plus the incremental correction of the sample (``incremental``), plus the agent's
+   residual times the gate, or the agent's direct command; optionally clipped;
 2. ``transport_delay``: a FIFO of ``delay_steps`` control steps;
 3. ``actuate``: ideal, or position limit, first-order lag and rate limit;
 4. ``apply_fault``: a stuck, weakened or floating surface; with the reconfiguration option the surface
@@ -13,7 +14,9 @@ One agent step is ``action_repeat`` control steps of ``dt``; each control step r
    surfaces held;
 6. ``check_state``: a non-finite state is restored and ends the episode; so do the envelope limits;
 7. the residual gate (with ``residual_gate_deg_s2``), on the model mismatch at the new sample;
-8. ``evaluate_law``: the law at the new sample, for the next control step and the observation;
+8. ``evaluate_law``: the law at the new sample, for the next control step and the observation; with
+   ``incremental_deg``, ``incremental_stage``: the incremental correction from the mismatch at the new
+   sample, for the next control step;
 9. ``score_sample``: output errors, the reward's tracking term and the episode statistics.
 
 ``finish_step`` then writes the reward, flags, info values and observation. The packed rows are laid out
@@ -27,6 +30,7 @@ import math
 
 from ..aircraft import AP, PARAM_SIZE
 from ..dynamics import GUST, RK4, U, X, rk4_air_trig_kernel, trig, xdot_air_kernel, xdot_kernel
+from ..incremental import incremental_correction
 from ..inversion import FIRST_TRACKED, GAINS, integrate_over_rk4_step, z_tilde
 from ..jit import kernel
 from ..law import law_at_sample
@@ -67,8 +71,9 @@ def clip_action(a_in, a):
 
 @kernel
 def surface_command(s, g, a, gate, out, ucmd):
-    """Residual mode: the inversion command (clipped to the limits with ``clip_inversion``) plus gate x
-    residual scale x action; direct mode: limits x action. Clipped to the limits with ``clip_command``."""
+    """Residual mode: the inversion command (clipped to the limits with ``clip_inversion``) plus the
+    incremental correction (zero without ``incremental_deg``) plus gate x residual scale x action; direct
+    mode: limits x action. Clipped to the limits with ``clip_command``."""
     for i in range(NU):
         out[OUT.u_inv + i] = s[S.u_inv + i]
         lim = g[G.limits + i]
@@ -76,7 +81,7 @@ def surface_command(s, g, a, gate, out, ucmd):
             base = s[S.u_inv + i]
             if g[G.clip_inversion] > 0.0:
                 base = min(max(base, -lim), lim)
-            ucmd[i] = base + gate * g[G.residual_scale + i] * a[i]
+            ucmd[i] = base + s[S.incremental + i] + gate * g[G.residual_scale + i] * a[i]
         else:
             ucmd[i] = lim * a[i]
         if g[G.clip_command] > 0.0:
@@ -369,6 +374,25 @@ def model_mismatch(s, c, g, applied, effective, w):
 
 
 @kernel
+def incremental_stage(s, c, g, w):
+    """The incremental correction (``incremental.incremental_correction``) of w's mismatch at the present
+    sample, at the alpha the sensors measure, into s, for the next control step's command; with
+    ``incremental_hold`` zero while the anti-windup holds the integrators (the law's command beyond a limit)."""
+    if g[G.incremental_hold] > 0.0 and s[S.held] > 0.0:
+        for i in range(NU):
+            s[S.incremental + i] = 0.0
+        return
+    sx = S.measured if g[G.sensor_noise] > 0.0 else S.x
+    incremental_correction(
+        s[sx : sx + NX],
+        w[W.mismatch : W.mismatch + 3],
+        c[C.design : C.design + PARAM_SIZE],
+        g[G.incremental : G.incremental + NU],
+        s[S.incremental : S.incremental + NU],
+    )
+
+
+@kernel
 def update_residual_gate(s, g, w):
     """Raise the residual gate on the model mismatch (``model_mismatch``) at the end of a control step: the
     running maximum over the episode of clip((m - low) / (high - low), 0, 1), m the max over (p, q, r) of
@@ -575,7 +599,7 @@ def finish_step(s, c, g, obs, out, w, track, pen, reps, reason):
     out[OUT.elevator_out] = s[S.elevator_out]
     for i in range(NG_OUT):
         out[OUT.gust + i] = s[S.gust + i]
-    if g[G.observe] > 0.0 and not g[G.gate + 1] > 0.0:  # the gate has it from the last control step
+    if g[G.observe] > 0.0 and not (g[G.gate + 1] > 0.0 or g[G.incremental] > 0.0):  # else the last sample has it
         model_mismatch(s, c, g, w[W.applied : W.applied + NU], w[W.effective : W.effective + NU], w)
     err = w[W.error : W.error + 3]
     write_stats(s, g, err, out, reason != R_NONE or truncated)

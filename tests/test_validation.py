@@ -1,0 +1,145 @@
+"""Training across the benchmark's conditions and the in-run selection on its validation draws."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+from inversion_gym.agents.benchmark import load_protocol
+from inversion_gym.agents.errors import CLIError
+from inversion_gym.agents.experiment import condition_parts
+from inversion_gym.agents.hyperparams import HYPERPARAMS, check_hyperparams
+from inversion_gym.agents.validation import base_method_name, summarise_candidate
+
+import inversion_gym
+from inversion_gym.envs.sb3 import make_sb3_concat_env, make_sb3_vec_env
+
+from . import cli
+
+FAULT = {"uncertainty": "uniform", "actuators": "realistic", "fault": "stuck:aileron:0.2"}
+
+
+def test_a_concatenated_env_steps_each_part_as_alone():
+    """Part k's sub-env i is the part's own env, seeded ``seed + offset_k + i``: the same observations,
+    rewards and ends as the parts stepped alone."""
+    parts = [(2, {"uncertainty": "uniform"}), (3, FAULT)]
+    env = make_sb3_concat_env("InversionGym/PhiAlphaBeta-v0", parts, seed=10)
+    alone = [make_sb3_vec_env("InversionGym/PhiAlphaBeta-v0", 2, seed=10, **parts[0][1])]
+    alone.append(make_sb3_vec_env("InversionGym/PhiAlphaBeta-v0", 3, seed=12, **FAULT))
+    assert env.num_envs == 5
+    np.testing.assert_array_equal(env.reset(), np.concatenate([a.reset() for a in alone]))
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        action = rng.uniform(-1, 1, (5, 3)).astype(np.float32)
+        obs, rew, done, infos = env.step(action)
+        ref = [a.step(action[:2]) for a in alone[:1]] + [alone[1].step(action[2:])]
+        np.testing.assert_array_equal(obs, np.concatenate([r[0] for r in ref]))
+        np.testing.assert_array_equal(rew, np.concatenate([r[1] for r in ref]))
+        np.testing.assert_array_equal(done, np.concatenate([r[2] for r in ref]))
+        assert len(infos) == 5
+    assert env.get_attr("num_envs", indices=[0, 4]) == [2, 3]
+
+
+def test_parts_of_other_interfaces_are_refused():
+    with pytest.raises(ValueError, match="part 1's spaces"):
+        make_sb3_concat_env("InversionGym/PhiAlphaBeta-v0", [(1, {}), (1, {"observe_mismatch": True})])
+
+
+def test_the_training_conditions_are_the_protocols():
+    protocol = load_protocol()
+    hyper = {"n_envs": 18, "conditions": "all", "env_kwargs": {"uncertainty": "uniform"}}
+    check_hyperparams(hyper)
+    parts = condition_parts(hyper)
+    assert [n for n, _ in parts] == [2] * 9
+    for (_, kwargs), (name, spec) in zip(parts, protocol.conditions.items(), strict=True):
+        assert kwargs.get("fault") == spec.get("fault"), name
+        assert kwargs.get("turbulence") == (spec.get("env") or {}).get("turbulence"), name
+        assert kwargs["uncertainty"] == "uniform"
+
+
+@pytest.mark.parametrize(
+    ("hyper", "message"),
+    [
+        ({"n_envs": 9, "conditions": ["clean", "windy"]}, r"unknown \['windy'\]"),
+        ({"n_envs": 8, "conditions": "all"}, "n_envs 8 must be a multiple of the 9"),
+        ({"n_envs": 2, "conditions": "clean"}, "conditions must be 'all' or a list"),
+        ({"select": {"episodes": 0}}, "select.episodes"),
+        ({"select": {"draws": 3}}, "select must be a mapping of episodes and every"),
+    ],
+)
+def test_bad_conditions_and_selection_are_named(hyper, message):
+    with pytest.raises(CLIError, match=message):
+        check_hyperparams(hyper)
+
+
+def test_the_base_is_the_non_learned_method_a_zero_action_flies():
+    assert base_method_name({}) == "inversion"
+    assert base_method_name({"saturation": "anti_windup+allocation"}) == "anti_windup+allocation"
+    assert base_method_name({"saturation": "anti_windup+governor", "incremental_deg": [20, 20, 20]}) == (
+        "incremental+anti_windup+governor"
+    )
+    assert base_method_name({"incremental_deg": [20, 20, 20]}) == "incremental"
+    assert base_method_name({"saturation": {"anti_windup": True}}) is None
+
+
+def _cell(condition, methods, best):
+    return {"task": "p_alpha_beta", "condition": condition, "best_non_learned": best, "methods": methods}
+
+
+def _row(departures, rms, nominal):
+    return {"departures": departures, "mean_episode_rms_error_deg": rms, "nominal_rms_error_deg": nominal}
+
+
+def test_a_candidate_departing_more_than_a_cells_best_is_not_admissible():
+    results = {
+        "aggregates": {"tasks": {"p_alpha_beta": {"vs_best_non_learned": {"me": {"iqm": 0.9, "iqm_ci95": [0.8, 1]}}}}},
+        "cells": [
+            _cell("clean", {"me": _row(0, 1.0, 0.1), "law": _row(0, 1.1, 0.1), "best": _row(0, 1.2, 0.2)}, "law"),
+            _cell("real", {"me": _row(2, 1.0, 0.104), "law": _row(3, 1.1, 0.1), "best": _row(1, 1.2, 0.2)}, "best"),
+        ],
+    }
+    got = summarise_candidate(results, "me", "law")
+    assert got["excess_departures"] == 1 and not got["admissible"]
+    assert got["nominal_within_5_percent"] and got["criterion"] == 0.9
+    results["cells"][1]["methods"]["me"] = _row(1, 1.0, 0.106)  # no excess, but the nominal 6 % above the base's
+    got = summarise_candidate(results, "me", "law")
+    assert got["excess_departures"] == 0 and not got["nominal_within_5_percent"] and not got["admissible"]
+
+
+def test_every_incremental_recipe_is_its_registered_env():
+    """Each incremental agent's recipe trains on its own id, with the id's settings as its env_kwargs (the zip
+    records them, and ``gym.make`` of the id flies it)."""
+    for env_id, kwargs in inversion_gym.INCREMENTAL_AGENTS.items():
+        recipes = [p for p in HYPERPARAMS.glob("sac_incremental_*.yml") if env_id in p.read_text()]
+        assert len(recipes) == 1, env_id
+        entry = yaml.safe_load(recipes[0].read_text())[env_id]
+        assert entry["env_kwargs"] == kwargs
+        assert entry["conditions"] == "all" and entry["n_envs"] % 9 == 0 and entry["select"]["episodes"] >= 20
+
+
+def test_the_run_selects_on_validation_draws_starting_from_its_base(tmp_path):
+    """A short run of a recipe: its untrained agent, on the benchmark's validation draws, flies its base
+    (the incremental expert on the hedged law, flown as a 200 Hz policy by the benchmark) on every cell."""
+    recipe = HYPERPARAMS / "sac_incremental_hedged_p_alpha_beta.yml"
+    env_id = "InversionGym/PAlphaBetaIncrementalHedgedResidual-v0"
+    args = ["--algo", "sac", "--env", env_id, "--conf-file", recipe, "-n", "270", "-f", tmp_path / "logs"]
+    args += ["--hyperparams", "select:{episodes: 2, every: 0}", "warmup_steps:90", "learning_starts:90"]
+    args += ["--eval-freq", "-1", "--no-progress"]
+    res = cli.run("train.py", *args, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    run = next((tmp_path / "logs" / "sac").iterdir())
+    record = json.loads((run / "selection.json").read_text())
+    assert record["validation_seed"] == 950_000 and record["base"] == "incremental+anti_windup+governor"
+    assert [c["steps"] for c in record["candidates"]] == [0, 270]
+    assert (run / "selected_model.zip").is_file()
+    cache = tmp_path / "logs" / "benchmark_cache" / "non_learned" / "incremental_anti_windup_governor"
+    base_rows = {}
+    for path in cache.glob("p_alpha_beta-*.json"):
+        base_rows["p_alpha_beta/" + path.stem.split("-")[1]] = json.loads(path.read_text())
+    start = record["candidates"][0]["cells"]
+    assert len(start) == 9 and sorted(start) == sorted(base_rows)
+    for key, cell in start.items():
+        base = base_rows[key]
+        assert cell["departures"] == base["departures"], key
+        assert cell["mean_episode_rms_deg"] == pytest.approx(base["mean_episode_rms_error_deg"], rel=1e-3), key
+        assert cell["nominal_rms_deg"] == pytest.approx(base["nominal_rms_error_deg"], rel=1e-3), key
