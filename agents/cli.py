@@ -38,16 +38,16 @@ Hyperparameters come from ``agents/hyperparams/{algo}.yml`` (the env id's entry,
 overridden by ``--hyperparams k:v``. A run is saved under ``{log-folder}/{algo}/{env}_{N}/`` (the env id
 with "/" written "-"): the final model ``{env}.zip``, ``best_model.zip`` (on held-out evaluation draws),
 checkpoints ``rl_model_{steps}_steps.zip`` (and, with ``--save-replay-buffer``, the SAC/TD3 replay
-buffers, about 100 MB each), ``pretrained.zip`` (the
-actor behaviour-cloned from an expert before RL, with the ``pretrain`` hyperparameter), ``config.yml``,
-``args.yml``, ``evaluations.npz``, and with the recipe's ``select`` the checkpoint chosen on the benchmark's
-validation draws, ``selected_model.zip``, with its record ``selection.json`` (``agents.validation``); a
-recipe's ``conditions`` trains on the benchmark's conditions side by side. TensorBoard logs go to ``-tb``. Ctrl-C or SIGTERM saves the model and
-a checkpoint (exit code 130 or 143). ``--resume PATH`` (rl_zoo3's ``-i``/``--trained-agent``) continues a
-run from one of its zips, with its timestep count, into a new run folder: the run's recorded settings
-(config.yml, args.yml) are kept, a flag that would change them is refused, the evaluation history and best
-model are carried over, and a replay buffer is loaded only from ``--replay-buffer PKL``. An unexpected
-error during training saves the model as ``error_{steps}_steps.zip`` before it is raised.
+buffers, about 100 MB each), ``pretrained.zip`` (the actor behaviour-cloned from an expert before RL,
+with the ``pretrain`` hyperparameter), ``config.yml``, ``args.yml``, ``evaluations.npz``, and with the
+recipe's ``select`` the checkpoint chosen on the benchmark's validation draws, ``selected_model.zip``,
+with its record ``selection.json`` (``agents.validation``); a recipe's ``conditions`` trains on the
+benchmark's conditions side by side. TensorBoard logs go to ``-tb``. Ctrl-C or SIGTERM saves the model
+and a checkpoint (exit code 130 or 143). ``--resume PATH`` (rl_zoo3's ``-i``/``--trained-agent``)
+continues a run from one of its zips, with its timestep count, into a new run folder: the run's recorded
+settings (config.yml, args.yml) are kept, a flag that would change them is refused, the evaluation
+history and best model are carried over, and a replay buffer is loaded only from ``--replay-buffer PKL``.
+An unexpected error during training saves the model as ``error_{steps}_steps.zip`` before it is raised.
 """
 
 EVALUATE_USAGE = """Evaluate the inversion baseline and trained agents.

@@ -925,15 +925,19 @@ def learning_bases(r: dict) -> str:
     cell's best non-learned controller (``docs/results/learning_bases.json``)."""
     tasks = r["tasks"]
     lines = [
-        "| base (zero action) | " + " | ".join(f"{t}: IQM vs best non-learned [95 % CI]" for t in tasks)
+        "| base (zero action) | "
+        + " | ".join(f"{t}: IQM vs best non-learned [95 % CI]" for t in tasks)
         + " | departures | more than the cell's best non-learned |",
         "|---|" + "---|" * len(tasks) + "---|---|",
     ]
-    for name, row in r["bases"].items():
+    for row in r["bases"].values():
         cells = " | ".join(f"{row['tasks'][t]['iqm']:.3g} {ci(row['tasks'][t]['iqm_ci95'])}" for t in tasks)
         lines.append(f"| {row['label']} | {cells} | {row['departures']} | {row['excess_departures']} |")
-    lines += ["", f"{r['episodes']} validation draws a cell from seed {r['seed']:,} ({r['cells']} cells); source: "
-              "`docs/results/learning_bases.json`."]
+    lines += [
+        "",
+        f"{r['episodes']} validation draws a cell from seed {r['seed']:,} ({r['cells']} cells); source: "
+        "`docs/results/learning_bases.json`.",
+    ]
     return "\n".join(lines)
 
 
@@ -951,9 +955,10 @@ def learning_runs(r: dict) -> str:
             deps = sum(cell["departures"] for cell in c["cells"].values())
             chosen = "yes" if c["steps"] == run["selected_steps"] else ""
             nominal = "yes" if c["nominal_within_5_percent"] else "no"
-            lines.append(
-                f"| `{run['name']}` | {c['steps']:,} | {per} | {deps} | {c['excess_departures']} | {nominal} | {chosen} |"
-            )
-    lines += ["", f"{r['episodes']} validation draws a cell from seed {r['seed']:,}; source: "
-              "`docs/results/learning_runs.json`."]
+            excess = c["excess_departures"]
+            lines.append(f"| `{run['name']}` | {c['steps']:,} | {per} | {deps} | {excess} | {nominal} | {chosen} |")
+    lines += [
+        "",
+        f"{r['episodes']} validation draws a cell from seed {r['seed']:,}; source: `docs/results/learning_runs.json`.",
+    ]
     return "\n".join(lines)

@@ -264,9 +264,10 @@ class ManeuverEnv(gym.Env):
       ``task`` and ``envelope`` are then not read. ``info["rms_error_deg"]`` pools every tracked-angle
       error of every phase (``info["tracked_errors"]`` of them on the last step); the per-output entries
       are slot by slot across phases.
-    * ``residual_scale_deg``, ``residual_gate_deg_s2``, ``incremental_deg``, ``incremental_hold``, ``reward_error_scale_deg``,
-      ``reward_rate_scale_deg_s``, ``residual_penalty``, ``departure_penalty``, ``alpha_limit_deg``, ``beta_limit_deg``,
-      ``theta_limit_deg``, ``singular_tol``, ``envelope``, ``fault``: as above.
+    * ``residual_scale_deg``, ``residual_gate_deg_s2``, ``incremental_deg``, ``incremental_hold``,
+      ``reward_error_scale_deg``, ``reward_rate_scale_deg_s``, ``residual_penalty``, ``departure_penalty``,
+      ``alpha_limit_deg``, ``beta_limit_deg``, ``theta_limit_deg``, ``singular_tol``, ``envelope``, ``fault``:
+      as above.
     * Every numeric argument has a physical range (``inversion_gym.envs.config.BOUNDS``,
       ``INTEGER_BOUNDS``, ``ENVELOPE_BOUNDS``, ``FAULT_BOUNDS``; for example ``control_dt`` in [1e-5, 1] s,
       ``substeps`` up to 1000, envelope rolls within +-1080 deg and lambda_c up to 100/s, one agent step
