@@ -6,8 +6,8 @@ its tasks (``protocols/v1.yml``: the draws from ``validation_seed``, ``episodes`
 never flown here) beside the protocol's non-learned rows on the same draws (cached as the benchmark caches
 them), and scores it as the benchmark does against each cell's best non-learned controller. A candidate is
 *admissible* if in every cell it departs no more often than that cell's best non-learned controller and its
-nominal scenario's error is within 5 % of its base law's (the non-learned method its env settings fly with a
-zero action). The run's ``selected_model.zip`` is the admissible candidate with the lowest mean over its
+nominal scenario's error is within 5 % of its base law's (its env settings flown with a zero action, in the
+same run). The run's ``selected_model.zip`` is the admissible candidate with the lowest mean over its
 tasks of the IQM against the best non-learned (with none admissible: the fewest excess departures, then that
 mean); ``selection.json`` records every candidate, its per-task IQMs and 95 % intervals, and its per-cell
 departures beside the best non-learned controller's.
@@ -32,20 +32,22 @@ from .benchmark import CACHE, agent_tasks, load_protocol, run_benchmark
 from .errors import CLIError
 from .files import write_text_atomic
 from .loading import load_agent
-from .suite import NON_LEARNED, agent_method
+from .suite import NON_LEARNED, Method, agent_method
 
 __all__ = ["base_method_name", "summarise_candidate", "validate", "BenchmarkSelection", "SELECT_KEYS", "main"]
 
 SELECT_KEYS = ("episodes", "every", "protocol")
+#: The name the base law (the agent's env settings with a zero action) flies under beside a candidate.
+BASE = "base (zero action)"
 NOMINAL_TOLERANCE = 1.05
 
 
 def base_method_name(env_kwargs: dict) -> str | None:
     """The non-learned method an agent's env settings fly with a zero action (``suite.NON_LEARNED``): the
     saturation-aware law named by ``saturation``, with ``incremental_deg`` its incremental variant; None if
-    the settings name no such method."""
+    the settings name no such method (a mapping of saturation options, the held incremental correction)."""
     law = env_kwargs.get("saturation") or "inversion"
-    if not isinstance(law, str):
+    if not isinstance(law, str) or env_kwargs.get("incremental_hold"):
         return None
     if env_kwargs.get("incremental_deg") is not None:
         law = "incremental" if law in ("inversion", "none") else f"incremental+{law}"
@@ -91,14 +93,19 @@ def summarise_candidate(results: dict, name: str, base: str | None) -> dict:
     }
 
 
+def _zero(obs):
+    return np.zeros((len(obs), 3), np.float32)
+
+
 def validate(model, meta: dict, name: str, episodes: int, protocol) -> dict:
-    """One candidate on the validation draws of its tasks' cells (``summarise_candidate``'s record)."""
+    """One candidate on the validation draws of its tasks' cells (``summarise_candidate``'s record), beside
+    its base law: the same env settings flown with a zero action (``BASE``)."""
     tasks = agent_tasks(protocol, meta)
-    base = base_method_name(meta.get("env_kwargs") or {})
+    agent = agent_method(name, model, meta)
+    base = Method(BASE, _zero, agent.env_kwargs)
     results = run_benchmark(
         protocol,
-        [(name, agent_method(name, model, meta), tasks, "validation")],
-        baselines=[base] if base and base not in protocol.non_learned else None,
+        [(name, agent, tasks, "validation"), (BASE, base, tasks, "zero action")],
         tasks=list(tasks),
         episodes=episodes,
         seed=int(protocol.draws["validation_seed"]),
@@ -107,7 +114,7 @@ def validate(model, meta: dict, name: str, episodes: int, protocol) -> dict:
         workers=1,
         reps=200,
     )
-    return summarise_candidate(results, name, base)
+    return summarise_candidate(results, name, BASE)
 
 
 def _rank(summary: dict) -> tuple:
