@@ -946,7 +946,7 @@ def learning_runs(r: dict) -> str:
     (``docs/results/learning_runs.json``: the runs' ``selection.json`` records)."""
     lines = [
         "| run | steps | IQM vs best non-learned per task [95 % CI] | departures | more than the cell's best | "
-        "nominal within 5 % of the base | selected |",
+        "nominal within 5 % of the start's | selected |",
         "|---|---|---|---|---|---|---|",
     ]
     for run in r["runs"]:
@@ -954,7 +954,8 @@ def learning_runs(r: dict) -> str:
             per = "; ".join(f"{t} {v['iqm']:.3g} {ci(v['iqm_ci95'])}" for t, v in c["tasks"].items())
             deps = sum(cell["departures"] for cell in c["cells"].values())
             chosen = "yes" if c["steps"] == run["selected_steps"] else ""
-            nominal = "yes" if c["nominal_within_5_percent"] else "no"
+            ok = c.get("nominal_within_5_percent_of_start")
+            nominal = "-" if ok is None else "yes" if ok else "no"
             excess = c["excess_departures"]
             lines.append(f"| `{run['name']}` | {c['steps']:,} | {per} | {deps} | {excess} | {nominal} | {chosen} |")
     lines += [

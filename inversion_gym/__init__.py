@@ -40,39 +40,25 @@ _INCREMENTAL = {
     "residual_gate_deg_s2": [1.0, 5.0],
     "residual_penalty": 0.01,
 }
-#: Each incremental agent's env settings, its recipe's env_kwargs (agents/hyperparams/<zip name>.yml).
+#: Each incremental agent's env settings, its recipe's env_kwargs (agents/hyperparams/<zip name>.yml): the
+#: correction held while the anti-windup holds, on the law of the fewest departures on the task's validation
+#: draws (docs/learning.md).
+_HELD = {**_INCREMENTAL, "incremental_hold": True}
 INCREMENTAL_AGENTS = {
     "InversionGym/PhiAlphaBetaIncrementalReconfigureResidual-v0": {
-        **_INCREMENTAL,
-        "incremental_hold": True,
+        **_HELD,
         "saturation": "anti_windup+governor+attitude+reconfigure",
-        "reward_error_scale_deg": [2.0, 0.1, 0.1],
-    },
-    "InversionGym/PhiAlphaBetaIncrementalHedgedResidual-v0": {
-        **_INCREMENTAL,
-        "saturation": "anti_windup+governor",
         "reward_error_scale_deg": [2.0, 0.1, 0.1],
     },
     "InversionGym/PhiThetaBetaIncrementalAllocationResidual-v0": {
-        **_INCREMENTAL,
+        **_HELD,
         "saturation": "anti_windup+allocation",
         "reward_error_scale_deg": [0.5, 0.1, 0.1],
     },
-    "InversionGym/PAlphaBetaIncrementalHedgedResidual-v0": {
-        **_INCREMENTAL,
-        "saturation": "anti_windup+governor",
-        "reward_error_scale_deg": 0.1,
-    },
-}
-#: The same interface on the law that departs least under the benchmark's faults (anti-windup, governor,
-#: attitude protection and the elevator-out reconfiguration), without the incremental correction: the
-#: residual (10 deg) learns what the mismatch calls for.
-RECONFIGURE_AGENTS = {
-    "InversionGym/PhiAlphaBetaReconfigureResidual-v0": {
-        **{k: v for k, v in _INCREMENTAL.items() if k not in ("incremental_deg", "residual_scale_deg")},
-        "residual_scale_deg": [10, 10, 10],
+    "InversionGym/PAlphaBetaIncrementalReconfigureResidual-v0": {
+        **_HELD,
         "saturation": "anti_windup+governor+attitude+reconfigure",
-        "reward_error_scale_deg": [2.0, 0.1, 0.1],
+        "reward_error_scale_deg": 0.1,
     },
 }
 _TASK_OF = {"PhiAlphaBeta": "phi_alpha_beta", "PhiThetaBeta": "phi_theta_beta", "PAlphaBeta": "p_alpha_beta"}
@@ -80,10 +66,6 @@ AGENT_ENV_IDS = {
     **{
         env_id: {"task": _TASK_OF[env_id.split("/")[1].split("Incremental")[0]], **kwargs}
         for env_id, kwargs in INCREMENTAL_AGENTS.items()
-    },
-    "InversionGym/PhiAlphaBetaReconfigureResidual-v0": {
-        "task": "phi_alpha_beta",
-        **RECONFIGURE_AGENTS["InversionGym/PhiAlphaBetaReconfigureResidual-v0"],
     },
     "InversionGym/PhiAlphaBetaAuthorityResidual-v0": {
         "task": "phi_alpha_beta",

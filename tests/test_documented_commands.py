@@ -138,6 +138,8 @@ SMALLEST = {
 #: recipe clones (``pretrain``).
 SMALL_HYPERPARAMS = ["buffer_size:2000", "learning_starts:16", "batch_size:16", "gradient_steps:1"]
 SMALL_PRETRAIN = "pretrain:{expert: incremental, samples: 64, epochs: 1, anchor_steps: 1}"
+SMALL_SELECT = "select:{episodes: 1, every: 0}"
+CONDITIONS = 9  # the benchmark's conditions, a recipe's ``conditions: all``
 ALIASES = {"-n": ("--n-timesteps", "--timesteps"), "--hyperparams": ("-params",)}
 
 
@@ -185,7 +187,12 @@ def smallest(command: str, sandbox: Path) -> tuple[str, list[str]]:
         args += ["--tasks", "p_alpha_beta"]
     if name == "train.py":
         conf = args[args.index("--conf-file") + 1] if "--conf-file" in args else None
-        extra = SMALL_HYPERPARAMS + ([SMALL_PRETRAIN] if conf and "pretrain:" in (ROOT / conf).read_text() else [])
+        recipe = (ROOT / conf).read_text() if conf else ""
+        extra = SMALL_HYPERPARAMS + ([SMALL_PRETRAIN] if "pretrain:" in recipe else [])
+        if "select:" in recipe:  # the in-run selection at the start and the end, on one draw a cell
+            extra.append(SMALL_SELECT)
+        if "conditions:" in recipe:  # one env per training condition
+            args = _set(args, "--n-envs", CONDITIONS)
         args = _extend(args, "--hyperparams", extra) + ["--no-progress"]
     return name, args
 

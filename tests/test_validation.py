@@ -119,12 +119,15 @@ def test_every_incremental_recipe_is_its_registered_env():
 
 
 def test_the_run_selects_on_validation_draws_starting_from_its_base(tmp_path):
-    """A short run of a recipe: its untrained agent, on the benchmark's validation draws, flies its base
-    (the incremental expert on the hedged law, flown as a 200 Hz policy by the benchmark) on every cell."""
-    recipe = HYPERPARAMS / "sac_incremental_hedged_p_alpha_beta.yml"
-    env_id = "InversionGym/PAlphaBetaIncrementalHedgedResidual-v0"
+    """A short run of a recipe on the unheld incremental base: its untrained agent, on the benchmark's
+    validation draws, flies that base's non-learned twin (the incremental expert on the hedged law, flown as
+    a 200 Hz policy by the benchmark) on every cell."""
+    recipe = HYPERPARAMS / "sac_incremental_reconfigure_p_alpha_beta.yml"
+    env_id = "InversionGym/PAlphaBetaIncrementalReconfigureResidual-v0"
     args = ["--algo", "sac", "--env", env_id, "--conf-file", recipe, "-n", "270", "-f", tmp_path / "logs"]
+    args += ["--env-kwargs", "incremental_hold:false", "saturation:anti_windup+governor"]  # a base with a twin
     args += ["--hyperparams", "select:{episodes: 2, every: 0}", "warmup_steps:90", "learning_starts:90"]
+    args += ["pretrain:null"]
     args += ["--eval-freq", "-1", "--no-progress"]
     res = cli.run("train.py", *args, cwd=tmp_path)
     assert res.returncode == 0, res.stderr

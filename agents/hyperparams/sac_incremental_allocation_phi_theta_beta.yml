@@ -1,12 +1,12 @@
-# SAC residual agent (sac_incremental_allocation_phi_theta_beta.zip) for (phi, theta, beta) on its default envelope, derivatives uncertain by +-30 %, realistic
-# actuators, on top of incremental+anti_windup+allocation: the anti-windup and the prioritized allocation with the incremental correction (the task's best non-learned controller on the benchmark), flown at every 5 ms sample below the agent's 20 ms steps
-# (incremental_deg). The actor's last layer starts at zero (the base exactly); the critic learns during the
-# warm-up, then SAC fine-tunes at a low learning rate. The residual (5 deg) is engaged by the model mismatch
-# (gate 1 to 5 deg/s^2); the agent sees the mismatch and the commanded maneuver. Trained across the
-# benchmark's nine conditions side by side (clean, real, severe, six faults: one env each). Selected in the
-# run on the benchmark's validation draws (20 a cell): selected_model.zip and selection.json (agents.validation).
+# SAC residual agent (sac_incremental_allocation_phi_theta_beta.zip) for (phi, theta, beta) on its default envelope (phi* to +-60 deg, theta* -20 to 40 deg, lambda_c 1.5 to 3),
+# derivatives uncertain by +-30 %, realistic actuators, on top of anti_windup+allocation with the incremental
+# correction at every 5 ms sample while the law is within the surfaces' authority (incremental_deg,
+# incremental_hold): of the bases measured on the task's validation draws, the one with the fewest departures
+# beyond each cell's best non-learned controller (docs/learning.md). The training of
+# sac_incremental_reconfigure_phi_alpha_beta.yml: zero residual at the start, anchored to it, a 100k-step
+# critic warm-up, SAC at a low learning rate, the nine benchmark conditions side by side, selected in the run
+# on the benchmark's validation draws (selected_model.zip, selection.json).
 #   python train.py --algo sac --env InversionGym/PhiThetaBetaIncrementalAllocationResidual-v0 --seed 1 --conf-file agents/hyperparams/sac_incremental_allocation_phi_theta_beta.yml
-# The learning curve in minutes: the same with -n 30000 --hyperparams "select:{episodes: 5, every: 10000}"
 InversionGym/PhiThetaBetaIncrementalAllocationResidual-v0:
   n_timesteps: 300000
   policy: MlpPolicy
@@ -21,12 +21,13 @@ InversionGym/PhiThetaBetaIncrementalAllocationResidual-v0:
   gradient_steps: 2
   ent_coef: 0.001
   residual: true
-  warmup_steps: 20000
+  warmup_steps: 100000
   initial_log_std: -3.0
   policy_kwargs:
     net_arch: [128, 128]
   conditions: all
   select: {episodes: 20, every: 50000}
+  pretrain: {expert: inversion, samples: 9000, epochs: 1, anchor_steps: 2, anchor_learning_rate: 3.0e-05}
   env_kwargs:
     uncertainty: uniform
     spread: 0.3
@@ -39,5 +40,6 @@ InversionGym/PhiThetaBetaIncrementalAllocationResidual-v0:
     residual_scale_deg: [5, 5, 5]
     residual_gate_deg_s2: [1.0, 5.0]
     residual_penalty: 0.01
+    incremental_hold: true
     saturation: anti_windup+allocation
     reward_error_scale_deg: [0.5, 0.1, 0.1]

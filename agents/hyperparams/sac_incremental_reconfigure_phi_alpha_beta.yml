@@ -5,13 +5,13 @@
 # correction at every 5 ms sample while the law is within the surfaces' authority (incremental_deg,
 # incremental_hold): of the bases measured on the validation draws, the one nearest each cell's best
 # non-learned controller on both envelopes. The actor's last layer starts at zero (the base exactly), is
-# anchored to the zero residual (2 behaviour-cloning steps a rollout), the critic learns during the warm-up,
-# then SAC at a low learning rate; the residual (5 deg) is engaged by the model mismatch (gate 1 to 5 deg/s^2);
+# anchored to the zero residual (2 behaviour-cloning steps a rollout), the critic learns during a 100k-step
+# warm-up, then SAC at a low learning rate; the residual (5 deg) is engaged by the model mismatch (gate 1 to 5 deg/s^2);
 # the agent sees the mismatch and the commanded maneuver. Trained across the benchmark's nine conditions side
 # by side; selected in the run on the benchmark's validation draws (selected_model.zip, selection.json).
 #   python train.py --algo sac --env InversionGym/PhiAlphaBetaIncrementalReconfigureResidual-v0 --seed 1 --conf-file agents/hyperparams/sac_incremental_reconfigure_phi_alpha_beta.yml
 InversionGym/PhiAlphaBetaIncrementalReconfigureResidual-v0:
-  n_timesteps: 300000
+  n_timesteps: 600000
   policy: MlpPolicy
   n_envs: 9
   learning_rate: 3.0e-05

@@ -1,0 +1,45 @@
+# SAC residual agent (sac_incremental_reconfigure_p_alpha_beta.zip) for (p, alpha, beta) on its default envelope (p* to +-150 deg/s, alpha* 0 to 15 deg, lambda_c 1.5 to 3),
+# derivatives uncertain by +-30 %, realistic actuators, on top of anti_windup+governor+attitude+reconfigure with the incremental
+# correction at every 5 ms sample while the law is within the surfaces' authority (incremental_deg,
+# incremental_hold): of the bases measured on the task's validation draws, the one with the fewest departures
+# beyond each cell's best non-learned controller (docs/learning.md). The training of
+# sac_incremental_reconfigure_phi_alpha_beta.yml: zero residual at the start, anchored to it, a 100k-step
+# critic warm-up, SAC at a low learning rate, the nine benchmark conditions side by side, selected in the run
+# on the benchmark's validation draws (selected_model.zip, selection.json).
+#   python train.py --algo sac --env InversionGym/PAlphaBetaIncrementalReconfigureResidual-v0 --seed 1 --conf-file agents/hyperparams/sac_incremental_reconfigure_p_alpha_beta.yml
+InversionGym/PAlphaBetaIncrementalReconfigureResidual-v0:
+  n_timesteps: 300000
+  policy: MlpPolicy
+  n_envs: 9
+  learning_rate: 3.0e-05
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.98
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 2
+  ent_coef: 0.001
+  residual: true
+  warmup_steps: 100000
+  initial_log_std: -3.0
+  policy_kwargs:
+    net_arch: [128, 128]
+  conditions: all
+  select: {episodes: 20, every: 50000}
+  pretrain: {expert: inversion, samples: 9000, epochs: 1, anchor_steps: 2, anchor_learning_rate: 3.0e-05}
+  env_kwargs:
+    uncertainty: uniform
+    spread: 0.3
+    actuators: realistic
+    action_repeat: 4
+    clip_command: true
+    observe_mismatch: true
+    observe_command: true
+    incremental_deg: [20, 20, 20]
+    residual_scale_deg: [5, 5, 5]
+    residual_gate_deg_s2: [1.0, 5.0]
+    residual_penalty: 0.01
+    incremental_hold: true
+    saturation: anti_windup+governor+attitude+reconfigure
+    reward_error_scale_deg: 0.1
