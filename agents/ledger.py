@@ -110,7 +110,7 @@ def append(path: str | Path, entry: dict) -> None:
         tmp.write_text(text + json.dumps(entry, sort_keys=False, allow_nan=False) + "\n")
 
 
-def _numbers(numbers: dict, limit: int = 3) -> str:
+def _numbers(numbers: dict, limit: int = 2) -> str:
     shown = []
     for name, value in list(numbers.items())[:limit]:
         shown.append(f"{name} {value:.4g}" if isinstance(value, float) else f"{name} {value}")
