@@ -963,3 +963,23 @@ def learning_runs(r: dict) -> str:
         f"{r['episodes']} validation draws a cell from seed {r['seed']:,}; source: `docs/results/learning_runs.json`.",
     ]
     return "\n".join(lines)
+
+
+def learning_test(r: dict) -> str:
+    """Agents on the test draws and a second set against each cell's best non-learned controller
+    (``docs/results/learning_test.json``)."""
+    lines = [
+        "| draws from | task | agent | IQM vs best non-learned [95 % CI] | departures (cells' best) | beyond the "
+        "cells' best | cells with a higher mean RMS |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for s in r["sets"]:
+        for task, t in s["tasks"].items():
+            for name, a in t["agents"].items():
+                lines.append(
+                    f"| {s['seed']:,} | {task} | `{name}` | {a['iqm']:.3g} {ci(a['iqm_ci95'])} | {a['departures']} / "
+                    f"{t['draws']} ({t['best_non_learned_departures']}) | {a['departures_beyond_best']} | "
+                    f"{a['cells_higher_mean_rms']} of {a['cells']} |"
+                )
+    lines += ["", "Source: `docs/results/learning_test.json` (`python tools/learning_test.py`)."]
+    return "\n".join(lines)

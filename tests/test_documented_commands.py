@@ -106,6 +106,8 @@ PLACEHOLDERS = {
     "RUN3.zip": "sac_residual_phi_alpha_beta.zip",
     "A.zip": "sac_direct_phi_alpha_beta.zip",
     "B.zip": "sac_direct_phi_alpha_beta.zip",
+    "SEED1.zip": "sac_residual_phi_alpha_beta_fullroll.zip",
+    "SEED2.zip": "sac_residual_phi_alpha_beta_fullroll.zip",
 }
 #: Run elsewhere: the test command itself, and the docs' generator (``test_docs`` runs it on every block).
 ELSEWHERE = ("python -m pytest", "python tools/sync_docs.py")

@@ -118,6 +118,7 @@ RENDER = {
     "leaderboard-protocol": _protocol,
     "learning-bases": lambda: report.learning_bases(_load(RESULTS / "learning_bases.json")),
     "learning-runs": lambda: report.learning_runs(_load(RESULTS / "learning_runs.json")),
+    "learning-test": lambda: report.learning_test(_load(RESULTS / "learning_test.json")),
 }
 
 
