@@ -379,8 +379,7 @@ def _non_learned_job(job) -> tuple[str, str, dict]:
     import numba
 
     numba.set_num_threads(1)  # the workers share the cores among themselves
-    name, cell, seeds, scored = job
-    return name, cell.key, run_cell(_law_method(name), cell, seeds, scored)
+    return _flown_here(job)
 
 
 def _flown_here(job) -> tuple[str, str, dict]:

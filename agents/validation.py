@@ -32,11 +32,11 @@ from .benchmark import CACHE, agent_tasks, load_protocol, run_benchmark
 from .errors import CLIError
 from .files import write_text_atomic
 from .loading import load_agent
+from .selection import checkpoints
 from .suite import NON_LEARNED, Method, agent_method
 
-__all__ = ["base_method_name", "summarise_candidate", "validate", "BenchmarkSelection", "SELECT_KEYS", "main"]
+__all__ = ["base_method_name", "summarise_candidate", "validate", "BenchmarkSelection", "main"]
 
-SELECT_KEYS = ("episodes", "every", "protocol")
 #: The name the base law (the agent's env settings with a zero action) flies under beside a candidate.
 BASE = "base (zero action)"
 NOMINAL_TOLERANCE = 1.05
@@ -54,10 +54,11 @@ def base_method_name(env_kwargs: dict) -> str | None:
     return law if law in NON_LEARNED else None
 
 
-def summarise_candidate(results: dict, name: str, base: str | None) -> dict:
+def summarise_candidate(results: dict, name: str, base_nominal: dict | None) -> dict:
     """A candidate's validation record from a ``run_benchmark`` record: per task its IQM against each cell's
     best non-learned controller [95 % CI], per cell its departures beside the best non-learned's and its
-    nominal error beside its base's, whether it is admissible (see the module docstring), its criterion."""
+    nominal error beside its base's (``base_nominal``: per cell key ``task/condition``, deg), whether it is
+    admissible (see the module docstring), its criterion."""
     tasks = {
         task: {"iqm": agg["vs_best_non_learned"][name]["iqm"], "iqm_ci95": agg["vs_best_non_learned"][name]["iqm_ci95"]}
         for task, agg in results["aggregates"]["tasks"].items()
@@ -77,11 +78,12 @@ def summarise_candidate(results: dict, name: str, base: str | None) -> dict:
             "best_mean_episode_rms_deg": best["mean_episode_rms_error_deg"],
             "nominal_rms_deg": me["nominal_rms_error_deg"],
         }
-        if base is not None and base in methods:
-            row["base_nominal_rms_deg"] = methods[base]["nominal_rms_error_deg"]
+        key = f"{cell['task']}/{cell['condition']}"
+        if base_nominal is not None and key in base_nominal:
+            row["base_nominal_rms_deg"] = base_nominal[key]
             nominal_ok &= bool(me["nominal_rms_error_deg"] <= NOMINAL_TOLERANCE * row["base_nominal_rms_deg"])
         excess += max(me["departures"] - best["departures"], 0)
-        cells[f"{cell['task']}/{cell['condition']}"] = row
+        cells[key] = row
     criterion = float(np.mean([t["iqm"] for t in tasks.values()]))
     return {
         "tasks": tasks,
@@ -97,15 +99,18 @@ def _zero(obs):
     return np.zeros((len(obs), 3), np.float32)
 
 
-def validate(model, meta: dict, name: str, episodes: int, protocol) -> dict:
-    """One candidate on the validation draws of its tasks' cells (``summarise_candidate``'s record), beside
-    its base law: the same env settings flown with a zero action (``BASE``)."""
+def validate(model, meta: dict, name: str, episodes: int, protocol, base_nominal: dict | None = None):
+    """One candidate on the validation draws of its tasks' cells: ``(summarise_candidate``'s record, its base's
+    nominal error per cell)``. The base law (the same env settings flown with a zero action, ``BASE``) flies
+    beside it unless ``base_nominal`` (a previous call's, for the same settings) is given."""
     tasks = agent_tasks(protocol, meta)
     agent = agent_method(name, model, meta)
-    base = Method(BASE, _zero, agent.env_kwargs)
+    entries = [(name, agent, tasks, "validation")]
+    if base_nominal is None:
+        entries.append((BASE, Method(BASE, _zero, agent.env_kwargs), tasks, "zero action"))
     results = run_benchmark(
         protocol,
-        [(name, agent, tasks, "validation"), (BASE, base, tasks, "zero action")],
+        entries,
         tasks=list(tasks),
         episodes=episodes,
         seed=int(protocol.draws["validation_seed"]),
@@ -114,7 +119,11 @@ def validate(model, meta: dict, name: str, episodes: int, protocol) -> dict:
         workers=1,
         reps=200,
     )
-    return summarise_candidate(results, name, BASE)
+    if base_nominal is None:
+        base_nominal = {
+            f"{c['task']}/{c['condition']}": c["methods"][BASE]["nominal_rms_error_deg"] for c in results["cells"]
+        }
+    return summarise_candidate(results, name, base_nominal), base_nominal
 
 
 def _rank(summary: dict) -> tuple:
@@ -136,13 +145,16 @@ class BenchmarkSelection(BaseCallback):
         self.base = base_method_name(meta.get("env_kwargs") or {})
         self.candidates: list[dict] = []
         self.best: dict | None = None
+        self._base_nominal: dict | None = None  # the base's, flown at the first evaluation
         self._next = 0
 
     def _evaluate(self) -> None:
         steps = int(self.model.num_timesteps)
         if self.candidates and self.candidates[-1]["steps"] == steps:
             return
-        found = validate(self.model, self.meta, f"candidate_{steps}_steps", self.episodes, self.protocol)
+        found, self._base_nominal = validate(
+            self.model, self.meta, f"candidate_{steps}_steps", self.episodes, self.protocol, self._base_nominal
+        )
         summary = {"steps": steps, **found}
         self.candidates.append(summary)
         if self.best is None or _rank(summary) < _rank(self.best):
@@ -194,16 +206,15 @@ def main(argv=None) -> int:
     p.add_argument("run_dir")
     p.add_argument("--episodes", type=int, default=20, help="validation draws a cell (default 20)")
     args = p.parse_args(argv)
-    from .selection import checkpoints
-
     try:
         protocol = load_protocol()
         run = Path(args.run_dir)
-        candidates, best = [], None
+        candidates, best, base_nominal = [], None, None
         for path in checkpoints(run):
             model, meta = load_agent(path)
             summary = {"checkpoint": path.name, "steps": int(model.num_timesteps)}
-            summary.update(validate(model, meta, path.stem, args.episodes, protocol))
+            found, base_nominal = validate(model, meta, path.stem, args.episodes, protocol, base_nominal)
+            summary.update(found)
             candidates.append(summary)
             per = ", ".join(f"{t} {v['iqm']:.3f}" for t, v in summary["tasks"].items())
             print(f"{path.name}: IQM vs best non-learned {per}; excess departures {summary['excess_departures']}")

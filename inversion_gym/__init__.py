@@ -27,46 +27,33 @@ _AUTHORITY = {"envelope": {"phi": [-180, 180], "lambda_c": [1, 1.5]}}
 _REAL = {"turbulence": "moderate", "sensor_noise": "typical"}
 #: The incremental agents' settings: the base law with its incremental correction (20 deg per surface, the
 #: incremental expert's), a gated 5 deg residual, the model mismatch and the commanded maneuver observed.
-_INCREMENTAL = {
-    "uncertainty": "uniform",
-    "spread": 0.3,
-    "actuators": "realistic",
-    "action_repeat": 4,
-    "clip_command": True,
-    "observe_mismatch": True,
-    "observe_command": True,
-    "incremental_deg": [20, 20, 20],
-    "residual_scale_deg": [5, 5, 5],
-    "residual_gate_deg_s2": [1.0, 5.0],
-    "residual_penalty": 0.01,
-}
-#: Each incremental agent's env settings, its recipe's env_kwargs (agents/hyperparams/<zip name>.yml): the
-#: correction held while the anti-windup holds, on the law of the fewest departures on the task's validation
-#: draws (docs/learning.md).
+_INCREMENTAL = {**_AGENT_COMMON, **_GATED, "observe_command": True, "incremental_deg": [20, 20, 20]}
+#: Each incremental agent's env settings with its task, its recipe's env_kwargs (agents/hyperparams/<zip
+#: name>.yml): the correction held while the anti-windup holds, on the law of the fewest departures on the
+#: task's validation draws (docs/learning.md).
 _HELD = {**_INCREMENTAL, "incremental_hold": True}
 INCREMENTAL_AGENTS = {
     "InversionGym/PhiAlphaBetaIncrementalReconfigureResidual-v0": {
+        "task": "phi_alpha_beta",
         **_HELD,
         "saturation": "anti_windup+governor+attitude+reconfigure",
         "reward_error_scale_deg": [2.0, 0.1, 0.1],
     },
     "InversionGym/PhiThetaBetaIncrementalAllocationResidual-v0": {
+        "task": "phi_theta_beta",
         **_HELD,
         "saturation": "anti_windup+allocation",
         "reward_error_scale_deg": [0.5, 0.1, 0.1],
     },
     "InversionGym/PAlphaBetaIncrementalReconfigureResidual-v0": {
+        "task": "p_alpha_beta",
         **_HELD,
         "saturation": "anti_windup+governor+attitude+reconfigure",
         "reward_error_scale_deg": 0.1,
     },
 }
-_TASK_OF = {"PhiAlphaBeta": "phi_alpha_beta", "PhiThetaBeta": "phi_theta_beta", "PAlphaBeta": "p_alpha_beta"}
 AGENT_ENV_IDS = {
-    **{
-        env_id: {"task": _TASK_OF[env_id.split("/")[1].split("Incremental")[0]], **kwargs}
-        for env_id, kwargs in INCREMENTAL_AGENTS.items()
-    },
+    **INCREMENTAL_AGENTS,
     "InversionGym/PhiAlphaBetaAuthorityResidual-v0": {
         "task": "phi_alpha_beta",
         **_AGENT_COMMON,

@@ -99,11 +99,12 @@ def test_a_candidate_departing_more_than_a_cells_best_is_not_admissible():
             _cell("real", {"me": _row(2, 1.0, 0.104), "law": _row(3, 1.1, 0.1), "best": _row(1, 1.2, 0.2)}, "best"),
         ],
     }
-    got = summarise_candidate(results, "me", "law")
+    base_nominal = {"p_alpha_beta/clean": 0.1, "p_alpha_beta/real": 0.1}  # the base law's nominal errors
+    got = summarise_candidate(results, "me", base_nominal)
     assert got["excess_departures"] == 1 and not got["admissible"]
     assert got["nominal_within_5_percent"] and got["criterion"] == 0.9
     results["cells"][1]["methods"]["me"] = _row(1, 1.0, 0.106)  # no excess, but the nominal 6 % above the base's
-    got = summarise_candidate(results, "me", "law")
+    got = summarise_candidate(results, "me", base_nominal)
     assert got["excess_departures"] == 0 and not got["nominal_within_5_percent"] and not got["admissible"]
 
 

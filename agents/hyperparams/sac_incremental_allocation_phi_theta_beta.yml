@@ -29,6 +29,7 @@ InversionGym/PhiThetaBetaIncrementalAllocationResidual-v0:
   select: {episodes: 20, every: 50000}
   pretrain: {expert: inversion, samples: 9000, epochs: 1, anchor_steps: 2, anchor_learning_rate: 3.0e-05}
   env_kwargs:
+    task: phi_theta_beta
     uncertainty: uniform
     spread: 0.3
     actuators: realistic
