@@ -2,7 +2,7 @@
 """Evaluate the inversion baseline and trained agents: ``paper``, ``suite``, ``seeds``, ``enjoy``, ``jumps``.
 
     python evaluate.py paper
-    python evaluate.py suite --agent agents/pretrained/sac_residual_phi_alpha_beta.zip --agent-envelope
+    python evaluate.py suite --agent agents/retired/sac_residual_phi_alpha_beta.zip --agent-envelope
 
 The subcommands and flags are ``python evaluate.py --help``'s; the work is ``inversion_gym.agents.evaluation``'s.
 """

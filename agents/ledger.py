@@ -25,7 +25,8 @@ from pathlib import Path
 
 from .files import atomic_file
 
-__all__ = ["FIELDS", "REQUIRED", "AREAS", "VERDICTS", "read", "check_entry", "append", "tried_table"]
+__all__ = ["FIELDS", "REQUIRED", "AREAS", "AGENT_AREAS", "LAW_AREAS", "VERDICTS", "read", "check_entry", "append"]
+__all__ += ["tried_table"]
 
 FIELDS = ("id", "date", "area", "what", "command", "settings", "seeds", "numbers", "verdict", "reason", "revision")
 REQUIRED = ("id", "date", "area", "what", "numbers", "verdict", "reason")
@@ -40,6 +41,9 @@ AREAS = (
     "ceiling",
     "hyperparameters",
 )
+#: The areas of the agents' runs (``docs/tried_agents.md``) and of the rest (``docs/tried.md``).
+AGENT_AREAS = ("phi_alpha_beta", "phi_alpha_beta_full_envelope", "phi_theta_beta", "p_alpha_beta")
+LAW_AREAS = tuple(a for a in AREAS if a not in AGENT_AREAS)
 VERDICTS = ("shipped", "tried", "superseded", "finding")
 _DATE = re.compile(r"\d{4}-\d{2}-\d{2}")
 _REVISION = re.compile(r"[0-9a-f]{7,40}")
@@ -126,5 +130,8 @@ def tried_table(entries: list[dict], areas: tuple[str, ...] | None = None) -> st
         cells = [e["id"], e["area"], e["what"], e["verdict"], _numbers(e["numbers"]), e["reason"]]
         lines.append("| " + " | ".join(str(c).replace("|", "/") for c in cells) + " |")
     lines.append("")
-    lines.append(f"{len(rows)} entries of `docs/ledger.jsonl` (`inversion_gym.agents.ledger`: schema and reader).")
+    what = f" (areas {', '.join(areas)})" if areas is not None else ""
+    lines.append(
+        f"{len(rows)} entries of `docs/ledger.jsonl`{what} (`inversion_gym.agents.ledger`: schema and reader)."
+    )
     return "\n".join(lines)

@@ -65,6 +65,7 @@ __all__ = [
     "turbulence_speed",
     "leaderboard_overall",
     "leaderboard_headline",
+    "leaderboard_goal",
     "leaderboard_commands",
     "leaderboard_task",
     "protocol_table",
@@ -350,13 +351,19 @@ def jump_figure_file(out_dir: Path) -> None:
 # ---- the docs' tables (tools/sync_docs.py renders them from the results files) ----------------------------
 #: The shipped agents' labels (the laws' are ``saturation.LAW_NAMES``).
 AGENT_LABELS = {
-    "sac_residual_phi_alpha_beta": "SAC residual, narrowed profile (shipped)",
+    "sac_incremental_reconfigure_phi_alpha_beta": "SAC residual on the held incremental correction and the "
+    "reconfiguration law, phi_alpha_beta (shipped)",
+    "sac_incremental_reconfigure_p_alpha_beta": "SAC residual on the held incremental correction and the "
+    "reconfiguration law, p_alpha_beta (shipped)",
+    "sac_incremental_allocation_phi_theta_beta": "SAC residual on the held incremental correction and the "
+    "anti-windup + allocation law, phi_theta_beta (shipped)",
     "sac_direct_phi_alpha_beta": "SAC direct, pure RL (shipped)",
-    "sac_residual_phi_alpha_beta_fullroll": "SAC residual, full rolls (shipped)",
     "sac_direct_phi_alpha_beta_fullroll": "SAC direct, pure RL, full rolls (shipped)",
-    "sac_residual_phi_alpha_beta_full_envelope": "SAC residual, full envelope (shipped, on the hedged law)",
-    "sac_residual_phi_theta_beta": "SAC residual, phi_theta_beta (shipped, on the anti-windup + allocation law)",
-    "sac_residual_p_alpha_beta": "SAC residual, p_alpha_beta (shipped, on the allocation law)",
+    "sac_residual_phi_alpha_beta": "SAC residual, narrowed profile (retired)",
+    "sac_residual_phi_alpha_beta_fullroll": "SAC residual, full rolls (retired)",
+    "sac_residual_phi_alpha_beta_full_envelope": "SAC residual, full envelope (retired, on the hedged law)",
+    "sac_residual_phi_theta_beta": "SAC residual, phi_theta_beta (retired, on the anti-windup + allocation law)",
+    "sac_residual_p_alpha_beta": "SAC residual, p_alpha_beta (retired, on the allocation law)",
     "sac-residual-recipe": "SAC residual recipe (the narrowed-profile agent's), every seed",
 }
 TURBULENCE_LEVELS = ("none", "light", "moderate", "severe")
@@ -753,6 +760,61 @@ def leaderboard_task(results: dict, task: str) -> str:
     return "\n".join(lines)
 
 
+#: The agents' goal on each task (docs/learning.md): an IQM against each cell's best non-learned controller of
+#: at most this, with the 95 % interval's upper end below 1.
+GOAL_IQM = 0.8
+
+
+def leaderboard_goal(results: dict) -> str:
+    """Per task and agent, the goal's checks on these draws: its IQM against each cell's best non-learned
+    controller [95 % CI] (at most ``GOAL_IQM`` and the upper end below 1), the cells where it departs more often
+    than that controller and where its mean episode RMS is higher (none of either), whether all hold, and the
+    share of the distance from the best non-learned controller (1) to the ceiling's IQM it closes where the
+    ceiling flies every cell of the task."""
+    lines = [
+        "| task | agent | IQM vs best non-learned [95 % CI] | cells departing more | cells with a higher mean RMS "
+        "| goal met | distance to the ceiling closed |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for task, agg in results["aggregates"]["tasks"].items():
+        cells = [c for c in results["cells"] if c["task"] == task]
+        names = [n for n in agg["methods"] if results["methods"][n]["kind"] == "agent"]
+        ceilings = [n for n in agg["methods"] if results["methods"][n]["kind"] == "ceiling"]
+        ceiling = next((n for n in ceilings if agg["methods"][n]["cells"] == len(cells)), None)
+        for name in sorted(names, key=lambda n: agg["vs_best_non_learned"][n]["iqm"]):
+            b = agg["vs_best_non_learned"][name]
+            more = [c["condition"] for c in cells if _worse(c, name, "departures")]
+            higher = [c["condition"] for c in cells if _worse(c, name, "mean_episode_rms_error_deg")]
+            met = b["iqm"] <= GOAL_IQM and b["iqm_ci95"][1] < 1.0 and not more and not higher
+            closed = "-"
+            if ceiling is not None:
+                top = agg["vs_best_non_learned"][ceiling]["iqm"]
+                share = (1.0 - b["iqm"]) / (1.0 - top) if top < 1.0 else None
+                closed = "-" if share is None else ("none" if share <= 0 else f"{share:.0%}")
+            lines.append(
+                f"| {task} | `{name}` | {b['iqm']:.3g} {ci(b['iqm_ci95'])} | {len(more)} of {len(cells)}"
+                f"{_listed(more)} | {len(higher)} of {len(cells)}{_listed(higher)} | {'yes' if met else 'no'} | "
+                f"{closed} |"
+            )
+    lines.append("")
+    lines.append(
+        f"Goal: an IQM of at most {GOAL_IQM} against each cell's best non-learned controller with the interval's "
+        "upper end below 1, and in no cell more departures or a higher mean episode RMS than that controller. "
+        "Distance closed: (1 - the agent's IQM) / (1 - the ceiling's), on the tasks where the ceiling flies "
+        "every cell (none: the agent is no better than the best non-learned)."
+    )
+    return "\n".join(lines)
+
+
+def _worse(cell: dict, name: str, key: str) -> bool:
+    m = cell["methods"].get(name)
+    return m is not None and m[key] > cell["methods"][cell["best_non_learned"]][key]
+
+
+def _listed(conditions: list[str]) -> str:
+    return f" ({', '.join(conditions)})" if conditions else ""
+
+
 def leaderboard_headline(results: dict) -> str:
     """The leaderboard's top rows, one block per task: the best agent, the best non-learned method (by IQM
     score), the paper's law and the ceiling where it flies, each with its IQM score, its IQM against the best
@@ -943,24 +1005,32 @@ def learning_bases(r: dict) -> str:
 
 def learning_runs(r: dict) -> str:
     """Each training run's candidates on the validation draws, as the in-run selection scored them
-    (``docs/results/learning_runs.json``: the runs' ``selection.json`` records)."""
+    (``docs/results/learning_runs.json``: the runs' ``selection.json`` records); a candidate that scored as the
+    one before it (the actor held during the critic's warm-up) is left out unless selected."""
     lines = [
         "| run | steps | IQM vs best non-learned per task [95 % CI] | departures | more than the cell's best | "
         "nominal within 5 % of the start's | selected |",
         "|---|---|---|---|---|---|---|",
     ]
+    left_out = 0
     for run in r["runs"]:
+        before = None
         for c in run["candidates"]:
             per = "; ".join(f"{t} {v['iqm']:.3g} {ci(v['iqm_ci95'])}" for t, v in c["tasks"].items())
             deps = sum(cell["departures"] for cell in c["cells"].values())
             chosen = "yes" if c["steps"] == run["selected_steps"] else ""
+            same, before = (per, deps) == before, (per, deps)
+            if same and not chosen:
+                left_out += 1
+                continue
             ok = c.get("nominal_within_5_percent_of_start")
             nominal = "-" if ok is None else "yes" if ok else "no"
             excess = c["excess_departures"]
             lines.append(f"| `{run['name']}` | {c['steps']:,} | {per} | {deps} | {excess} | {nominal} | {chosen} |")
     lines += [
         "",
-        f"{r['episodes']} validation draws a cell from seed {r['seed']:,}; source: `docs/results/learning_runs.json`.",
+        f"{r['episodes']} validation draws a cell from seed {r['seed']:,}; {left_out} candidates that scored as the "
+        "one before them (the actor held) left out; source: `docs/results/learning_runs.json`.",
     ]
     return "\n".join(lines)
 

@@ -10,7 +10,8 @@ nominal scenario's error is within 5 % of its base law's (its env settings flown
 same run). The run's ``selected_model.zip`` is the admissible candidate with the lowest mean over its
 tasks of the IQM against the best non-learned (with none admissible: the fewest excess departures, then that
 mean); ``selection.json`` records every candidate, its per-task IQMs and 95 % intervals, and its per-cell
-departures beside the best non-learned controller's.
+departures beside the best non-learned controller's; ``selection.png`` draws them against the env steps (the
+run's learning curve on the validation draws, redrawn at every candidate).
 
 The same selection over the saved checkpoints of a run made without ``select`` (``selection.checkpoints``)::
 
@@ -35,7 +36,7 @@ from .loading import load_agent
 from .selection import checkpoints
 from .suite import NON_LEARNED, Method, agent_method
 
-__all__ = ["base_method_name", "summarise_candidate", "validate", "BenchmarkSelection", "main"]
+__all__ = ["base_method_name", "summarise_candidate", "validate", "learning_curve", "BenchmarkSelection", "main"]
 
 #: The name the base law (the agent's env settings with a zero action) flies under beside a candidate.
 BASE = "base (zero action)"
@@ -126,6 +127,37 @@ def validate(model, meta: dict, name: str, episodes: int, protocol, base_nominal
     return summarise_candidate(results, name, base_nominal), base_nominal
 
 
+def learning_curve(record: dict, path: Path):
+    """The run's learning curve on the validation draws (a ``selection.json`` record) as a PNG at ``path``:
+    per task the IQM against each cell's best non-learned controller and its 95 % interval against the env
+    steps (1 = as good, the goal's 0.8 dashed), and below the departures beyond the cells' best; the
+    selected candidate marked. Returns the figure."""
+    from matplotlib.figure import Figure
+
+    cands = sorted(record["candidates"], key=lambda c: c["steps"])
+    steps = np.array([c["steps"] for c in cands], dtype=float)
+    fig = Figure(figsize=(7.0, 5.0), constrained_layout=True)
+    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[3, 1])
+    for task in cands[0]["tasks"] if cands else ():
+        iqm = np.array([c["tasks"][task]["iqm"] for c in cands])
+        lo, hi = (np.array([c["tasks"][task]["iqm_ci95"][i] for c in cands]) for i in (0, 1))
+        (line,) = top.plot(steps, iqm, marker="o", label=task)
+        top.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
+    top.axhline(1.0, color="k", lw=0.8)
+    top.axhline(0.8, color="k", lw=0.8, ls="--", label="goal 0.8")
+    chosen = record.get("selected_steps")
+    if chosen is not None:
+        top.axvline(chosen, color="0.5", lw=0.8, ls=":", label="selected")
+    top.set_ylabel("IQM vs best non-learned")
+    top.set_title(f"validation draws: {record['episodes']} a cell from seed {record['validation_seed']:,}")
+    top.legend(fontsize=8)
+    bottom.step(steps, [c["excess_departures"] for c in cands], where="post", marker="o")
+    bottom.set_ylabel("excess departures")
+    bottom.set_xlabel("env steps")
+    fig.savefig(path, dpi=100)
+    return fig
+
+
 def _rank(summary: dict) -> tuple:
     return (not summary["admissible"], summary["excess_departures"], summary["criterion"])
 
@@ -182,6 +214,7 @@ class BenchmarkSelection(BaseCallback):
             "candidates": self.candidates,
         }
         write_text_atomic(self.run_dir / "selection.json", json.dumps(record, indent=2))
+        learning_curve(record, self.run_dir / "selection.png")
 
     def _on_training_start(self) -> None:
         self._evaluate()
@@ -235,6 +268,7 @@ def main(argv=None) -> int:
         "candidates": candidates,
     }
     write_text_atomic(run / "selection.json", json.dumps(record, indent=2))
+    learning_curve(record, run / "selection.png")
     shutil.copy(run / best["checkpoint"], run / "selected_model.zip")
     print(f"selected {best['checkpoint']} (admissible: {best['admissible']})")
     return 0

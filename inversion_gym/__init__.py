@@ -54,6 +54,10 @@ INCREMENTAL_AGENTS = {
 }
 AGENT_ENV_IDS = {
     **INCREMENTAL_AGENTS,
+    "InversionGym/PhiAlphaBetaIncrementalReconfigureUngatedResidual-v0": {
+        **INCREMENTAL_AGENTS["InversionGym/PhiAlphaBetaIncrementalReconfigureResidual-v0"],
+        "residual_gate_deg_s2": None,
+    },
     "InversionGym/PhiAlphaBetaAuthorityResidual-v0": {
         "task": "phi_alpha_beta",
         **_AGENT_COMMON,

@@ -227,7 +227,7 @@ def test_train_cli_pretrains_on_the_incremental_expert(tmp_path):
 def test_train_cli_starts_from_a_saved_agent(tmp_path):
     """``pretrain: {expert: ZIP}`` starts the actor as the saved agent's, exactly; a saved agent of another
     observation width or architecture is a one-line error."""
-    shipped = AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta.zip"
+    shipped = AGENTS_DIR / "retired" / "sac_residual_phi_alpha_beta.zip"
     train = str(ROOT / "train.py")
     common = ["--algo", "sac", "--env", "InversionGym/PhiAlphaBeta-v0", "--n-envs", "2", "--log-folder", str(tmp_path)]
     common += ["--eval-freq", "-1", "--no-progress", "-n", "100", "--env-kwargs", "duration:1.0"]
@@ -431,18 +431,25 @@ def test_hyperparameter_files_have_defaults_and_named_recipes():
     for recipe in ("sac_residual_phi_alpha_beta", "sac_direct"):
         table = yaml.safe_load((HYPERPARAMS / f"{recipe}.yml").read_text())
         assert table["InversionGym/PhiAlphaBeta-v0"]["env_kwargs"]["uncertainty"] == "uniform"
-    shipped = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta.zip")[1]["env_kwargs"]
+    shipped = load_agent(AGENTS_DIR / "retired" / "sac_residual_phi_alpha_beta.zip")[1]["env_kwargs"]
     recipe = yaml.safe_load((HYPERPARAMS / "sac_residual_phi_alpha_beta.yml").read_text())
     assert recipe["InversionGym/PhiAlphaBeta-v0"]["env_kwargs"] == shipped  # the recipe is the shipped agent's
 
 
-def test_a_residual_agent_is_shipped():
-    names = [p.name for p in PRETRAINED]
-    assert "sac_residual_phi_alpha_beta.zip" in names, names
-    model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta.zip")
-    assert meta["env_kwargs"].get("action_mode", "residual") == "residual"
-    assert meta["env_kwargs"]["uncertainty"] == "uniform" and meta["env_kwargs"]["actuators"] == "realistic"
-    assert meta["env_kwargs"]["residual_gate_deg_s2"] and meta["env_kwargs"]["observe_mismatch"] is True
+def test_each_task_ships_the_agent_of_its_recipe():
+    """Each incremental recipe's agent is shipped under the recipe's name (the algorithm and the base), records
+    the recipe's env id and settings, and is a residual on its base."""
+    for env_id, kwargs in inversion_gym.INCREMENTAL_AGENTS.items():
+        recipes = [p for p in HYPERPARAMS.glob("sac_incremental_*.yml") if env_id in p.read_text()]
+        (recipe,) = [p for p in recipes if not p.stem.endswith("_short")]
+        path = AGENTS_DIR / "pretrained" / f"{recipe.stem}.zip"
+        assert path in PRETRAINED, (env_id, path.name)
+        model, meta = load_agent(path)
+        assert meta["algo"] == "sac" and meta["env_id"] == env_id and recipe.stem.startswith("sac_incremental_")
+        assert meta["env_kwargs"] == yaml.safe_load(recipe.read_text())[env_id]["env_kwargs"] == kwargs
+        assert kwargs["saturation"].split("+")[-1] in recipe.stem
+        assert kwargs.get("action_mode", "residual") == "residual"
+    assert not any("sac_residual_" in p.name for p in PRETRAINED)  # the specialists are retired
 
 
 def test_the_full_envelope_agent_carries_its_recipe_and_the_saturation_aware_law():
@@ -450,7 +457,7 @@ def test_the_full_envelope_agent_carries_its_recipe_and_the_saturation_aware_law
     (docs/saturation.md), flown on the hedged law over the env's default envelope."""
     from inversion_gym.agents.skip import LawSkipEnsembleSACPolicy
 
-    model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta_full_envelope.zip")
+    model, meta = load_agent(AGENTS_DIR / "retired" / "sac_residual_phi_alpha_beta_full_envelope.zip")
     kwargs = meta["env_kwargs"]
     assert kwargs["saturation"] == "anti_windup+governor" and "envelope" not in kwargs
     assert kwargs["uncertainty"] == "uniform" and kwargs["spread"] == 0.3 and kwargs["actuators"] == "realistic"
@@ -496,7 +503,8 @@ def test_suite_on_the_shipped_agents(tmp_path):
     assert "| inversion |" in proc.stdout
     # the gated residual agent is the baseline on the nominal aircraft (the 5 % goal)
     base_nominal = res["methods"]["inversion"]["nominal_rms_error_deg"]
-    assert res["methods"]["sac_residual_phi_alpha_beta"]["nominal_rms_error_deg"] <= 1.05 * base_nominal
+    agent = res["methods"]["sac_incremental_reconfigure_phi_alpha_beta"]
+    assert agent["nominal_rms_error_deg"] <= 1.05 * base_nominal
     # with --agent-envelope the draws follow the first agent's training envelope
     trained = load_agent(PRETRAINED[0])[1]["env_kwargs"].get("envelope")
     assert res["settings"].get("envelope") == trained
@@ -538,7 +546,7 @@ def test_the_phi_theta_beta_agent_flies_its_task_and_is_the_law_on_the_nominal_a
     import yaml
     from inversion_gym.agents.suite import agent_method, baseline_method, evaluate_method
 
-    model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_theta_beta.zip")
+    model, meta = load_agent(AGENTS_DIR / "retired" / "sac_residual_phi_theta_beta.zip")
     recipe = yaml.safe_load((HYPERPARAMS / "sac_residual_phi_theta_beta.yml").read_text())
     assert meta["env_id"] == "InversionGym/PhiThetaBetaAllocationResidual-v0"
     assert meta["env_kwargs"] == recipe["InversionGym/PhiThetaBeta-v0"]["env_kwargs"]
@@ -558,7 +566,7 @@ def test_the_p_alpha_beta_agent_flies_its_task_and_is_the_law_on_the_nominal_air
     import yaml
     from inversion_gym.agents.suite import agent_method, baseline_method, evaluate_method
 
-    model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_p_alpha_beta.zip")
+    model, meta = load_agent(AGENTS_DIR / "retired" / "sac_residual_p_alpha_beta.zip")
     recipe = yaml.safe_load((HYPERPARAMS / "sac_residual_p_alpha_beta.yml").read_text())
     assert meta["env_id"] == "InversionGym/PAlphaBetaAllocationResidual-v0"
     assert meta["env_kwargs"] == recipe["InversionGym/PAlphaBeta-v0"]["env_kwargs"]
@@ -578,7 +586,7 @@ def test_the_p_alpha_beta_agent_flies_its_task_and_is_the_law_on_the_nominal_air
 def test_the_fullroll_agent_carries_its_recipe_with_the_training_disturbances():
     import yaml
 
-    meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta_fullroll.zip")[1]
+    meta = load_agent(AGENTS_DIR / "retired" / "sac_residual_phi_alpha_beta_fullroll.zip")[1]
     recipe = yaml.safe_load((HYPERPARAMS / "sac_residual_phi_alpha_beta_fullroll.yml").read_text())
     assert meta["env_kwargs"] == recipe["InversionGym/PhiAlphaBeta-v0"]["env_kwargs"]
     assert meta["env_kwargs"]["turbulence"] == "moderate" and meta["env_kwargs"]["sensor_noise"] == "typical"
@@ -589,7 +597,7 @@ def test_the_fullroll_agent_beats_the_paper_law_in_turbulence_with_sensor_noise(
     four held-out draws: no departures and a pooled error below 0.9x the paper's law's (measured 0.78x)."""
     from inversion_gym.agents.suite import agent_method, baseline_method, evaluate_method
 
-    model, meta = load_agent(AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta_fullroll.zip")
+    model, meta = load_agent(AGENTS_DIR / "retired" / "sac_residual_phi_alpha_beta_fullroll.zip")
     assert meta["env_kwargs"]["saturation"] == "anti_windup+governor"
     settings = {"task": "phi_alpha_beta", "uncertainty": "uniform", "actuators": "realistic"}
     settings.update(envelope={"phi": [-180, 180], "lambda_c": [1, 1.5]}, turbulence="moderate", sensor_noise="typical")
@@ -626,7 +634,7 @@ def test_every_shipped_zip_flies_with_plain_sb3_on_gym_make_of_its_id(path):
 
 
 def test_a_zip_on_an_env_of_another_width_names_the_env_to_fly_it_on():
-    path = AGENTS_DIR / "pretrained" / "sac_residual_phi_alpha_beta.zip"
+    path = AGENTS_DIR / "retired" / "sac_residual_phi_alpha_beta.zip"
     with pytest.raises(CLIError) as err:
         inversion_gym.agents.load(path, observe_mismatch=False)
     message = str(err.value)

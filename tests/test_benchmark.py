@@ -15,7 +15,7 @@ from scipy.stats import trim_mean
 from . import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-P_AGENT = ROOT / "agents" / "pretrained" / "sac_residual_p_alpha_beta.zip"
+P_AGENT = ROOT / "agents" / "retired" / "sac_residual_p_alpha_beta.zip"
 #: The conditions the tests fly: still air, a disturbed one and two faults under it.
 CONDITIONS = ("clean", "real", "stuck_aileron", "floating_elevator")
 
@@ -266,3 +266,47 @@ def test_the_agents_tasks():
     )
     assert B.agent_tasks(protocol, {"env_id": "InversionGym/PAlphaBeta-v0", "env_kwargs": {}}) == ("p_alpha_beta",)
     assert B.agent_tasks(protocol, {"env_id": "InversionGym/Sequence-v0", "env_kwargs": {}}) == ("sequence",)
+
+
+def _goal_cell(condition: str, agent: tuple[int, float]) -> dict:
+    best = {"departures": 1, "mean_episode_rms_error_deg": 0.5}
+    mine = {"departures": agent[0], "mean_episode_rms_error_deg": agent[1]}
+    return {
+        "task": "p_alpha_beta",
+        "condition": condition,
+        "best_non_learned": "law",
+        "methods": {"law": best, "me": mine},
+    }
+
+
+@pytest.mark.parametrize(
+    "cells, iqm, met, counts",
+    [
+        ([(1, 0.4), (0, 0.3)], (0.7, [0.6, 0.9]), "yes", ("0 of 2", "0 of 2")),
+        ([(1, 0.4), (0, 0.3)], (0.7, [0.6, 1.0]), "no", ("0 of 2", "0 of 2")),  # not shown to be better
+        ([(1, 0.4), (0, 0.3)], (0.85, [0.8, 0.9]), "no", ("0 of 2", "0 of 2")),
+        ([(2, 0.4), (0, 0.6)], (0.7, [0.6, 0.9]), "no", ("1 of 2 (clean)", "1 of 2 (real)")),
+    ],
+)
+def test_the_goal_table_checks_each_part_of_the_goal(cells, iqm, met, counts):
+    from inversion_gym.agents.report import leaderboard_goal
+
+    results = {
+        "methods": {"law": {"kind": "non_learned"}, "me": {"kind": "agent"}, "mpc": {"kind": "ceiling"}},
+        "cells": [_goal_cell(c, a) for c, a in zip(("clean", "real"), cells, strict=True)],
+        "aggregates": {
+            "tasks": {
+                "p_alpha_beta": {
+                    "methods": {"me": {"cells": 2}, "law": {"cells": 2}, "mpc": {"cells": 2}},
+                    "vs_best_non_learned": {
+                        "me": {"iqm": iqm[0], "iqm_ci95": iqm[1]},
+                        "mpc": {"iqm": 0.4, "iqm_ci95": [0.3, 0.5]},
+                    },
+                }
+            }
+        },
+    }
+    row = next(line for line in leaderboard_goal(results).splitlines() if "`me`" in line)
+    cols = [c.strip() for c in row.strip("|").split("|")]
+    assert cols[3:6] == [counts[0], counts[1], met]
+    assert cols[6] == f"{(1 - iqm[0]) / 0.6:.0%}"  # (1 - 0.7) / (1 - 0.4) of the way to the ceiling

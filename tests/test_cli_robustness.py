@@ -346,7 +346,7 @@ def test_the_sb3_adapter_stepped_before_reset_raises():
 
 
 def test_the_laws_row_is_the_same_with_and_without_an_agent(tmp_path):
-    agent = str(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
+    agent = str(ROOT / "agents" / "retired" / "sac_residual_phi_alpha_beta.zip")
     common = ["suite", "--episodes", "3", "--no-plots"]
     assert cli.evaluate_main([*common, "--json", str(tmp_path / "a.json")]) == 0
     assert cli.evaluate_main([*common, "--agent", agent, "--json", str(tmp_path / "b.json")]) == 0
@@ -359,7 +359,7 @@ def test_the_laws_row_is_the_same_with_and_without_an_agent(tmp_path):
 
 
 def test_enjoy_flies_an_agent_beside_the_law(capsys):
-    agent = str(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
+    agent = str(ROOT / "agents" / "retired" / "sac_residual_phi_alpha_beta.zip")
     assert cli.evaluate_main(["enjoy", "--agent", agent, "--episodes", "1"]) == 0
     row = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| 0 |")][0]
     law, flown = (float(v) for v in row.split("|")[3:5])
@@ -368,7 +368,7 @@ def test_enjoy_flies_an_agent_beside_the_law(capsys):
 
 @pytest.mark.slow
 def test_enjoy_writes_a_video(tmp_path):
-    agent = str(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
+    agent = str(ROOT / "agents" / "retired" / "sac_residual_phi_alpha_beta.zip")
     argv = ["enjoy", "--agent", agent, "--episodes", "1", "--video", str(tmp_path), "--frame-interval", "4"]
     assert cli.evaluate_main(argv) == 0
     from PIL import Image
@@ -378,7 +378,7 @@ def test_enjoy_writes_a_video(tmp_path):
 
 
 def test_suite_rows_take_the_names_given(tmp_path, capsys):
-    agent = str(ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip")
+    agent = str(ROOT / "agents" / "retired" / "sac_residual_phi_alpha_beta.zip")
     path = tmp_path / "s.json"
     argv = ["suite", "--episodes", "1", "--no-plots", "--agent", agent, "--name", "shipped", "--json", str(path)]
     assert cli.evaluate_main(argv) == 0

@@ -99,8 +99,10 @@ def test_the_ledger_follows_its_schema_and_the_tried_table_is_drawn_from_it():
     shipped = [e for e in entries if e["verdict"] == "shipped"]
     assert len(shipped) >= 5
     tried = (ROOT / "docs" / "tried.md").read_text()
-    for e in entries:
-        assert f"| {e['id']} | {e['area']} |" in tried
+    agents = (ROOT / "docs" / "tried_agents.md").read_text()
+    for e in entries:  # each entry on its area's page, once
+        page, other = (agents, tried) if e["area"] in ledger.AGENT_AREAS else (tried, agents)
+        assert page.count(f"| {e['id']} | {e['area']} |") == 1 and f"| {e['id']} |" not in other
 
 
 GOOD = {"id": "a", "date": "2026-01-02", "area": "ceiling", "what": "w", "numbers": {"x": 1.5}}

@@ -100,14 +100,14 @@ def test_every_documented_command_parses(page, command, monkeypatch):
 #: The documented placeholders: files the sandbox holds under their names, copies of shipped agents (the
 #: seed runs of one recipe are copies of one zip).
 PLACEHOLDERS = {
-    "path/to/agent.zip": "sac_residual_p_alpha_beta.zip",
-    "RUN1.zip": "sac_residual_phi_alpha_beta.zip",
-    "RUN2.zip": "sac_residual_phi_alpha_beta.zip",
-    "RUN3.zip": "sac_residual_phi_alpha_beta.zip",
-    "A.zip": "sac_direct_phi_alpha_beta.zip",
-    "B.zip": "sac_direct_phi_alpha_beta.zip",
-    "SEED1.zip": "sac_residual_phi_alpha_beta_fullroll.zip",
-    "SEED2.zip": "sac_residual_phi_alpha_beta_fullroll.zip",
+    "path/to/agent.zip": "pretrained/sac_incremental_reconfigure_p_alpha_beta.zip",
+    "RUN1.zip": "retired/sac_residual_phi_alpha_beta.zip",
+    "RUN2.zip": "retired/sac_residual_phi_alpha_beta.zip",
+    "RUN3.zip": "retired/sac_residual_phi_alpha_beta.zip",
+    "A.zip": "pretrained/sac_direct_phi_alpha_beta.zip",
+    "B.zip": "pretrained/sac_direct_phi_alpha_beta.zip",
+    "SEED1.zip": "pretrained/sac_incremental_reconfigure_phi_alpha_beta.zip",
+    "SEED2.zip": "pretrained/sac_incremental_reconfigure_phi_alpha_beta.zip",
 }
 #: Run elsewhere: the test command itself, and the docs' generator (``test_docs`` runs it on every block).
 ELSEWHERE = ("python -m pytest", "python tools/sync_docs.py")
@@ -204,12 +204,13 @@ def _sandbox(tmp_path: Path) -> Path:
     (a command that writes one writes the copy) and the folders the docs write to."""
     (tmp_path / "agents").mkdir()
     (tmp_path / "agents" / "hyperparams").symlink_to(ROOT / "agents" / "hyperparams")
-    shutil.copytree(ROOT / "agents" / "pretrained", tmp_path / "agents" / "pretrained")
+    for folder in ("pretrained", "retired"):
+        shutil.copytree(ROOT / "agents" / folder, tmp_path / "agents" / folder)
     for folder in ("docs/results", "docs/figures", "results", "figures", "logs"):
         (tmp_path / folder).mkdir(parents=True)
     for placeholder, shipped in PLACEHOLDERS.items():
         (tmp_path / placeholder).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(ROOT / "agents" / "pretrained" / shipped, tmp_path / placeholder)
+        shutil.copy(ROOT / "agents" / shipped, tmp_path / placeholder)
     return tmp_path
 
 
@@ -241,11 +242,8 @@ def test_every_documented_command_runs_at_its_smallest(page, tmp_path):
     assert not failures, "\n".join(failures)
     if page == "README.md":  # the enjoy GIFs and the sequence's MP4s, into the README's videos/
         assert list((sandbox / "videos").glob("*.gif")) and list((sandbox / "videos").glob("*.mp4"))
-    assert filecmp.cmp(
-        ROOT / "agents" / "pretrained" / "sac_residual_p_alpha_beta.zip",
-        sandbox / "agents" / "pretrained" / "sac_residual_p_alpha_beta.zip",
-        shallow=False,
-    )
+    for shipped in sorted((ROOT / "agents" / "pretrained").glob("*.zip")):  # no command overwrote one
+        assert filecmp.cmp(shipped, sandbox / "agents" / "pretrained" / shipped.name, shallow=False)
 
 
 def test_the_smallest_run_keeps_the_command_and_only_shrinks_it(tmp_path):

@@ -364,7 +364,7 @@ def test_two_threads_step_vector_envs_under_the_workqueue_layer():
 # ---- 15. the one-line errors -------------------------------------------------------------------------------
 @pytest.mark.parametrize("interval", ["nan", "inf", "0"])
 def test_enjoy_refuses_a_frame_interval_that_is_not_a_duration(interval):
-    shipped = ROOT / "agents" / "pretrained" / "sac_residual_p_alpha_beta.zip"
+    shipped = ROOT / "agents" / "retired" / "sac_residual_p_alpha_beta.zip"
     _one_line(run_cli.run("evaluate.py", "enjoy", "--agent", shipped, "--frame-interval", interval), "--frame-interval")
 
 

@@ -11,8 +11,8 @@ from scipy.stats import trim_mean
 from . import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta.zip"
-FULL = ROOT / "agents" / "pretrained" / "sac_residual_phi_alpha_beta_full_envelope.zip"
+SHIPPED = ROOT / "agents" / "retired" / "sac_residual_phi_alpha_beta.zip"
+FULL = ROOT / "agents" / "retired" / "sac_residual_phi_alpha_beta_full_envelope.zip"
 
 
 def _evaluate(*args):

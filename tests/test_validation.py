@@ -9,7 +9,7 @@ from inversion_gym.agents.benchmark import load_protocol
 from inversion_gym.agents.errors import CLIError
 from inversion_gym.agents.experiment import condition_parts
 from inversion_gym.agents.hyperparams import HYPERPARAMS, check_hyperparams
-from inversion_gym.agents.validation import base_method_name, summarise_candidate
+from inversion_gym.agents.validation import base_method_name, learning_curve, summarise_candidate
 
 import inversion_gym
 from inversion_gym.envs.sb3 import make_sb3_concat_env, make_sb3_vec_env
@@ -113,10 +113,43 @@ def test_every_incremental_recipe_is_its_registered_env():
     records them, and ``gym.make`` of the id flies it)."""
     for env_id, kwargs in inversion_gym.INCREMENTAL_AGENTS.items():
         recipes = [p for p in HYPERPARAMS.glob("sac_incremental_*.yml") if env_id in p.read_text()]
+        recipes = [p for p in recipes if not p.stem.endswith("_short")]
         assert len(recipes) == 1, env_id
         entry = yaml.safe_load(recipes[0].read_text())[env_id]
         assert entry["env_kwargs"] == kwargs
         assert entry["conditions"] == "all" and entry["n_envs"] % 9 == 0 and entry["select"]["episodes"] >= 20
+
+
+def test_each_short_variant_is_its_recipe_with_fewer_steps():
+    """A short variant changes the run's length, the critic's warm-up and the candidates' spacing and draws,
+    nothing else; and it stays within its 15-minute budget's size (at most 60k steps)."""
+    shorts = sorted(HYPERPARAMS.glob("sac_incremental_*_short.yml"))
+    assert len(shorts) == len(inversion_gym.INCREMENTAL_AGENTS)
+    for short in shorts:
+        full = yaml.safe_load(short.with_name(short.name.replace("_short", "")).read_text())
+        got = yaml.safe_load(short.read_text())
+        assert list(got) == list(full)
+        for env_id, entry in got.items():
+            changed = {k for k in entry if entry[k] != full[env_id].get(k)} | (set(full[env_id]) - set(entry))
+            assert changed == {"n_timesteps", "warmup_steps", "select"}, (short.name, changed)
+            assert entry["n_timesteps"] <= 60_000 and entry["warmup_steps"] < entry["n_timesteps"]
+            assert entry["select"]["every"] < entry["n_timesteps"]
+
+
+def test_the_learning_curve_draws_the_record(tmp_path):
+    """The figure's lines are the record's per-task IQMs and excess departures at its candidates' steps."""
+    cands = [
+        {"steps": s, "tasks": {"p_alpha_beta": {"iqm": q, "iqm_ci95": [q - 0.1, q + 0.1]}}, "excess_departures": d}
+        for s, q, d in [(30, 0.9, 1), (0, 1.0, 2), (60, 1.1, 0)]
+    ]
+    record = {"candidates": cands, "episodes": 2, "validation_seed": 950_000, "selected_steps": 30}
+    fig = learning_curve(record, tmp_path / "curve.png")
+    assert (tmp_path / "curve.png").stat().st_size > 1000
+    top, bottom = fig.axes
+    line = top.get_lines()[0]
+    np.testing.assert_array_equal(line.get_xdata(), [0, 30, 60])
+    np.testing.assert_array_equal(line.get_ydata(), [1.0, 0.9, 1.1])
+    np.testing.assert_array_equal(bottom.get_lines()[0].get_ydata(), [2, 1, 0])
 
 
 def test_the_run_selects_on_validation_draws_starting_from_its_base(tmp_path):
@@ -136,7 +169,7 @@ def test_the_run_selects_on_validation_draws_starting_from_its_base(tmp_path):
     record = json.loads((run / "selection.json").read_text())
     assert record["validation_seed"] == 950_000 and record["base"] == "incremental+anti_windup+governor"
     assert [c["steps"] for c in record["candidates"]] == [0, 270]
-    assert (run / "selected_model.zip").is_file()
+    assert (run / "selected_model.zip").is_file() and (run / "selection.png").is_file()
     cache = tmp_path / "logs" / "benchmark_cache" / "non_learned" / "incremental_anti_windup_governor"
     base_rows = {}
     for path in cache.glob("p_alpha_beta-*.json"):
@@ -148,3 +181,26 @@ def test_the_run_selects_on_validation_draws_starting_from_its_base(tmp_path):
         assert cell["departures"] == base["departures"], key
         assert cell["mean_episode_rms_deg"] == pytest.approx(base["mean_episode_rms_error_deg"], rel=1e-3), key
         assert cell["nominal_rms_deg"] == pytest.approx(base["nominal_rms_error_deg"], rel=1e-3), key
+
+
+def test_the_runs_table_leaves_out_only_repeats_of_the_candidate_before():
+    from inversion_gym.agents.report import learning_runs
+
+    def cand(steps, iqm, deps):
+        cells = {"p_alpha_beta/clean": {"departures": deps}}
+        return {
+            "steps": steps,
+            "tasks": {"p_alpha_beta": {"iqm": iqm, "iqm_ci95": [iqm, iqm]}},
+            "cells": cells,
+            "excess_departures": 0,
+        }
+
+    run = {
+        "name": "r/seed1",
+        "selected_steps": 20,
+        "candidates": [cand(0, 1.0, 1), cand(10, 1.0, 1), cand(20, 1.0, 1), cand(30, 0.9, 1)],
+    }
+    text = learning_runs({"runs": [run], "episodes": 2, "seed": 950_000})
+    rows = [line.split("|")[2].strip() for line in text.splitlines() if line.startswith("| `r/seed1`")]
+    assert rows == ["0", "20", "30"]  # 10 repeats 0; 20 repeats it too but is the pick
+    assert "1 candidates that scored as the one before them" in text

@@ -107,9 +107,11 @@ RENDER = {
     "optuna-study": lambda: report.optuna_study(_load(RESULTS / "optuna_study.json")),
     "video-timing": lambda: report.video_timing(_load(BENCH / "video_timing.json")),
     "cold-start": lambda: report.cold_start(_load(BENCH / "cold_start.json")),
-    "tried": lambda: READ.add(LEDGER) or ledger.tried_table(ledger.read(LEDGER)),
+    "tried": lambda: READ.add(LEDGER) or ledger.tried_table(ledger.read(LEDGER), ledger.LAW_AREAS),
+    "tried-agents": lambda: READ.add(LEDGER) or ledger.tried_table(ledger.read(LEDGER), ledger.AGENT_AREAS),
     "leaderboard-headline": lambda: report.leaderboard_headline(_benchmark()),
     "leaderboard-overall": lambda: report.leaderboard_overall(_benchmark()),
+    "leaderboard-goal": lambda: report.leaderboard_goal(_benchmark()),
     "leaderboard-tasks": _leaderboard_tasks,
     "leaderboard-commands": lambda: report.leaderboard_commands(_benchmark()),
     "leaderboard-replication": lambda: report.leaderboard_replication(
@@ -119,6 +121,14 @@ RENDER = {
     "learning-bases": lambda: report.learning_bases(_load(RESULTS / "learning_bases.json")),
     "learning-runs": lambda: report.learning_runs(_load(RESULTS / "learning_runs.json")),
     "learning-test": lambda: report.learning_test(_load(RESULTS / "learning_test.json")),
+    **{
+        f"learning-seeds-{task}": (
+            lambda task=task: report.seeds_docs_table(
+                _load(RESULTS / f"learning_seeds_{task}.json"), f"docs/results/learning_seeds_{task}.json"
+            )
+        )
+        for task in ("phi", "theta", "p")
+    },
 }
 
 

@@ -1,4 +1,4 @@
-# SAC, the recipe of the shipped residual agent on its hard profile (agents/pretrained/sac_residual_phi_alpha_beta.zip,
+# SAC, the recipe of the shipped residual agent on its hard profile (agents/retired/sac_residual_phi_alpha_beta.zip,
 # the 175k-step checkpoint of this configuration with --seed 25, chosen on validation draws by
 # python -m inversion_gym.agents.selection): derivatives uncertain by +-30 %, realistic actuators, random
 # (phi, alpha, beta) maneuvers with |phi*| <= 180 deg and lambda_c in [1, 1.5] (rolls the weakest

@@ -1,4 +1,4 @@
-# SAC residual agent for full rolls (agents/pretrained/sac_residual_phi_alpha_beta_fullroll.zip): random
+# SAC residual agent for full rolls (agents/retired/sac_residual_phi_alpha_beta_fullroll.zip): random
 # (phi, alpha, beta) maneuvers with |phi*| up to 360 deg and lambda_c 1 to 2, derivatives uncertain by
 # +-30 %, realistic actuators, on top of the saturation-aware law with the anti-windup and the reference
 # governor (of the laws, the one that departs least on this profile), trained under moderate Dryden
