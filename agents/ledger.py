@@ -26,7 +26,7 @@ from pathlib import Path
 from .files import atomic_file
 
 __all__ = ["FIELDS", "REQUIRED", "AREAS", "AGENT_AREAS", "LAW_AREAS", "VERDICTS", "read", "check_entry", "append"]
-__all__ += ["tried_table"]
+__all__ += ["TRIED_PAGES", "tried_table"]
 
 FIELDS = ("id", "date", "area", "what", "command", "settings", "seeds", "numbers", "verdict", "reason", "revision")
 REQUIRED = ("id", "date", "area", "what", "numbers", "verdict", "reason")
@@ -41,9 +41,14 @@ AREAS = (
     "ceiling",
     "hyperparameters",
 )
-#: The areas of the agents' runs (``docs/tried_agents.md``) and of the rest (``docs/tried.md``).
+#: The areas of the agents' runs and of the rest; each docs page of the "what was tried" tables and its areas.
 AGENT_AREAS = ("phi_alpha_beta", "phi_alpha_beta_full_envelope", "phi_theta_beta", "p_alpha_beta")
 LAW_AREAS = tuple(a for a in AREAS if a not in AGENT_AREAS)
+TRIED_PAGES = {
+    "tried.md": LAW_AREAS,
+    "tried_agents.md": AGENT_AREAS[:1],
+    "tried_tasks.md": AGENT_AREAS[1:],
+}
 VERDICTS = ("shipped", "tried", "superseded", "finding")
 _DATE = re.compile(r"\d{4}-\d{2}-\d{2}")
 _REVISION = re.compile(r"[0-9a-f]{7,40}")

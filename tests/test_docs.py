@@ -98,11 +98,12 @@ def test_the_ledger_follows_its_schema_and_the_tried_table_is_drawn_from_it():
     assert {e["verdict"] for e in entries} <= set(ledger.VERDICTS)
     shipped = [e for e in entries if e["verdict"] == "shipped"]
     assert len(shipped) >= 5
-    tried = (ROOT / "docs" / "tried.md").read_text()
-    agents = (ROOT / "docs" / "tried_agents.md").read_text()
-    for e in entries:  # each entry on its area's page, once
-        page, other = (agents, tried) if e["area"] in ledger.AGENT_AREAS else (tried, agents)
-        assert page.count(f"| {e['id']} | {e['area']} |") == 1 and f"| {e['id']} |" not in other
+    pages = {name: (ROOT / "docs" / name).read_text() for name in ledger.TRIED_PAGES}
+    assert sorted(a for areas in ledger.TRIED_PAGES.values() for a in areas) == sorted(ledger.AREAS)
+    for e in entries:  # each entry on its area's page, once, and on no other
+        for name, text in pages.items():
+            count = text.count(f"| {e['id']} | {e['area']} |")
+            assert count == (1 if e["area"] in ledger.TRIED_PAGES[name] else 0), (e["id"], name)
 
 
 GOOD = {"id": "a", "date": "2026-01-02", "area": "ceiling", "what": "w", "numbers": {"x": 1.5}}

@@ -107,8 +107,12 @@ RENDER = {
     "optuna-study": lambda: report.optuna_study(_load(RESULTS / "optuna_study.json")),
     "video-timing": lambda: report.video_timing(_load(BENCH / "video_timing.json")),
     "cold-start": lambda: report.cold_start(_load(BENCH / "cold_start.json")),
-    "tried": lambda: READ.add(LEDGER) or ledger.tried_table(ledger.read(LEDGER), ledger.LAW_AREAS),
-    "tried-agents": lambda: READ.add(LEDGER) or ledger.tried_table(ledger.read(LEDGER), ledger.AGENT_AREAS),
+    **{
+        page.removesuffix(".md").replace("_", "-"): (
+            lambda areas=areas: READ.add(LEDGER) or ledger.tried_table(ledger.read(LEDGER), areas)
+        )
+        for page, areas in ledger.TRIED_PAGES.items()
+    },
     "leaderboard-headline": lambda: report.leaderboard_headline(_benchmark()),
     "leaderboard-overall": lambda: report.leaderboard_overall(_benchmark()),
     "leaderboard-goal": lambda: report.leaderboard_goal(_benchmark()),
