@@ -83,12 +83,20 @@ def make_storage(storage: str | None, folder: Path):
             return RDBStorage(storage, heartbeat_interval=interval, grace_period=grace, **retry)
         except Exception as exc:  # an unreachable server, a refused login, a malformed URL, an unknown dialect
             cause = exc.__cause__ if isinstance(exc, optuna.exceptions.StorageInternalError) and exc.__cause__ else exc
-            if "IntegrityError" in type(cause).__name__ and attempt < 4:
+            if _creating_at_once(cause) and attempt < 4:
                 time.sleep(1.0)  # another worker was creating the tables of a new database at the same moment
                 continue
             text = _hide(str(cause).splitlines()[0] if str(cause) else type(cause).__name__, storage)
             what = "cannot connect" if "OperationalError" in type(cause).__name__ else type(cause).__name__
             raise CLIError(f"--storage {masked(storage)}: {what}: {text}") from None
+
+
+def _creating_at_once(cause: BaseException) -> bool:
+    """Whether a storage error is another worker creating the same new database's tables at the same moment:
+    a unique key it inserted first (IntegrityError) or a table it created first (PostgreSQL's DuplicateTable,
+    a ProgrammingError "relation ... already exists")."""
+    name = type(cause).__name__
+    return "IntegrityError" in name or ("ProgrammingError" in name and "already exists" in str(cause))
 
 
 def _check_journal(path: Path) -> None:

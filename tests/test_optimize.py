@@ -225,3 +225,35 @@ def test_the_heartbeat_is_five_seconds_unless_the_environment_sets_it(monkeypatc
         monkeypatch.setenv(optimize.HEARTBEAT_ENV, bad)
         with pytest.raises(CLIError, match=optimize.HEARTBEAT_ENV):
             optimize.heartbeat()
+
+
+@pytest.mark.parametrize(
+    "message, retried",
+    [
+        ('(psycopg.errors.DuplicateTable) relation "studies" already exists', True),  # another worker, same moment
+        ("(psycopg.errors.InsufficientPrivilege) permission denied for schema public", False),
+    ],
+)
+def test_a_storage_made_by_two_workers_at_once_is_retried_and_only_that(tmp_path, monkeypatch, message, retried):
+    """Two workers starting on a new PostgreSQL database race to create its tables; the loser's
+    "already exists" is retried (the winner's tables are then there), any other error is one line at once."""
+    import sqlalchemy.exc
+    from inversion_gym.agents import optimize
+
+    calls = []
+
+    def storage(url, **kwargs):
+        calls.append(url)
+        if len(calls) == 1:
+            raise sqlalchemy.exc.ProgrammingError("CREATE TABLE studies", {}, Exception(message))
+        return "made"
+
+    monkeypatch.setattr(optuna.storages, "RDBStorage", storage)
+    monkeypatch.setattr(optimize.time, "sleep", lambda s: None)
+    url = "postgresql://u:pw@/db?host=/tmp/x"
+    if retried:
+        assert optimize.make_storage(url, tmp_path) == "made" and len(calls) == 2
+    else:
+        with pytest.raises(CLIError) as err:
+            optimize.make_storage(url, tmp_path)
+        assert len(calls) == 1 and "ProgrammingError" in str(err.value) and "pw" not in str(err.value)
