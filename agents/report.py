@@ -66,6 +66,7 @@ __all__ = [
     "leaderboard_overall",
     "leaderboard_headline",
     "leaderboard_goal",
+    "worse_than_best",
     "leaderboard_commands",
     "leaderboard_task",
     "protocol_table",
@@ -783,8 +784,8 @@ def leaderboard_goal(results: dict) -> str:
         ceiling = next((n for n in ceilings if agg["methods"][n]["cells"] == len(cells)), None)
         for name in sorted(names, key=lambda n: agg["vs_best_non_learned"][n]["iqm"]):
             b = agg["vs_best_non_learned"][name]
-            more = [c["condition"] for c in cells if _worse(c, name, "departures")]
-            higher = [c["condition"] for c in cells if _worse(c, name, "mean_episode_rms_error_deg")]
+            more = [c["condition"] for c in cells if worse_than_best(c, name, "departures")]
+            higher = [c["condition"] for c in cells if worse_than_best(c, name, "mean_episode_rms_error_deg")]
             met = b["iqm"] <= GOAL_IQM and b["iqm_ci95"][1] < 1.0 and not more and not higher
             closed = "-"
             if ceiling is not None:
@@ -806,7 +807,9 @@ def leaderboard_goal(results: dict) -> str:
     return "\n".join(lines)
 
 
-def _worse(cell: dict, name: str, key: str) -> bool:
+def worse_than_best(cell: dict, name: str, key: str) -> bool:
+    """Whether method ``name`` flew a benchmark cell worse by ``key`` (departures, mean episode RMS) than the
+    cell's best non-learned method (False where it did not fly the cell)."""
     m = cell["methods"].get(name)
     return m is not None and m[key] > cell["methods"][cell["best_non_learned"]][key]
 

@@ -33,6 +33,7 @@ from .benchmark import CACHE, agent_tasks, load_protocol, run_benchmark
 from .errors import CLIError
 from .files import write_text_atomic
 from .loading import load_agent
+from .report import GOAL_IQM
 from .selection import checkpoints
 from .suite import NON_LEARNED, Method, agent_method
 
@@ -130,7 +131,7 @@ def validate(model, meta: dict, name: str, episodes: int, protocol, base_nominal
 def learning_curve(record: dict, path: Path):
     """The run's learning curve on the validation draws (a ``selection.json`` record) as a PNG at ``path``:
     per task the IQM against each cell's best non-learned controller and its 95 % interval against the env
-    steps (1 = as good, the goal's 0.8 dashed), and below the departures beyond the cells' best; the
+    steps (1 = as good, the goal's ``report.GOAL_IQM`` dashed), and below the departures beyond the cells' best; the
     selected candidate marked. Returns the figure."""
     from matplotlib.figure import Figure
 
@@ -144,7 +145,7 @@ def learning_curve(record: dict, path: Path):
         (line,) = top.plot(steps, iqm, marker="o", label=task)
         top.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.2)
     top.axhline(1.0, color="k", lw=0.8)
-    top.axhline(0.8, color="k", lw=0.8, ls="--", label="goal 0.8")
+    top.axhline(GOAL_IQM, color="k", lw=0.8, ls="--", label=f"goal {GOAL_IQM:g}")
     chosen = record.get("selected_steps")
     if chosen is not None:
         top.axvline(chosen, color="0.5", lw=0.8, ls=":", label="selected")

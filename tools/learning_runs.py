@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 from inversion_gym.agents.report import write_json
+from inversion_gym.agents.validation import NOMINAL_TOLERANCE
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -39,7 +40,7 @@ def main(argv=None) -> int:
                 None
                 if start is None
                 else all(
-                    cell["nominal_rms_deg"] <= 1.05 * start["cells"][key]["nominal_rms_deg"]
+                    cell["nominal_rms_deg"] <= NOMINAL_TOLERANCE * start["cells"][key]["nominal_rms_deg"]
                     for key, cell in c["cells"].items()
                 )
             )

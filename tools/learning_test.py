@@ -13,7 +13,7 @@ import argparse
 import json
 from pathlib import Path
 
-from inversion_gym.agents.report import write_json
+from inversion_gym.agents.report import worse_than_best, write_json
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,9 +32,7 @@ def condense(record: dict) -> dict:
                 "iqm_ci95": agg["vs_best_non_learned"][name]["iqm_ci95"],
                 "departures": sum(m["departures"] for m, _ in mine),
                 "departures_beyond_best": sum(max(m["departures"] - b["departures"], 0) for m, b in mine),
-                "cells_higher_mean_rms": sum(
-                    m["mean_episode_rms_error_deg"] > b["mean_episode_rms_error_deg"] for m, b in mine
-                ),
+                "cells_higher_mean_rms": sum(worse_than_best(c, name, "mean_episode_rms_error_deg") for c in cells),
                 "cells": len(cells),
             }
         tasks[task] = {"best_non_learned_departures": best, "draws": 100 * len(cells), "agents": rows}
