@@ -66,9 +66,12 @@ __all__ = [
     "agent_tasks",
     "seeded_numpy",
     "PROTOCOL_VERSIONS",
+    "LATEST_PROTOCOL",
 ]
 
-PROTOCOL_VERSIONS = ("v1",)
+PROTOCOL_VERSIONS = ("v1", "v2")
+#: The protocol a run flies unless told otherwise: the newest.
+LATEST_PROTOCOL = PROTOCOL_VERSIONS[-1]
 #: Where the cached rows live (beside the user's runs; ``--cache`` names another folder).
 CACHE = Path("logs") / "benchmark_cache"
 
@@ -123,7 +126,7 @@ class Protocol:
         return scored_task(self.tasks[task])
 
 
-def load_protocol(version: str = "v1") -> Protocol:
+def load_protocol(version: str = LATEST_PROTOCOL) -> Protocol:
     """The protocol ``version``, read from the package and checked (every cell's settings make an env)."""
     if version not in PROTOCOL_VERSIONS:
         raise CLIError(f"unknown protocol {version!r}; valid versions are {list(PROTOCOL_VERSIONS)}")

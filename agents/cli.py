@@ -15,7 +15,7 @@ import sys
 
 from inversion_gym.saturation import SATURATION_OPTIONS
 
-from .benchmark import CACHE
+from .benchmark import CACHE, LATEST_PROTOCOL
 from .errors import CLIError
 from .seeds import SUITE_MIN_SEED, TEST_SEED, TRAIN_SEED_LIMIT
 from .suite import NON_LEARNED
@@ -280,7 +280,9 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--conditions", nargs="+", metavar="NAME", help="only these conditions (development; default: all)"
     )
-    bench.add_argument("--protocol", default="v1", help="the protocol's version (default: v1)")
+    bench.add_argument(
+        "--protocol", default=LATEST_PROTOCOL, help=f"the protocol's version (default: {LATEST_PROTOCOL})"
+    )
     bench.add_argument("--episodes", type=int, default=None, help="draws a cell (default: the protocol's, 100)")
     bench.add_argument("--seed", type=int, default=None, help="the first draw's seed (default: the protocol's)")
     bench.add_argument("--quick", action="store_true", help="10 draws a cell and a lighter bootstrap (development)")

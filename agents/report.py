@@ -807,6 +807,75 @@ def leaderboard_goal(results: dict) -> str:
     return "\n".join(lines)
 
 
+def compensation_pairs(results: dict, task: str, prefix: str = "compensated+") -> list[dict]:
+    """Each non-learned row of ``task`` flown beside its twin through the lag compensation (``prefix`` +
+    its name), pooled over the task's cells: the departures of each, the median and the geometric mean of
+    the per-draw ratio of episode RMS (the compensated over the twin, on the draws neither departed), and
+    how many cells the compensated row flies with a lower mean episode RMS."""
+    cells = [c for c in results["cells"] if c["task"] == task]
+    pairs = []
+    for name in results["methods"]:
+        twin = prefix + name
+        if name.startswith(prefix) or twin not in results["methods"]:
+            continue
+        flown = [c for c in cells if name in c["methods"] and twin in c["methods"]]
+        if not flown:
+            continue
+        ratios, lower = [], 0
+        for c in flown:
+            a, b = c["methods"][name], c["methods"][twin]
+            kept = ~(np.asarray(a["departed"], bool) | np.asarray(b["departed"], bool))
+            ratios.append(np.asarray(b["episode_rms_deg"], float)[kept] / np.asarray(a["episode_rms_deg"], float)[kept])
+            lower += b["mean_episode_rms_error_deg"] < a["mean_episode_rms_error_deg"]
+        ratio = np.concatenate(ratios)
+        pairs.append(
+            {
+                "law": name,
+                "departures": sum(c["methods"][name]["departures"] for c in flown),
+                "compensated_departures": sum(c["methods"][twin]["departures"] for c in flown),
+                "draws": sum(c["methods"][name]["episodes"] for c in flown),
+                "median_ratio": float(np.median(ratio)),
+                "geometric_mean_ratio": float(np.exp(np.mean(np.log(ratio)))),
+                "cells_lower": lower,
+                "cells": len(flown),
+            }
+        )
+    return pairs
+
+
+def compensation_table(first: dict, second: dict) -> str:
+    """``compensation_pairs`` of every task on the benchmark's test draws and on a second set."""
+    lines = [
+        "| task | law | departures (compensated), test | per-draw RMS ratio: median, geometric mean | "
+        "cells with a lower mean RMS | departures (compensated), second set | median, geometric mean |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for task in first["aggregates"]["tasks"]:
+        again = {p["law"]: p for p in compensation_pairs(second, task)}
+        for p in compensation_pairs(first, task):
+            q = again.get(p["law"])
+            later = (
+                "- | -"
+                if q is None
+                else (
+                    f"{q['departures']} ({q['compensated_departures']}) of {q['draws']} | "
+                    f"{q['median_ratio']:.3f}, {q['geometric_mean_ratio']:.3f}"
+                )
+            )
+            lines.append(
+                f"| {task} | {p['law']} | {p['departures']} ({p['compensated_departures']}) of {p['draws']} | "
+                f"{p['median_ratio']:.3f}, {p['geometric_mean_ratio']:.3f} | {p['cells_lower']} of {p['cells']} | "
+                f"{later} |"
+            )
+    lines.append("")
+    lines.append(
+        f"Draws from {first['seed']:,} (the test draws) and {second['seed']:,}, {first['episodes']} a cell; a ratio "
+        "below 1: the compensated law flies that draw with a lower episode RMS (the draws either departed left "
+        "out). Source: `docs/results/benchmark.json`, `docs/results/benchmark_2.json`."
+    )
+    return "\n".join(lines)
+
+
 def worse_than_best(cell: dict, name: str, key: str) -> bool:
     """Whether method ``name`` flew a benchmark cell worse by ``key`` (departures, mean episode RMS) than the
     cell's best non-learned method (False where it did not fly the cell)."""

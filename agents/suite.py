@@ -26,6 +26,7 @@ from collections.abc import Callable
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
+from inversion_gym import LAG_COMPENSATION
 from inversion_gym.envs import EnvConfig, ManeuverVectorEnv
 from inversion_gym.envs.config import Fault
 from inversion_gym.inversion import tracked_slots
@@ -104,11 +105,21 @@ def incremental_method(env_kwargs: dict | None = None, law: str | None = None) -
 
 #: The non-learned methods by name: the paper's law, each saturation-aware law, the incremental expert on
 #: the paper's law and on each saturation-aware law.
-NON_LEARNED = (*BASELINES, "incremental", *(f"incremental+{law}" for law in BASELINES[1:]))
+_UNCOMPENSATED = (*BASELINES, "incremental", *(f"incremental+{law}" for law in BASELINES[1:]))
+#: The prefix of a non-learned method flown through the actuators' lag compensation at ``LAG_COMPENSATION``.
+COMPENSATED = "compensated+"
+NON_LEARNED = (*_UNCOMPENSATED, *(COMPENSATED + name for name in _UNCOMPENSATED))
 
 
 def non_learned_method(name: str) -> Method:
-    """A non-learned method by its name (``NON_LEARNED``)."""
+    """A non-learned method by its name (``NON_LEARNED``); ``compensated+NAME`` is NAME through the
+    actuators' lag compensation (the env's ``lag_compensation`` at ``LAG_COMPENSATION``)."""
+    if name.startswith(COMPENSATED):
+        inner = name.removeprefix(COMPENSATED)
+        if inner not in _UNCOMPENSATED:
+            raise ValueError(f"unknown non-learned method {name!r}; valid choices are {list(NON_LEARNED)}")
+        method = non_learned_method(inner)
+        return Method(name, method.predict, {**method.env_kwargs, "lag_compensation": LAG_COMPENSATION})
     if name == "incremental":
         return incremental_method()
     if name.startswith("incremental+"):

@@ -2,7 +2,7 @@
 
 Every ``every`` env steps, at the start (the untrained agent: with a zero-initialised residual, its base law
 exactly) and at the end, ``BenchmarkSelection`` flies the live model on the validation draws of every cell of
-its tasks (``protocols/v1.yml``: the draws from ``validation_seed``, ``episodes`` a cell; the test draws are
+its tasks (``protocols/v2.yml``: the draws from ``validation_seed``, ``episodes`` a cell; the test draws are
 never flown here) beside the protocol's non-learned rows on the same draws (cached as the benchmark caches
 them), and scores it as the benchmark does against each cell's best non-learned controller. A candidate is
 *admissible* if in every cell it departs no more often than that cell's best non-learned controller and its
@@ -29,13 +29,15 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from .benchmark import CACHE, agent_tasks, load_protocol, run_benchmark
+from inversion_gym import LAG_COMPENSATION
+
+from .benchmark import CACHE, LATEST_PROTOCOL, agent_tasks, load_protocol, run_benchmark
 from .errors import CLIError
 from .files import write_text_atomic
 from .loading import load_agent
 from .report import GOAL_IQM
 from .selection import checkpoints
-from .suite import NON_LEARNED, Method, agent_method
+from .suite import COMPENSATED, NON_LEARNED, Method, agent_method
 
 __all__ = ["base_method_name", "summarise_candidate", "validate", "learning_curve", "BenchmarkSelection", "main"]
 
@@ -47,12 +49,18 @@ NOMINAL_TOLERANCE = 1.05
 def base_method_name(env_kwargs: dict) -> str | None:
     """The non-learned method an agent's env settings fly with a zero action (``suite.NON_LEARNED``): the
     saturation-aware law named by ``saturation``, with ``incremental_deg`` its incremental variant; None if
-    the settings name no such method (a mapping of saturation options, the held incremental correction)."""
+    the settings name no such method (a mapping of saturation options, the held incremental correction, a
+    ``lag_compensation`` other than ``LAG_COMPENSATION``); with the compensation at it, ``compensated+``."""
     law = env_kwargs.get("saturation") or "inversion"
     if not isinstance(law, str) or env_kwargs.get("incremental_hold"):
         return None
     if env_kwargs.get("incremental_deg") is not None:
         law = "incremental" if law in ("inversion", "none") else f"incremental+{law}"
+    lag = env_kwargs.get("lag_compensation")
+    if lag is not None:
+        if lag != LAG_COMPENSATION:
+            return None
+        law = COMPENSATED + law
     return law if law in NON_LEARNED else None
 
 
@@ -167,7 +175,9 @@ class BenchmarkSelection(BaseCallback):
     """The in-run selection (see the module docstring): ``every`` env steps (0: only at the start and the
     end), on ``episodes`` validation draws a cell of the agent's benchmark tasks."""
 
-    def __init__(self, run_dir: Path, meta: dict, every: int, episodes: int, protocol: str = "v1", verbose: int = 0):
+    def __init__(
+        self, run_dir: Path, meta: dict, every: int, episodes: int, protocol: str = LATEST_PROTOCOL, verbose: int = 0
+    ):
         super().__init__(verbose)
         self.run_dir = Path(run_dir)
         self.meta = meta

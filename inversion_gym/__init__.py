@@ -7,6 +7,11 @@ from .reference import Reference
 
 __version__ = "0.1.0"
 
+#: The lag compensation's lambda (the env's ``lag_compensation``: the share of a surface's gap to its command
+#: closed in one control sample) of the compensated agents' bases and of the benchmark's ``compensated+NAME``
+#: rows; chosen on the benchmark's validation draws among 0.3 and 0.6 (docs/actuators.md).
+LAG_COMPENSATION = 0.6
+
 ENV_IDS = {
     "InversionGym/Maneuver-v0": {},
     "InversionGym/PhiAlphaBeta-v0": {"task": "phi_alpha_beta"},
@@ -52,8 +57,15 @@ INCREMENTAL_AGENTS = {
         "reward_error_scale_deg": 0.1,
     },
 }
+#: The same agents' settings with the actuators' lag compensation in their base (docs/actuators.md), each under
+#: its id with "Compensated" before "Incremental"; their recipes are agents/hyperparams/sac_compensated_*.yml.
+COMPENSATED_AGENTS = {
+    env_id.replace("Incremental", "CompensatedIncremental"): {**kwargs, "lag_compensation": LAG_COMPENSATION}
+    for env_id, kwargs in INCREMENTAL_AGENTS.items()
+}
 AGENT_ENV_IDS = {
     **INCREMENTAL_AGENTS,
+    **COMPENSATED_AGENTS,
     "InversionGym/PhiAlphaBetaIncrementalReconfigureUngatedResidual-v0": {
         **INCREMENTAL_AGENTS["InversionGym/PhiAlphaBetaIncrementalReconfigureResidual-v0"],
         "residual_gate_deg_s2": None,
@@ -144,6 +156,8 @@ __all__ = [
     "TASKS",
     "ENV_IDS",
     "AGENT_ENV_IDS",
+    "LAG_COMPENSATION",
     "INCREMENTAL_AGENTS",
+    "COMPENSATED_AGENTS",
     "load_condition",
 ]

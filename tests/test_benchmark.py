@@ -35,7 +35,7 @@ def small(tmp_path_factory):
 def test_the_record_names_its_protocol_draws_and_rows(small):
     results, out, run = small
     protocol = B.load_protocol()
-    assert results["protocol"] == "v1" and results["protocol_digest"] == protocol.digest
+    assert results["protocol"] == B.LATEST_PROTOCOL == "v2" and results["protocol_digest"] == protocol.digest
     assert results["episodes"] == 3 and results["seed"] == 1_000_000 and results["protocol_draws"] is False
     assert [c["condition"] for c in results["cells"]] == list(CONDITIONS) == results["conditions"]
     names = set(protocol.non_learned) | {"sac_residual_p_alpha_beta"}

@@ -81,6 +81,8 @@ def test_the_base_is_the_non_learned_method_a_zero_action_flies():
     assert base_method_name({"incremental_deg": [20, 20, 20]}) == "incremental"
     assert base_method_name({"saturation": {"anti_windup": True}}) is None
     assert base_method_name({"incremental_deg": [20, 20, 20], "incremental_hold": True}) is None
+    assert base_method_name({"incremental_deg": [20, 20, 20], "lag_compensation": 0.6}) == "compensated+incremental"
+    assert base_method_name({"saturation": "anti_windup+governor", "lag_compensation": 0.3}) is None
 
 
 def _cell(condition, methods, best):

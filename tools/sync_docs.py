@@ -122,6 +122,7 @@ RENDER = {
         _benchmark(), _load(RESULTS / "benchmark_2.json")
     ),
     "leaderboard-protocol": _protocol,
+    "compensation": lambda: report.compensation_table(_benchmark(), _load(RESULTS / "benchmark_2.json")),
     "learning-bases": lambda: report.learning_bases(_load(RESULTS / "learning_bases.json")),
     "learning-runs": lambda: report.learning_runs(_load(RESULTS / "learning_runs.json")),
     "learning-test": lambda: report.learning_test(_load(RESULTS / "learning_test.json")),

@@ -71,6 +71,8 @@ def shared_constants(cfg: EnvConfig) -> np.ndarray:
     g[G["rate_limits"]] = np.radians(cfg.rate_limits_deg_s)
     g[G.lag] = 1.0 - math.exp(-cfg.control_dt / cfg.actuator_tau)
     g[G.actuator_model] = 1.0 if cfg.actuators == "realistic" else 0.0
+    if cfg.lag_compensation is not None and cfg.actuators == "realistic":
+        g[G.lag_compensation] = cfg.lag_compensation / g[G.lag]
     g[G.delay] = cfg.delay_steps
     err = [d(v) for v in cfg.reward_error_scale_deg]
     rate = d(cfg.reward_rate_scale_deg_s)

@@ -185,6 +185,7 @@ class EnvConfig:
     residual_gate_deg_s2: tuple[float, float] | None = _agent(None)
     incremental_deg: tuple[float, float, float] | None = _agent(None)
     incremental_hold: bool = _agent(False)
+    lag_compensation: float | None = _agent(None)
     actuators: str = "ideal"
     clip_command: bool = _agent(False)
     clip_inversion: bool = _agent(False)
@@ -238,6 +239,14 @@ class EnvConfig:
         object.__setattr__(self, "incremental_hold", flag("incremental_hold", self.incremental_hold))
         if self.incremental_hold and self.incremental_deg is None:
             raise ValueError("incremental_hold applies with incremental_deg only")
+        if self.lag_compensation is not None:
+            if self.action_mode != "residual":
+                raise ValueError("lag_compensation applies to action_mode='residual' only")
+            object.__setattr__(
+                self,
+                "lag_compensation",
+                number("lag_compensation", self.lag_compensation, low=0.0, low_open=True, high=1.0),
+            )
         object.__setattr__(
             self,
             "reward_error_scale_deg",

@@ -232,6 +232,7 @@ G = Layout(
         ("accel_filter", 1, "low-pass of the measured accelerations over a control step, 1 - exp(-dt / tau)"),
         ("incremental", NU, "the incremental correction's bound per surface, rad (incremental_deg; 0 = off)"),
         ("incremental_hold", 1, "1: the correction is zero while the anti-windup holds the integrators"),
+        ("lag_compensation", 1, "lambda / lag: the compensated command's gain on its gap to the surface; 0 = off"),
     ),
 )
 

@@ -136,6 +136,12 @@ class ManeuverEnv(gym.Env):
       ``incremental_hold=True`` zeroes it while the anti-windup holds the integrators (the law commanding a
       surface beyond its limit; with a ``saturation`` that has the anti-windup), so that it acts within the
       surfaces' authority only. Default False.
+      ``lag_compensation=lambda`` (0 < lambda <= 1; realistic actuators) passes the total command through
+      the inverse of the actuators' first-order lag at every control sample: the surface is commanded to
+      ``delta + (u - delta) lambda / (1 - exp(-control_dt / actuator_tau))`` from its measured position
+      delta, so that it closes the share lambda of its gap to the law's u in one sample instead of
+      ``1 - exp(-dt / tau)`` (lambda = 1: the next sample reaches u while the rate and position limits
+      allow). Default None: off (with ideal actuators it has nothing to compensate).
     * ``action_mode="direct"``: surface command = ``action * position_limits_deg``.
     * ``clip_command=True`` clips the total command to ``position_limits_deg`` (default False; the
       realistic actuators limit the position in any case). ``clip_inversion=True`` (residual mode)
@@ -264,7 +270,7 @@ class ManeuverEnv(gym.Env):
       ``task`` and ``envelope`` are then not read. ``info["rms_error_deg"]`` pools every tracked-angle
       error of every phase (``info["tracked_errors"]`` of them on the last step); the per-output entries
       are slot by slot across phases.
-    * ``residual_scale_deg``, ``residual_gate_deg_s2``, ``incremental_deg``, ``incremental_hold``,
+    * ``residual_scale_deg``, ``residual_gate_deg_s2``, ``incremental_deg``, ``incremental_hold``, ``lag_compensation``,
       ``reward_error_scale_deg``, ``reward_rate_scale_deg_s``, ``residual_penalty``, ``departure_penalty``,
       ``alpha_limit_deg``, ``beta_limit_deg``, ``theta_limit_deg``, ``singular_tol``, ``envelope``, ``fault``:
       as above.

@@ -72,8 +72,9 @@ def clip_action(a_in, a):
 @kernel
 def surface_command(s, g, a, gate, out, ucmd):
     """Residual mode: the inversion command (clipped to the limits with ``clip_inversion``) plus the
-    incremental correction (zero without ``incremental_deg``) plus gate x residual scale x action; direct
-    mode: limits x action. Clipped to the limits with ``clip_command``."""
+    incremental correction (zero without ``incremental_deg``) plus gate x residual scale x action, through
+    ``lag_compensation`` where it is on; direct mode: limits x action. Clipped to the limits with
+    ``clip_command``."""
     for i in range(NU):
         out[OUT.u_inv + i] = s[S.u_inv + i]
         lim = g[G.limits + i]
@@ -82,10 +83,21 @@ def surface_command(s, g, a, gate, out, ucmd):
             if g[G.clip_inversion] > 0.0:
                 base = min(max(base, -lim), lim)
             ucmd[i] = base + s[S.incremental + i] + gate * g[G.residual_scale + i] * a[i]
+            if g[G.lag_compensation] > 0.0:
+                ucmd[i] = lag_compensated(ucmd[i], s[S.actuators + i], g[G.lag_compensation])
         else:
             ucmd[i] = lim * a[i]
         if g[G.clip_command] > 0.0:
             ucmd[i] = min(max(ucmd[i], -lim), lim)
+
+
+@kernel
+def lag_compensated(u_des, position, gain):
+    """The command that makes a first-order actuator at ``position`` close the share lambda of its gap to
+    the demanded ``u_des`` in one control step, ``position + (u_des - position) lambda / (1 - exp(-dt/tau))``
+    with ``gain`` = lambda / (1 - exp(-dt/tau)) (``lag_compensation``): the inverse of ``actuate``'s lag,
+    exact while the rate and position limits are not reached."""
+    return position + (u_des - position) * gain
 
 
 @kernel
