@@ -352,12 +352,18 @@ def jump_figure_file(out_dir: Path) -> None:
 # ---- the docs' tables (tools/sync_docs.py renders them from the results files) ----------------------------
 #: The shipped agents' labels (the laws' are ``saturation.LAW_NAMES``).
 AGENT_LABELS = {
+    "sac_compensated_incremental_reconfigure_phi_alpha_beta": "SAC residual on the lag-compensated held "
+    "incremental correction and reconfiguration law, phi_alpha_beta (shipped)",
+    "sac_compensated_incremental_reconfigure_p_alpha_beta": "SAC residual on the lag-compensated held "
+    "incremental correction and reconfiguration law, p_alpha_beta (shipped)",
+    "sac_compensated_incremental_allocation_phi_theta_beta": "SAC residual on the lag-compensated held "
+    "incremental correction and anti-windup + allocation law, phi_theta_beta (shipped)",
     "sac_incremental_reconfigure_phi_alpha_beta": "SAC residual on the held incremental correction and the "
-    "reconfiguration law, phi_alpha_beta (shipped)",
+    "reconfiguration law, phi_alpha_beta (retired)",
     "sac_incremental_reconfigure_p_alpha_beta": "SAC residual on the held incremental correction and the "
-    "reconfiguration law, p_alpha_beta (shipped)",
+    "reconfiguration law, p_alpha_beta (retired)",
     "sac_incremental_allocation_phi_theta_beta": "SAC residual on the held incremental correction and the "
-    "anti-windup + allocation law, phi_theta_beta (shipped)",
+    "anti-windup + allocation law, phi_theta_beta (retired)",
     "sac_direct_phi_alpha_beta": "SAC direct, pure RL (shipped)",
     "sac_direct_phi_alpha_beta_fullroll": "SAC direct, pure RL, full rolls (shipped)",
     "sac_residual_phi_alpha_beta": "SAC residual, narrowed profile (retired)",
@@ -1075,10 +1081,10 @@ def learning_bases(r: dict) -> str:
     return "\n".join(lines)
 
 
-def learning_runs(r: dict) -> str:
-    """Each training run's candidates on the validation draws, as the in-run selection scored them
-    (``docs/results/learning_runs.json``: the runs' ``selection.json`` records); a candidate that scored as the
-    one before it (the actor held during the critic's warm-up) is left out unless selected."""
+def learning_runs(r: dict, source: str = "docs/results/learning_runs.json") -> str:
+    """Each training run's candidates on the validation draws, as the in-run selection scored them (``source``:
+    the runs' ``selection.json`` records); a candidate that scored as the one before it (the actor held during
+    the critic's warm-up) is left out unless selected."""
     lines = [
         "| run | steps | IQM vs best non-learned per task [95 % CI] | departures | more than the cell's best | "
         "nominal within 5 % of the start's | selected |",
@@ -1102,7 +1108,7 @@ def learning_runs(r: dict) -> str:
     lines += [
         "",
         f"{r['episodes']} validation draws a cell from seed {r['seed']:,}; {left_out} candidates that scored as the "
-        "one before them (the actor held) left out; source: `docs/results/learning_runs.json`.",
+        f"one before them (the actor held) left out; source: `{source}`.",
     ]
     return "\n".join(lines)
 

@@ -437,15 +437,17 @@ def test_hyperparameter_files_have_defaults_and_named_recipes():
 
 
 def test_each_task_ships_the_agent_of_its_recipe():
-    """Each incremental recipe's agent is shipped under the recipe's name (the algorithm and the base), records
-    the recipe's env id and settings, and is a residual on its base."""
-    for env_id, kwargs in inversion_gym.INCREMENTAL_AGENTS.items():
-        recipes = [p for p in HYPERPARAMS.glob("sac_incremental_*.yml") if env_id in p.read_text()]
+    """Each compensated recipe's agent is shipped under the recipe's name (the algorithm and the base), records
+    the recipe's env id and settings, and is a residual on its base; the uncompensated ones are retired."""
+    for env_id, kwargs in inversion_gym.COMPENSATED_AGENTS.items():
+        recipes = [p for p in HYPERPARAMS.glob("sac_compensated_incremental_*.yml") if env_id in p.read_text()]
         (recipe,) = [p for p in recipes if not p.stem.endswith("_short")]
         path = AGENTS_DIR / "pretrained" / f"{recipe.stem}.zip"
         assert path in PRETRAINED, (env_id, path.name)
+        retired = AGENTS_DIR / "retired" / f"{recipe.stem.replace('sac_compensated_', 'sac_')}.zip"
+        assert retired.is_file() and load_agent(retired)[1]["env_id"] == env_id.replace("Compensated", "")
         model, meta = load_agent(path)
-        assert meta["algo"] == "sac" and meta["env_id"] == env_id and recipe.stem.startswith("sac_incremental_")
+        assert meta["algo"] == "sac" and meta["env_id"] == env_id and recipe.stem.startswith("sac_compensated_")
         assert meta["env_kwargs"] == yaml.safe_load(recipe.read_text())[env_id]["env_kwargs"] == kwargs
         assert kwargs["saturation"].split("+")[-1] in recipe.stem
         assert kwargs.get("action_mode", "residual") == "residual"
@@ -503,7 +505,7 @@ def test_suite_on_the_shipped_agents(tmp_path):
     assert "| inversion |" in proc.stdout
     # the gated residual agent is the baseline on the nominal aircraft (the 5 % goal)
     base_nominal = res["methods"]["inversion"]["nominal_rms_error_deg"]
-    agent = res["methods"]["sac_incremental_reconfigure_phi_alpha_beta"]
+    agent = res["methods"]["sac_compensated_incremental_reconfigure_phi_alpha_beta"]
     assert agent["nominal_rms_error_deg"] <= 1.05 * base_nominal
     # with --agent-envelope the draws follow the first agent's training envelope
     trained = load_agent(PRETRAINED[0])[1]["env_kwargs"].get("envelope")

@@ -100,14 +100,14 @@ def test_every_documented_command_parses(page, command, monkeypatch):
 #: The documented placeholders: files the sandbox holds under their names, copies of shipped agents (the
 #: seed runs of one recipe are copies of one zip).
 PLACEHOLDERS = {
-    "path/to/agent.zip": "pretrained/sac_incremental_reconfigure_p_alpha_beta.zip",
+    "path/to/agent.zip": "pretrained/sac_compensated_incremental_reconfigure_p_alpha_beta.zip",
     "RUN1.zip": "retired/sac_residual_phi_alpha_beta.zip",
     "RUN2.zip": "retired/sac_residual_phi_alpha_beta.zip",
     "RUN3.zip": "retired/sac_residual_phi_alpha_beta.zip",
     "A.zip": "pretrained/sac_direct_phi_alpha_beta.zip",
     "B.zip": "pretrained/sac_direct_phi_alpha_beta.zip",
-    "SEED1.zip": "pretrained/sac_incremental_reconfigure_phi_alpha_beta.zip",
-    "SEED2.zip": "pretrained/sac_incremental_reconfigure_phi_alpha_beta.zip",
+    "SEED1.zip": "pretrained/sac_compensated_incremental_reconfigure_phi_alpha_beta.zip",
+    "SEED2.zip": "pretrained/sac_compensated_incremental_reconfigure_phi_alpha_beta.zip",
 }
 #: Run elsewhere: the test command itself, and the docs' generator (``test_docs`` runs it on every block).
 ELSEWHERE = ("python -m pytest", "python tools/sync_docs.py")

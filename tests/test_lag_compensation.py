@@ -172,7 +172,8 @@ def test_each_compensated_recipe_is_its_incremental_recipe_with_the_compensation
     hyperparams = Path(__file__).resolve().parents[1] / "agents" / "hyperparams"
     assert len(inversion_gym.COMPENSATED_AGENTS) == len(inversion_gym.INCREMENTAL_AGENTS) == 3
     for env_id, kwargs in inversion_gym.COMPENSATED_AGENTS.items():
-        (recipe,) = [p for p in hyperparams.glob("sac_compensated_incremental_*.yml") if env_id in p.read_text()]
+        recipes = [p for p in hyperparams.glob("sac_compensated_incremental_*.yml") if env_id in p.read_text()]
+        (recipe,) = [p for p in recipes if not p.stem.endswith("_short")]
         entry = yaml.safe_load(recipe.read_text())[env_id]
         assert entry["env_kwargs"] == kwargs and kwargs["lag_compensation"] == LAG_COMPENSATION
         plain_id = env_id.replace("CompensatedIncremental", "Incremental")

@@ -126,7 +126,9 @@ def test_each_short_variant_is_its_recipe_with_fewer_steps():
     """A short variant changes the run's length, the critic's warm-up and the candidates' spacing and draws,
     nothing else; and it stays within its 15-minute budget's size (at most 60k steps)."""
     shorts = sorted(HYPERPARAMS.glob("sac_incremental_*_short.yml"))
-    assert len(shorts) == len(inversion_gym.INCREMENTAL_AGENTS)
+    compensated = sorted(HYPERPARAMS.glob("sac_compensated_incremental_*_short.yml"))
+    assert len(shorts) == len(inversion_gym.INCREMENTAL_AGENTS) == len(compensated)
+    shorts += compensated
     for short in shorts:
         full = yaml.safe_load(short.with_name(short.name.replace("_short", "")).read_text())
         got = yaml.safe_load(short.read_text())

@@ -125,11 +125,23 @@ RENDER = {
     "compensation": lambda: report.compensation_table(_benchmark(), _load(RESULTS / "benchmark_2.json")),
     "learning-bases": lambda: report.learning_bases(_load(RESULTS / "learning_bases.json")),
     "learning-runs": lambda: report.learning_runs(_load(RESULTS / "learning_runs.json")),
+    "learning-runs-compensated": lambda: report.learning_runs(
+        _load(RESULTS / "learning_runs_compensated.json"), "docs/results/learning_runs_compensated.json"
+    ),
     "learning-test": lambda: report.learning_test(_load(RESULTS / "learning_test.json")),
     **{
         f"learning-seeds-{task}": (
             lambda task=task: report.seeds_docs_table(
                 _load(RESULTS / f"learning_seeds_{task}.json"), f"docs/results/learning_seeds_{task}.json"
+            )
+        )
+        for task in ("phi", "theta", "p")
+    },
+    **{
+        f"compensated-seeds-{task}": (
+            lambda task=task: report.seeds_docs_table(
+                _load(RESULTS / f"learning_seeds_compensated_{task}.json"),
+                f"docs/results/learning_seeds_compensated_{task}.json",
             )
         )
         for task in ("phi", "theta", "p")
