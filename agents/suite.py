@@ -52,6 +52,8 @@ __all__ = [
 
 #: The env arguments an agent brings with it (its interface); the suite sets the rest.
 _AGENT_FIELDS = EnvConfig.agent_fields()
+#: An agent's base settings the incremental expert does not take from it (``incremental_method``).
+_BASE_FIELDS = ("incremental_deg", "incremental_hold", "lag_compensation")
 
 
 @dataclasses.dataclass
@@ -89,10 +91,12 @@ def baseline_method(name: str = "inversion") -> Method:
 
 def incremental_method(env_kwargs: dict | None = None, law: str | None = None) -> Method:
     """The ``IncrementalExpert`` (INDI-style mismatch canceller), by default with a 20 deg residual at
-    200 Hz on the paper's law; ``env_kwargs`` (e.g. an agent's) override, observe_mismatch forced on. With
-    ``law`` (a saturation mode) it flies on that law and is named ``incremental+LAW``."""
+    200 Hz on the paper's law; ``env_kwargs`` (e.g. an agent's) override, observe_mismatch forced on, but for
+    an incremental agent's own correction and lag compensation (``_BASE_FIELDS``: the expert adds its own
+    correction, and its compensated twin is ``compensated+incremental``). With ``law`` (a saturation mode) it
+    flies on that law and is named ``incremental+LAW``."""
     kwargs = {"residual_scale_deg": (20.0, 20.0, 20.0), "clip_command": True}
-    kwargs.update({k: v for k, v in (env_kwargs or {}).items() if k in _AGENT_FIELDS})
+    kwargs.update({k: v for k, v in (env_kwargs or {}).items() if k in _AGENT_FIELDS and k not in _BASE_FIELDS})
     kwargs.update(observe_mismatch=True, action_mode="residual")
     name = "incremental"
     if law is not None:

@@ -32,6 +32,8 @@ HYPERPARAMS = AGENTS_DIR / "hyperparams"
 PRETRAINED = sorted((AGENTS_DIR / "pretrained").glob("*.zip"))
 #: The (phi, alpha, beta) agents: one suite flies one task.
 PRETRAINED_PHI_ALPHA_BETA = [p for p in PRETRAINED if "phi_alpha_beta" in p.name]
+#: The same with the direct agent first (``--agent-envelope`` takes the first agent's envelope).
+FIRST_DIRECT = sorted(PRETRAINED_PHI_ALPHA_BETA, key=lambda p: p.name != "sac_direct_phi_alpha_beta.zip")
 
 
 def small_env(n=2, seed=0, **kw):
@@ -477,7 +479,7 @@ def test_suite_on_the_shipped_agents(tmp_path):
         str(ROOT / "evaluate.py"),
         "suite",
         "--agent",
-        *map(str, PRETRAINED_PHI_ALPHA_BETA),
+        *map(str, FIRST_DIRECT),
         "--episodes",
         "3",
         "--json",
@@ -508,13 +510,15 @@ def test_suite_on_the_shipped_agents(tmp_path):
     agent = res["methods"]["sac_compensated_incremental_reconfigure_phi_alpha_beta"]
     assert agent["nominal_rms_error_deg"] <= 1.05 * base_nominal
     # with --agent-envelope the draws follow the first agent's training envelope
-    trained = load_agent(PRETRAINED[0])[1]["env_kwargs"].get("envelope")
+    direct = FIRST_DIRECT[0]  # no base law of its own, trained on its own envelope
+    trained = load_agent(direct)[1]["env_kwargs"].get("envelope")
+    assert trained is not None
     assert res["settings"].get("envelope") == trained
     proc = _cli(
         str(ROOT / "evaluate.py"),
         "suite",
         "--agent",
-        str(PRETRAINED[0]),
+        str(direct),
         "--episodes",
         "2",
         "--no-plots",
@@ -528,7 +532,7 @@ def test_suite_on_the_shipped_agents(tmp_path):
     assert proc.returncode == 0, proc.stderr
     res = json.loads(js.read_text())
     assert res["settings"]["envelope"] == {"lambda_c": [1.5, 1.5]}
-    assert sorted(res["methods"]) == sorted(["inversion", PRETRAINED[0].stem, "incremental"])
+    assert sorted(res["methods"]) == sorted(["inversion", direct.stem, "incremental"])
     # the mismatch canceller changes nothing on the nominal aircraft
     assert (
         res["methods"]["incremental"]["nominal_rms_error_deg"] == res["methods"]["inversion"]["nominal_rms_error_deg"]

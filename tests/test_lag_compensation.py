@@ -183,3 +183,19 @@ def test_each_compensated_recipe_is_its_incremental_recipe_with_the_compensation
         assert {k: v for k, v in entry.items() if k not in ("env_kwargs", "n_timesteps")} == {
             k: v for k, v in plain.items() if k not in ("env_kwargs", "n_timesteps")
         }
+
+
+def test_the_incremental_expert_takes_no_base_correction_or_compensation_from_an_agent():
+    """Flown with a compensated incremental agent's settings, the expert named ``incremental`` adds its own
+    correction once and is not compensated (its compensated twin is ``compensated+incremental``)."""
+    from inversion_gym.agents.suite import incremental_method
+
+    import inversion_gym
+
+    kwargs = inversion_gym.COMPENSATED_AGENTS["InversionGym/PAlphaBetaCompensatedIncrementalReconfigureResidual-v0"]
+    method = incremental_method(kwargs)
+    assert method.name == "incremental"
+    for key in ("incremental_deg", "incremental_hold", "lag_compensation"):
+        assert key not in method.env_kwargs, key
+    assert method.env_kwargs["saturation"] == kwargs["saturation"]  # the agent's law is kept
+    assert non_learned_method(COMPENSATED + "incremental").env_kwargs["lag_compensation"] == LAG_COMPENSATION
