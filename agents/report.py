@@ -32,6 +32,7 @@ from inversion_gym.scenarios import PAPER_REPORTED
 
 from .files import write_text_atomic
 from .seeds import VALIDATION_SEED
+from .suite import COMPENSATED
 
 __all__ = [
     "fmt",
@@ -813,7 +814,7 @@ def leaderboard_goal(results: dict) -> str:
     return "\n".join(lines)
 
 
-def compensation_pairs(results: dict, task: str, prefix: str = "compensated+") -> list[dict]:
+def compensation_pairs(results: dict, task: str, prefix: str = COMPENSATED) -> list[dict]:
     """Each non-learned row of ``task`` flown beside its twin through the lag compensation (``prefix`` +
     its name), pooled over the task's cells: the departures of each, the median and the geometric mean of
     the per-draw ratio of episode RMS (the compensated over the twin, on the draws neither departed), and
@@ -860,18 +861,10 @@ def compensation_table(first: dict, second: dict) -> str:
         again = {p["law"]: p for p in compensation_pairs(second, task)}
         for p in compensation_pairs(first, task):
             q = again.get(p["law"])
-            later = (
-                "- | -"
-                if q is None
-                else (
-                    f"{q['departures']} ({q['compensated_departures']}) of {q['draws']} | "
-                    f"{q['median_ratio']:.3f}, {q['geometric_mean_ratio']:.3f}"
-                )
-            )
+            departures, ratios = _pair_columns(p)
+            later = "- | -" if q is None else " | ".join(_pair_columns(q))
             lines.append(
-                f"| {task} | {p['law']} | {p['departures']} ({p['compensated_departures']}) of {p['draws']} | "
-                f"{p['median_ratio']:.3f}, {p['geometric_mean_ratio']:.3f} | {p['cells_lower']} of {p['cells']} | "
-                f"{later} |"
+                f"| {task} | {p['law']} | {departures} | {ratios} | {p['cells_lower']} of {p['cells']} | {later} |"
             )
     lines.append("")
     lines.append(
@@ -880,6 +873,14 @@ def compensation_table(first: dict, second: dict) -> str:
         "out). Source: `docs/results/benchmark.json`, `docs/results/benchmark_2.json`."
     )
     return "\n".join(lines)
+
+
+def _pair_columns(p: dict) -> tuple[str, str]:
+    """A ``compensation_pairs`` entry's departures and per-draw ratio columns."""
+    return (
+        f"{p['departures']} ({p['compensated_departures']}) of {p['draws']}",
+        f"{p['median_ratio']:.3f}, {p['geometric_mean_ratio']:.3f}",
+    )
 
 
 def worse_than_best(cell: dict, name: str, key: str) -> bool:

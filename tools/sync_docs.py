@@ -65,6 +65,14 @@ def _protocol() -> str:
     return report.protocol_table(yaml.safe_load(path.read_text()))
 
 
+#: The tasks of the agents' rliable seeds tables (``docs/results/learning_seeds*_{task}.json``).
+SEED_TASKS = ("phi", "theta", "p")
+
+
+def _seeds(stem: str) -> str:
+    return report.seeds_docs_table(_load(RESULTS / f"{stem}.json"), f"docs/results/{stem}.json")
+
+
 def _leaderboard_tasks() -> str:
     results = _benchmark()
     blocks = [f"### {task}\n\n" + report.leaderboard_task(results, task) for task in results["aggregates"]["tasks"]]
@@ -129,22 +137,10 @@ RENDER = {
         _load(RESULTS / "learning_runs_compensated.json"), "docs/results/learning_runs_compensated.json"
     ),
     "learning-test": lambda: report.learning_test(_load(RESULTS / "learning_test.json")),
+    **{f"learning-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_{task}")) for task in SEED_TASKS},
     **{
-        f"learning-seeds-{task}": (
-            lambda task=task: report.seeds_docs_table(
-                _load(RESULTS / f"learning_seeds_{task}.json"), f"docs/results/learning_seeds_{task}.json"
-            )
-        )
-        for task in ("phi", "theta", "p")
-    },
-    **{
-        f"compensated-seeds-{task}": (
-            lambda task=task: report.seeds_docs_table(
-                _load(RESULTS / f"learning_seeds_compensated_{task}.json"),
-                f"docs/results/learning_seeds_compensated_{task}.json",
-            )
-        )
-        for task in ("phi", "theta", "p")
+        f"compensated-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_compensated_{task}"))
+        for task in SEED_TASKS
     },
 }
 
