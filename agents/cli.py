@@ -217,9 +217,10 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
         "--baseline",
         nargs="+",
         metavar="NAME",
-        help="also fly these laws with a zero residual beside the paper's (inversion): the options "
-        f"{', '.join(SATURATION_OPTIONS)}, or options joined by '+' in that order (anti_windup+governor, "
-        "anti_windup+allocation, anti_windup+governor+attitude+reconfigure, ...)",
+        help="also fly these non-learned methods beside the paper's law (inversion): a law with a zero residual, "
+        f"the options {', '.join(SATURATION_OPTIONS)} or options joined by '+' in that order "
+        "(anti_windup+allocation, ...); incremental[+LAW], the incremental expert; compensated+NAME, NAME through "
+        "the actuators' lag compensation (the benchmark's rows: evaluate.py benchmark --help)",
     )
     suite.add_argument(
         "--incremental",

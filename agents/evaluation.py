@@ -59,6 +59,7 @@ from .suite import (
     evaluate_method,
     fly_episode,
     incremental_method,
+    non_learned_method,
     parse_faults,
     run_method,
     scored_task,
@@ -200,9 +201,9 @@ def _check_width(name: str, model, meta: dict, kwargs: dict) -> None:
 
 def _suite_methods(args, agents, settings) -> list:
     try:
-        baselines = [baseline_method()] + [baseline_method(b) for b in args.baseline or [] if b != "inversion"]
+        baselines = [baseline_method()] + [non_learned_method(b) for b in args.baseline or [] if b != "inversion"]
     except ValueError as exc:
-        raise CLIError(str(exc)) from None
+        raise CLIError(f"--baseline: {exc}") from None
     methods = baselines + [agent_method(name, model, meta) for name, model, meta in agents]
     for (name, model, meta), method in zip(agents, methods[len(baselines) :], strict=True):
         _check_width(name, model, meta, {**method.env_kwargs, **settings})
@@ -210,7 +211,8 @@ def _suite_methods(args, agents, settings) -> list:
         methods.append(incremental_method(agents[0][2].get("env_kwargs") if agents else None))
     names = [m.name for m in methods]
     if len(set(names)) != len(names):
-        raise CLIError(f"two agents share a file name {names}; rename one")
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise CLIError(f"two rows share the name {twice[0]!r} (an agent's file name, a --baseline, --incremental)")
     return methods
 
 

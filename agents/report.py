@@ -359,6 +359,8 @@ AGENT_LABELS = {
     "incremental correction and reconfiguration law, p_alpha_beta (shipped)",
     "sac_compensated_incremental_allocation_phi_theta_beta": "SAC residual on the lag-compensated held "
     "incremental correction and anti-windup + allocation law, phi_theta_beta (shipped)",
+    "sac_compensated_allocation_sequence": "SAC residual on the lag-compensated anti-windup + allocation law, "
+    "sequences (shipped)",
     "sac_incremental_reconfigure_phi_alpha_beta": "SAC residual on the held incremental correction and the "
     "reconfiguration law, phi_alpha_beta (retired)",
     "sac_incremental_reconfigure_p_alpha_beta": "SAC residual on the held incremental correction and the "

@@ -63,9 +63,24 @@ COMPENSATED_AGENTS = {
     env_id.replace("Incremental", "CompensatedIncremental"): {**kwargs, "lag_compensation": LAG_COMPENSATION}
     for env_id, kwargs in INCREMENTAL_AGENTS.items()
 }
+#: The sequence agent's settings (agents/hyperparams/sac_compensated_allocation_sequence.yml): random maneuver
+#: sequences on the sequences' best non-learned base, the anti-windup with the prioritized allocation and the
+#: lag compensation, a gated 5 deg residual, the model mismatch and the commanded maneuver observed.
+SEQUENCE_AGENTS = {
+    "InversionGym/SequenceCompensatedAllocationResidual-v0": {
+        **ENV_IDS["InversionGym/Sequence-v0"],
+        **_AGENT_COMMON,
+        **_GATED,
+        "observe_command": True,
+        "saturation": "anti_windup+allocation",
+        "lag_compensation": LAG_COMPENSATION,
+        "reward_error_scale_deg": [0.5, 0.1, 0.1],
+    },
+}
 AGENT_ENV_IDS = {
     **INCREMENTAL_AGENTS,
     **COMPENSATED_AGENTS,
+    **SEQUENCE_AGENTS,
     "InversionGym/PhiAlphaBetaIncrementalReconfigureUngatedResidual-v0": {
         **INCREMENTAL_AGENTS["InversionGym/PhiAlphaBetaIncrementalReconfigureResidual-v0"],
         "residual_gate_deg_s2": None,
@@ -159,5 +174,6 @@ __all__ = [
     "LAG_COMPENSATION",
     "INCREMENTAL_AGENTS",
     "COMPENSATED_AGENTS",
+    "SEQUENCE_AGENTS",
     "load_condition",
 ]

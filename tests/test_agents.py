@@ -328,7 +328,7 @@ def test_cli_errors_are_one_line(tmp_path):
     _one_line_error(_cli(ev, "suite", "--agent", str(corrupt), "--episodes", "1"), "corrupt model file")
     _one_line_error(_cli(ev, "suite", "--faults", "stuck:wing", "--episodes", "1"), "unknown fault surface 'wing'")
     _one_line_error(_cli(ev, "suite", "--seed", "5", "--episodes", "1"), "--seed must be >=")
-    _one_line_error(_cli(ev, "suite", "--baseline", "pid", "--episodes", "1"), "unknown baseline 'pid'")
+    _one_line_error(_cli(ev, "suite", "--baseline", "pid", "--episodes", "1"), "unknown non-learned method 'pid'")
     _one_line_error(
         _cli(ev, "suite", "--envelope", "lambda:[1,2]", "--episodes", "1"), "envelope: unknown key(s) ['lambda']"
     )
@@ -454,6 +454,27 @@ def test_each_task_ships_the_agent_of_its_recipe():
         assert kwargs["saturation"].split("+")[-1] in recipe.stem
         assert kwargs.get("action_mode", "residual") == "residual"
     assert not any("sac_residual_" in p.name for p in PRETRAINED)  # the specialists are retired
+
+
+def test_the_sequence_agent_is_its_recipe_on_the_sequences_cells():
+    """The sequence agent ships under its recipe's name, records the recipe's id and settings, is scored on
+    the protocol's sequence cells, and flies a sequence (its observation holds the sequence's entries)."""
+    from inversion_gym.agents.benchmark import agent_tasks, load_protocol
+
+    for env_id, kwargs in inversion_gym.SEQUENCE_AGENTS.items():
+        (recipe,) = [p for p in HYPERPARAMS.glob("sac_compensated_*_sequence.yml") if env_id in p.read_text()]
+        path = AGENTS_DIR / "pretrained" / f"{recipe.stem}.zip"
+        assert path in PRETRAINED, (env_id, path.name)
+        model, meta = load_agent(path)
+        assert meta["algo"] == "sac" and meta["env_id"] == env_id
+        assert meta["env_kwargs"] == yaml.safe_load(recipe.read_text())[env_id]["env_kwargs"] == kwargs
+        assert agent_tasks(load_protocol(), meta) == ("sequence",)
+        env = gym.make(env_id)
+        obs, _ = env.reset(seed=1_000_000)
+        assert env.observation_space.contains(obs) and model.observation_space.shape == obs.shape
+        for _ in range(25):
+            obs, reward, terminated, truncated, _ = env.step(model.predict(obs, deterministic=True)[0])
+            assert np.isfinite(obs).all() and np.isfinite(reward) and not terminated
 
 
 def test_the_full_envelope_agent_carries_its_recipe_and_the_saturation_aware_law():
@@ -628,7 +649,8 @@ def test_every_shipped_zip_flies_with_plain_sb3_on_gym_make_of_its_id(path):
     task_id = {"phi_alpha_beta": "InversionGym/PhiAlphaBeta-v0", "phi_theta_beta": "InversionGym/PhiThetaBeta-v0"}
     task_id["p_alpha_beta"] = "InversionGym/PAlphaBeta-v0"
     spec = gym.spec(env_id).kwargs
-    assert spec == {**gym.spec(task_id[spec["task"]]).kwargs, **meta["env_kwargs"]}
+    plain = task_id[spec["task"]] if "task" in spec else "InversionGym/Sequence-v0"
+    assert spec == {**gym.spec(plain).kwargs, **meta["env_kwargs"]}
     obs, _ = env.reset(seed=1_000_000)
     ref_obs, _ = reference.reset(seed=1_000_000)
     for _ in range(20):

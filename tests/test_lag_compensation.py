@@ -199,3 +199,39 @@ def test_the_incremental_expert_takes_no_base_correction_or_compensation_from_an
         assert key not in method.env_kwargs, key
     assert method.env_kwargs["saturation"] == kwargs["saturation"]  # the agent's law is kept
     assert non_learned_method(COMPENSATED + "incremental").env_kwargs["lag_compensation"] == LAG_COMPENSATION
+
+
+def test_the_suite_flies_a_compensated_row_as_a_plain_gym_loop_does(tmp_path):
+    """``evaluate.py suite --baseline compensated+anti_windup+allocation`` names the benchmark's row, and each
+    of its held-out episodes scores what ``gym.make`` of the task with the same settings, a zero action and
+    the same seed scores (the env's own ``rms_error_deg`` at the episode's end)."""
+    import json
+
+    import gymnasium as gym
+    from inversion_gym.agents.cli import evaluate_main
+
+    import inversion_gym  # noqa: F401  (registers the ids)
+
+    name, out = COMPENSATED + "anti_windup+allocation", tmp_path / "suite.json"
+    argv = ["suite", "--baseline", name, "--episodes", "3", "--no-plots", "--json", str(out)]
+    assert evaluate_main(argv) == 0
+    row = json.loads(out.read_text())["methods"][name]
+    env = gym.make(
+        "InversionGym/PhiAlphaBeta-v0",
+        uncertainty="uniform",
+        spread=0.3,
+        actuators="realistic",
+        saturation="anti_windup+allocation",
+        lag_compensation=LAG_COMPENSATION,
+    )
+    rms = []
+    for seed in range(1_000_000, 1_000_003):
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            _, _, terminated, truncated, info = env.step(np.zeros(3, np.float32))
+            done = terminated or truncated
+        assert not terminated
+        rms.append(info["rms_error_deg"])
+    assert row["episodes"] == 3 and row["departures"] == 0
+    assert row["mean_episode_rms_error_deg"] == pytest.approx(float(np.mean(rms)), rel=1e-9)

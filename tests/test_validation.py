@@ -122,13 +122,31 @@ def test_every_incremental_recipe_is_its_registered_env():
         assert entry["conditions"] == "all" and entry["n_envs"] % 9 == 0 and entry["select"]["episodes"] >= 20
 
 
+def test_the_sequence_recipe_is_its_registered_env_on_the_sequences_best_base():
+    """The sequence agent's recipe trains on its own id with the id's settings, on every condition with the
+    in-run selection, and its zero action is the protocol's compensated anti-windup + allocation row (the
+    sequence cells' best non-learned row on the test draws, docs/leaderboard_tasks.md)."""
+    from inversion_gym.agents.benchmark import load_protocol
+    from inversion_gym.agents.validation import base_method_name
+
+    for env_id, kwargs in inversion_gym.SEQUENCE_AGENTS.items():
+        (recipe,) = [p for p in HYPERPARAMS.glob("sac_compensated_*_sequence.yml") if env_id in p.read_text()]
+        entry = yaml.safe_load(recipe.read_text())[env_id]
+        assert entry["env_kwargs"] == kwargs and kwargs["sequence"] == "random"
+        assert entry["conditions"] == "all" and entry["n_envs"] % 9 == 0 and entry["select"]["episodes"] >= 20
+        base = base_method_name(kwargs)
+        assert base == "compensated+anti_windup+allocation" and base in load_protocol().non_learned
+
+
 def test_each_short_variant_is_its_recipe_with_fewer_steps():
     """A short variant changes the run's length, the critic's warm-up and the candidates' spacing and draws,
     nothing else; and it stays within its 15-minute budget's size (at most 60k steps)."""
     shorts = sorted(HYPERPARAMS.glob("sac_incremental_*_short.yml"))
     compensated = sorted(HYPERPARAMS.glob("sac_compensated_incremental_*_short.yml"))
     assert len(shorts) == len(inversion_gym.INCREMENTAL_AGENTS) == len(compensated)
-    shorts += compensated
+    sequence = sorted(HYPERPARAMS.glob("sac_compensated_*_sequence_short.yml"))
+    assert len(sequence) == len(inversion_gym.SEQUENCE_AGENTS)
+    shorts += compensated + sequence
     for short in shorts:
         full = yaml.safe_load(short.with_name(short.name.replace("_short", "")).read_text())
         got = yaml.safe_load(short.read_text())

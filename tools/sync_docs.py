@@ -67,6 +67,8 @@ def _protocol() -> str:
 
 #: The tasks of the agents' rliable seeds tables (``docs/results/learning_seeds*_{task}.json``).
 SEED_TASKS = ("phi", "theta", "p")
+#: The same for the agents on the lag-compensated bases, the sequence agent among them.
+COMPENSATED_SEED_TASKS = (*SEED_TASKS, "sequence")
 
 
 def _seeds(stem: str) -> str:
@@ -140,7 +142,7 @@ RENDER = {
     **{f"learning-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_{task}")) for task in SEED_TASKS},
     **{
         f"compensated-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_compensated_{task}"))
-        for task in SEED_TASKS
+        for task in COMPENSATED_SEED_TASKS
     },
 }
 
