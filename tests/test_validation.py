@@ -124,8 +124,8 @@ def test_every_incremental_recipe_is_its_registered_env():
 
 def test_the_sequence_recipe_is_its_registered_env_on_the_sequences_best_base():
     """The sequence agent's recipe trains on its own id with the id's settings, on every condition with the
-    in-run selection, and its zero action is the protocol's compensated anti-windup + allocation row (the
-    sequence cells' best non-learned row on the test draws, docs/leaderboard_tasks.md)."""
+    in-run selection, and its zero action is the protocol's compensated anti-windup + allocation row (the row
+    of the fewest departures on the sequence cells' validation draws, docs/actuators.md)."""
     from inversion_gym.agents.benchmark import load_protocol
     from inversion_gym.agents.validation import base_method_name
 

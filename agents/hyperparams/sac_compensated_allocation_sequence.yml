@@ -1,8 +1,9 @@
 # SAC residual agent (sac_compensated_allocation_sequence.zip) for random maneuver sequences (12 s, the task
 # switched at random among (phi, alpha, beta), (phi, theta, beta) and (p, alpha, beta), bumpless), derivatives
-# uncertain by +-30 %, realistic actuators, on the sequences' best non-learned base: the anti-windup with the
-# prioritized allocation and the actuators' lag compensation (compensated+anti_windup+allocation). Trained on
-# every benchmark condition side by side (conditions: all). The actor is first anchored to the zero residual
+# uncertain by +-30 %, realistic actuators, on the non-learned row of the fewest departures on the sequence
+# cells' validation draws: the anti-windup with the prioritized allocation and the actuators' lag compensation
+# (compensated+anti_windup+allocation). Trained on every benchmark condition side by side (conditions: all).
+# The actor is first anchored to the zero residual
 # (the base exactly), the critic learns during the warm-up, then SAC fine-tunes at a low learning rate; the
 # residual is engaged by the model mismatch (gate 1 to 5 deg/s^2). Selected in the run on the benchmark's
 # validation draws of the sequence cells.
