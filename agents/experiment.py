@@ -258,7 +258,7 @@ def setup_hyperparams(args, resume: Path | None, config: dict | None = None) -> 
 
 def condition_parts(hyper) -> list[tuple[int, dict]] | None:
     """With ``conditions``: each benchmark condition's share of the training envs and its env settings (the
-    run's, with the condition's turbulence, sensors and fault), else None."""
+    run's, with the condition's turbulence, sensors and fault, then its ``condition_env_kwargs``), else None."""
     names = hyper.get("conditions")
     if not names:
         return None
@@ -272,6 +272,7 @@ def condition_parts(hyper) -> list[tuple[int, dict]] | None:
         kwargs = {**hyper["env_kwargs"], **(spec.get("env") or {})}
         if spec.get("fault"):
             kwargs["fault"] = spec["fault"]
+        kwargs.update((hyper.get("condition_env_kwargs") or {}).get(name) or {})
         parts.append((share, kwargs))
     return parts
 

@@ -35,6 +35,7 @@ SPECIAL_KEYS = (
     "initial_log_std",
     "pretrain",
     "conditions",
+    "condition_env_kwargs",
     "select",
 )
 PRETRAIN_KEYS = ("expert", "samples", "epochs", "learning_rate", "anchor_steps", "anchor_learning_rate")
@@ -153,9 +154,12 @@ def check_hyperparams(hyper: dict) -> None:
 
 def _check_conditions(hyper: dict) -> None:
     """``conditions``: the benchmark protocol's condition names the training envs fly, side by side (``n_envs``
-    a multiple of their count), or ``all`` for every one of them."""
+    a multiple of their count), or ``all`` for every one of them; ``condition_env_kwargs``, a mapping of some
+    of those names to env kwargs that only their part of the training envs takes (a reward scale, say)."""
     names = hyper.get("conditions")
     if names is None:
+        if hyper.get("condition_env_kwargs") is not None:
+            raise CLIError("hyperparameter condition_env_kwargs needs conditions")
         return
     from .benchmark import load_protocol
 
@@ -170,6 +174,14 @@ def _check_conditions(hyper: dict) -> None:
     n_envs = int(hyper.get("n_envs", 1))
     if n_envs % len(names):
         raise CLIError(f"n_envs {n_envs} must be a multiple of the {len(names)} training conditions")
+    extra = hyper.get("condition_env_kwargs")
+    if extra is None:
+        return
+    if not isinstance(extra, dict) or not all(isinstance(v, dict) for v in extra.values()):
+        raise CLIError(f"hyperparameter condition_env_kwargs must map condition names to env kwargs, got {extra!r}")
+    stray = [n for n in extra if n not in names]
+    if stray:
+        raise CLIError(f"hyperparameter condition_env_kwargs: {stray} not among the training conditions {names}")
 
 
 def _check_select(hyper: dict) -> None:

@@ -73,6 +73,9 @@ __all__ = [
     "protocol_table",
     "benchmark_profile_figure",
     "benchmark_compute_figure",
+    "bounds_oracle",
+    "bounds_budget",
+    "bounds_ceiling",
 ]
 
 
@@ -1133,4 +1136,62 @@ def learning_test(r: dict) -> str:
                     f"{a['cells_higher_mean_rms']} of {a['cells']} |"
                 )
     lines += ["", "Source: `docs/results/learning_test.json` (`python tools/learning_test.py`)."]
+    return "\n".join(lines)
+
+
+def bounds_oracle(r: dict) -> str:
+    """Each task's best non-learned rows flown with the draw's own aircraft as their design model, scored per
+    draw against the cell's best non-learned row of the real laws (``docs/results/bounds.json``)."""
+    sets = list(r["oracle"])
+    lines = [
+        "| task | " + " | ".join(f"IQM vs best non-learned, seed {int(s):,} [95 % CI]" for s in sets) + " |",
+        "|---|" + "---|" * len(sets),
+    ]
+    for task in r["oracle"][sets[0]]["tasks"]:
+        per = " | ".join(
+            f"{r['oracle'][s]['tasks'][task]['iqm']:.3g} {ci(r['oracle'][s]['tasks'][task]['iqm_ci95'])}" for s in sets
+        )
+        lines.append(f"| {task} | {per} |")
+    lines += ["", f"{r['episodes']} draws a cell; source: `docs/results/bounds.json` (`oracle`)."]
+    return "\n".join(lines)
+
+
+def bounds_budget(r: dict) -> str:
+    """The real condition's error, taken apart: each task's best non-learned row of its real cell in still air
+    with perfect sensors, in the real cell's turbulence alone, with its sensors alone, and with both."""
+    parts = ("clean", "turbulence", "sensors", "both")
+    heads = ("still air, perfect sensors", "moderate turbulence alone", "typical sensors alone", "both (the real cell)")
+    sets = list(r["error_budget"])
+    lines = [
+        "| draws from | task | method | " + " | ".join(heads) + " |",
+        "|---|---|---|" + "---|" * len(parts),
+    ]
+    for s in sets:
+        for task, row in r["error_budget"][s].items():
+            cells = " | ".join(f"{row[p]['median_episode_rms_deg']:.3g} ({row[p]['departures']})" for p in parts)
+            lines.append(f"| {int(s):,} | {task} | `{row['method']}` | {cells} |")
+    lines += [
+        "",
+        f"Median episode RMS deg (departures) of {r['episodes']} draws; source: `docs/results/bounds.json` "
+        "(`error_budget`).",
+    ]
+    return "\n".join(lines)
+
+
+def bounds_ceiling(r: dict) -> str:
+    """The benchmark's ceiling (the offset-free MPC on the design model, from the true state) on cells of the
+    tasks it does not fly in the protocol, against each cell's best non-learned row."""
+    lines = [
+        "| draws from | cell | best non-learned: mean episode RMS deg (departures) | MPC: mean episode RMS deg "
+        "(departures) | MPC's IQM vs best non-learned [95 % CI] |",
+        "|---|---|---|---|---|",
+    ]
+    for s, cells in r["ceiling"].items():
+        for key, c in cells.items():
+            lines.append(
+                f"| {int(s):,} | {key} | `{c['best_non_learned']}`: {c['best_mean_episode_rms_deg']:.3g} "
+                f"({c['best_departures']}) | {c['mpc_mean_episode_rms_deg']:.3g} ({c['mpc_departures']}) | "
+                f"{c['iqm_vs_best']:.3g} {ci(c['iqm_vs_best_ci95'])} |"
+            )
+    lines += ["", f"{r['episodes']} draws a cell; source: `docs/results/bounds.json` (`ceiling`)."]
     return "\n".join(lines)

@@ -149,3 +149,38 @@ def test_append_adds_a_checked_entry_and_refuses_a_repeated_id(tmp_path):
     with pytest.raises(ValueError, match="used already"):
         ledger.append(path, entry)
     assert [e["id"] for e in ledger.read(path)] == ["a", "b"]
+
+
+def test_the_bounds_record_scores_against_the_boards_own_best_rows():
+    """docs/results/bounds.json compares each study with the best non-learned row of the committed board of
+    the same draws (benchmark.json, benchmark_2.json): its references are the board's, method and numbers,
+    and the error budget's "both" flight is the board's real cell, bit for bit."""
+    bounds = json.loads((ROOT / "docs" / "results" / "bounds.json").read_text())
+    boards = {}
+    for name in ("benchmark.json", "benchmark_2.json"):
+        board = json.loads((ROOT / "docs" / "results" / name).read_text())
+        boards[str(board["seed"])] = {f"{c['task']}/{c['condition']}": c for c in board["cells"]}
+    checked = 0
+    for seed, record in bounds["oracle"].items():
+        for key, cell in record["cells"].items():
+            best = boards[seed][key]["best_non_learned"]
+            assert cell["real_best"] == best, (seed, key)
+            assert cell["real_mean_episode_rms_deg"] == boards[seed][key]["methods"][best]["mean_episode_rms_error_deg"]
+            checked += 1
+    for seed, tasks in bounds["error_budget"].items():
+        for task, row in tasks.items():
+            board = boards[seed][f"{task}/real"]
+            assert row["method"] == board["best_non_learned"], (seed, task)
+            assert row["both"]["mean_episode_rms_deg"] == board["methods"][row["method"]]["mean_episode_rms_error_deg"]
+            assert row["both"]["departures"] == board["methods"][row["method"]]["departures"]
+            checked += 1
+    for seed, cells in bounds["ceiling"].items():
+        for key, cell in cells.items():
+            board = boards[seed][key]
+            assert cell["best_non_learned"] == board["best_non_learned"], (seed, key)
+            assert (
+                cell["best_mean_episode_rms_deg"]
+                == board["methods"][cell["best_non_learned"]]["mean_episode_rms_error_deg"]
+            )
+            checked += 1
+    assert checked >= 45 + 5 + 2

@@ -2,6 +2,7 @@
 
 import json
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
@@ -57,10 +58,43 @@ def test_the_training_conditions_are_the_protocols():
         assert kwargs["uncertainty"] == "uniform"
 
 
+def test_a_condition_takes_its_own_env_kwargs():
+    """``condition_env_kwargs`` reach only their condition's part: the clean part's reward is the documented
+    tracking term 1 - mean_i min(|e_i| / s, 1) with its own scale s = 0.05 deg (zero residual, one sample a
+    step), computed from the errors a standalone env of the part's seed reports; the other parts keep the
+    run's scale."""
+    hyper = {
+        "n_envs": 9,
+        "conditions": "all",
+        "condition_env_kwargs": {"clean": {"reward_error_scale_deg": 0.05}},
+        "env_kwargs": {"uncertainty": "uniform", "actuators": "realistic", "action_mode": "residual"},
+    }
+    check_hyperparams(hyper)
+    parts = condition_parts(hyper)
+    assert [k.get("reward_error_scale_deg") for _, k in parts] == [0.05] + [None] * 8
+    env = make_sb3_concat_env("InversionGym/PhiAlphaBeta-v0", parts, seed=3)
+    env.reset()
+    alone = gym.make("InversionGym/PhiAlphaBeta-v0", **parts[0][1])
+    alone.reset(seed=3)
+    for _ in range(20):
+        _, reward, _, _ = env.step(np.zeros((9, 3), np.float32))
+        info = alone.step(np.zeros(3, np.float32))[4]
+        expected = 1.0 - np.mean(np.minimum(np.abs(info["tracking_error_deg"]) / 0.05, 1.0))
+        assert reward[0] == pytest.approx(expected, rel=1e-6)
+    run_scale = 1.0 - np.mean(np.minimum(np.abs(info["tracking_error_deg"]) / 1.0, 1.0))  # the default 1 deg
+    assert run_scale - expected > 0.1  # so that the check tells the scales apart
+
+
 @pytest.mark.parametrize(
     ("hyper", "message"),
     [
         ({"n_envs": 9, "conditions": ["clean", "windy"]}, r"unknown \['windy'\]"),
+        (
+            {"n_envs": 9, "conditions": ["clean"], "condition_env_kwargs": {"real": {"turbulence": "severe"}}},
+            r"condition_env_kwargs: \['real'\] not among the training conditions \['clean'\]",
+        ),
+        ({"n_envs": 9, "conditions": ["clean"], "condition_env_kwargs": {"clean": 3}}, "must map condition names"),
+        ({"condition_env_kwargs": {"clean": {}}}, "condition_env_kwargs needs conditions"),
         ({"n_envs": 8, "conditions": "all"}, "n_envs 8 must be a multiple of the 9"),
         ({"n_envs": 2, "conditions": "clean"}, "conditions must be 'all' or a list"),
         ({"select": {"episodes": 0}}, "select.episodes"),
