@@ -76,6 +76,7 @@ __all__ = [
     "bounds_oracle",
     "bounds_budget",
     "bounds_ceiling",
+    "bounds_sensors",
 ]
 
 
@@ -1194,4 +1195,29 @@ def bounds_ceiling(r: dict) -> str:
                 f"{c['iqm_vs_best']:.3g} {ci(c['iqm_vs_best_ci95'])} |"
             )
     lines += ["", f"{r['episodes']} draws a cell; source: `docs/results/bounds.json` (`ceiling`)."]
+    return "\n".join(lines)
+
+
+def bounds_sensors(r: dict) -> str:
+    """The real cell's sensor error, taken apart: each task's best row of its real cell in the cell's
+    turbulence with one sensor group's typical noise alone (no bias), beside the turbulence alone and the
+    whole typical set (``bounds_budget``)."""
+    groups = ("rate_gyro", "air_data", "attitude")
+    heads = ("rate gyros alone (0.14 deg/s)", "alpha and beta alone (0.1 deg)", "phi and theta alone (0.573 deg)")
+    lines = [
+        "| draws from | task | method | turbulence alone | " + " | ".join(heads) + " | the real cell |",
+        "|---|---|---|---|" + "---|" * len(groups) + "---|",
+    ]
+    for s, tasks in r["sensor_groups"].items():
+        for task, row in tasks.items():
+            budget = r["error_budget"][s][task]
+            per = " | ".join(f"{row[g]['median_episode_rms_deg']:.3g}" for g in groups)
+            lines.append(
+                f"| {int(s):,} | {task} | `{row['method']}` | {budget['turbulence']['median_episode_rms_deg']:.3g} | "
+                f"{per} | {budget['both']['median_episode_rms_deg']:.3g} |"
+            )
+    lines += [
+        "",
+        f"Median episode RMS deg of {r['episodes']} draws; source: `docs/results/bounds.json` (`sensor_groups`).",
+    ]
     return "\n".join(lines)

@@ -184,3 +184,16 @@ def test_the_bounds_record_scores_against_the_boards_own_best_rows():
             )
             checked += 1
     assert checked >= 45 + 5 + 2
+
+
+def test_the_bounds_sensor_groups_fly_the_boards_real_cell_rows():
+    """Each sensor group's study flies the board's best row of the task's real cell, and its noise alone never
+    exceeds the whole typical set's error by more than the draws' spread allows (10 %)."""
+    bounds = json.loads((ROOT / "docs" / "results" / "bounds.json").read_text())
+    for seed, tasks in bounds["sensor_groups"].items():
+        assert set(tasks) == set(bounds["error_budget"][seed])
+        for task, row in tasks.items():
+            budget = bounds["error_budget"][seed][task]
+            assert row["method"] == budget["method"], (seed, task)
+            for group in ("rate_gyro", "air_data", "attitude"):
+                assert row[group]["median_episode_rms_deg"] <= 1.1 * budget["both"]["median_episode_rms_deg"]

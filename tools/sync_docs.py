@@ -142,6 +142,7 @@ RENDER = {
     "bounds-oracle": lambda: report.bounds_oracle(_load(RESULTS / "bounds.json")),
     "bounds-budget": lambda: report.bounds_budget(_load(RESULTS / "bounds.json")),
     "bounds-ceiling": lambda: report.bounds_ceiling(_load(RESULTS / "bounds.json")),
+    "bounds-sensors": lambda: report.bounds_sensors(_load(RESULTS / "bounds.json")),
     **{f"learning-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_{task}")) for task in SEED_TASKS},
     **{
         f"compensated-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_compensated_{task}"))
