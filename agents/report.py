@@ -77,6 +77,7 @@ __all__ = [
     "bounds_budget",
     "bounds_ceiling",
     "bounds_sensors",
+    "bounds_attitude",
 ]
 
 
@@ -1219,5 +1220,25 @@ def bounds_sensors(r: dict) -> str:
     lines += [
         "",
         f"Median episode RMS deg of {r['episodes']} draws; source: `docs/results/bounds.json` (`sensor_groups`).",
+    ]
+    return "\n".join(lines)
+
+
+def bounds_attitude(r: dict) -> str:
+    """The real cell with the attitude angles' noise scaled (the rate gyros' and air data's typical, no
+    biases): each task's best row of its real cell scored per draw against the board's best row."""
+    sets = list(r["attitude_noise"])
+    factors = [k for k in next(iter(r["attitude_noise"][sets[0]].values())) if k != "method"]
+    first = next(iter(r["attitude_noise"][sets[0]].values()))
+    heads = [f"phi, theta noise {first[f]['attitude_noise_deg']:.3g} deg" for f in factors]
+    lines = ["| draws from | task | method | " + " | ".join(heads) + " |", "|---|---|---|" + "---|" * len(factors)]
+    for s in sets:
+        for task, row in r["attitude_noise"][s].items():
+            per = " | ".join(f"{row[f]['iqm_vs_best']:.3g} {ci(row[f]['iqm_vs_best_ci95'])}" for f in factors)
+            lines.append(f"| {int(s):,} | {task} | `{row['method']}` | {per} |")
+    lines += [
+        "",
+        f"The real cell's IQM vs its best non-learned row [95 % CI], {r['episodes']} draws; source: "
+        "`docs/results/bounds.json` (`attitude_noise`).",
     ]
     return "\n".join(lines)

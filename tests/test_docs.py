@@ -197,3 +197,15 @@ def test_the_bounds_sensor_groups_fly_the_boards_real_cell_rows():
             assert row["method"] == budget["method"], (seed, task)
             for group in ("rate_gyro", "air_data", "attitude"):
                 assert row[group]["median_episode_rms_deg"] <= 1.1 * budget["both"]["median_episode_rms_deg"]
+
+
+def test_the_bounds_attitude_study_flies_the_boards_rows_and_less_noise_never_hurts():
+    """The attitude-noise study flies the board's best row of each real cell, and its median error does not
+    grow as the attitude noise falls (2 % slack for the draws)."""
+    bounds = json.loads((ROOT / "docs" / "results" / "bounds.json").read_text())
+    for seed, tasks in bounds["attitude_noise"].items():
+        for task, row in tasks.items():
+            assert row["method"] == bounds["error_budget"][seed][task]["method"], (seed, task)
+            levels = sorted((v for k, v in row.items() if k != "method"), key=lambda v: -v["attitude_noise_deg"])
+            medians = [v["median_episode_rms_deg"] for v in levels]
+            assert all(b <= 1.02 * a for a, b in zip(medians[:-1], medians[1:], strict=True)), (seed, task, medians)

@@ -143,6 +143,7 @@ RENDER = {
     "bounds-budget": lambda: report.bounds_budget(_load(RESULTS / "bounds.json")),
     "bounds-ceiling": lambda: report.bounds_ceiling(_load(RESULTS / "bounds.json")),
     "bounds-sensors": lambda: report.bounds_sensors(_load(RESULTS / "bounds.json")),
+    "bounds-attitude": lambda: report.bounds_attitude(_load(RESULTS / "bounds.json")),
     **{f"learning-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_{task}")) for task in SEED_TASKS},
     **{
         f"compensated-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_compensated_{task}"))
