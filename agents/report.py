@@ -1158,26 +1158,27 @@ def bounds_oracle(r: dict) -> str:
     return "\n".join(lines)
 
 
+def _bounds_task_table(r: dict, key: str, heads, cells, note: str) -> str:
+    """A table of ``bounds.json``'s ``key``: a row per draw set and task, its method, then ``cells(seed, task,
+    row)`` under ``heads``; ``note`` (its source named) below."""
+    lines = ["| draws from | task | method | " + " | ".join(heads) + " |", "|---|---|---|" + "---|" * len(heads)]
+    for s, tasks in r[key].items():
+        for task, row in tasks.items():
+            lines.append(f"| {int(s):,} | {task} | `{row['method']}` | {cells(s, task, row)} |")
+    return "\n".join([*lines, "", f"{note}; source: `docs/results/bounds.json` (`{key}`)."])
+
+
 def bounds_budget(r: dict) -> str:
     """The real condition's error, taken apart: each task's best non-learned row of its real cell in still air
     with perfect sensors, in the real cell's turbulence alone, with its sensors alone, and with both."""
     parts = ("clean", "turbulence", "sensors", "both")
     heads = ("still air, perfect sensors", "moderate turbulence alone", "typical sensors alone", "both (the real cell)")
-    sets = list(r["error_budget"])
-    lines = [
-        "| draws from | task | method | " + " | ".join(heads) + " |",
-        "|---|---|---|" + "---|" * len(parts),
-    ]
-    for s in sets:
-        for task, row in r["error_budget"][s].items():
-            cells = " | ".join(f"{row[p]['median_episode_rms_deg']:.3g} ({row[p]['departures']})" for p in parts)
-            lines.append(f"| {int(s):,} | {task} | `{row['method']}` | {cells} |")
-    lines += [
-        "",
-        f"Median episode RMS deg (departures) of {r['episodes']} draws; source: `docs/results/bounds.json` "
-        "(`error_budget`).",
-    ]
-    return "\n".join(lines)
+
+    def cells(s, task, row):
+        return " | ".join(f"{row[p]['median_episode_rms_deg']:.3g} ({row[p]['departures']})" for p in parts)
+
+    note = f"Median episode RMS deg (departures) of {r['episodes']} draws"
+    return _bounds_task_table(r, "error_budget", heads, cells, note)
 
 
 def bounds_ceiling(r: dict) -> str:
@@ -1204,41 +1205,32 @@ def bounds_sensors(r: dict) -> str:
     turbulence with one sensor group's typical noise alone (no bias), beside the turbulence alone and the
     whole typical set (``bounds_budget``)."""
     groups = ("rate_gyro", "air_data", "attitude")
-    heads = ("rate gyros alone (0.14 deg/s)", "alpha and beta alone (0.1 deg)", "phi and theta alone (0.573 deg)")
-    lines = [
-        "| draws from | task | method | turbulence alone | " + " | ".join(heads) + " | the real cell |",
-        "|---|---|---|---|" + "---|" * len(groups) + "---|",
-    ]
-    for s, tasks in r["sensor_groups"].items():
-        for task, row in tasks.items():
-            budget = r["error_budget"][s][task]
-            per = " | ".join(f"{row[g]['median_episode_rms_deg']:.3g}" for g in groups)
-            lines.append(
-                f"| {int(s):,} | {task} | `{row['method']}` | {budget['turbulence']['median_episode_rms_deg']:.3g} | "
-                f"{per} | {budget['both']['median_episode_rms_deg']:.3g} |"
-            )
-    lines += [
-        "",
-        f"Median episode RMS deg of {r['episodes']} draws; source: `docs/results/bounds.json` (`sensor_groups`).",
-    ]
-    return "\n".join(lines)
+    heads = (
+        "turbulence alone",
+        "rate gyros alone (0.14 deg/s)",
+        "alpha and beta alone (0.1 deg)",
+        "phi and theta alone (0.573 deg)",
+        "the real cell",
+    )
+
+    def cells(s, task, row):
+        budget = r["error_budget"][s][task]
+        alone = [row[g]["median_episode_rms_deg"] for g in groups]
+        values = [budget["turbulence"]["median_episode_rms_deg"], *alone, budget["both"]["median_episode_rms_deg"]]
+        return " | ".join(f"{v:.3g}" for v in values)
+
+    return _bounds_task_table(r, "sensor_groups", heads, cells, f"Median episode RMS deg of {r['episodes']} draws")
 
 
 def bounds_attitude(r: dict) -> str:
     """The real cell with the attitude angles' noise scaled (the rate gyros' and air data's typical, no
     biases): each task's best row of its real cell scored per draw against the board's best row."""
-    sets = list(r["attitude_noise"])
-    factors = [k for k in next(iter(r["attitude_noise"][sets[0]].values())) if k != "method"]
-    first = next(iter(r["attitude_noise"][sets[0]].values()))
+    first = next(iter(next(iter(r["attitude_noise"].values())).values()))
+    factors = [k for k in first if k != "method"]
     heads = [f"phi, theta noise {first[f]['attitude_noise_deg']:.3g} deg" for f in factors]
-    lines = ["| draws from | task | method | " + " | ".join(heads) + " |", "|---|---|---|" + "---|" * len(factors)]
-    for s in sets:
-        for task, row in r["attitude_noise"][s].items():
-            per = " | ".join(f"{row[f]['iqm_vs_best']:.3g} {ci(row[f]['iqm_vs_best_ci95'])}" for f in factors)
-            lines.append(f"| {int(s):,} | {task} | `{row['method']}` | {per} |")
-    lines += [
-        "",
-        f"The real cell's IQM vs its best non-learned row [95 % CI], {r['episodes']} draws; source: "
-        "`docs/results/bounds.json` (`attitude_noise`).",
-    ]
-    return "\n".join(lines)
+
+    def cells(s, task, row):
+        return " | ".join(f"{row[f]['iqm_vs_best']:.3g} {ci(row[f]['iqm_vs_best_ci95'])}" for f in factors)
+
+    note = f"The real cell's IQM vs its best non-learned row [95 % CI], {r['episodes']} draws"
+    return _bounds_task_table(r, "attitude_noise", heads, cells, note)
