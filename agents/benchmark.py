@@ -51,7 +51,7 @@ from .errors import CLIError
 from .files import write_text_atomic
 from .mpc import ENV_KWARGS as MPC_KWARGS
 from .mpc import MPCSettings, fly
-from .suite import NON_LEARNED, Method, episode_rms, evaluate_method, non_learned_method, scored_task
+from .suite import FILTERED, NON_LEARNED, Method, episode_rms, evaluate_method, non_learned_method, scored_task
 
 __all__ = [
     "Protocol",
@@ -69,7 +69,7 @@ __all__ = [
     "LATEST_PROTOCOL",
 ]
 
-PROTOCOL_VERSIONS = ("v1", "v2")
+PROTOCOL_VERSIONS = ("v1", "v2", "v3")
 #: The protocol a run flies unless told otherwise: the newest.
 LATEST_PROTOCOL = PROTOCOL_VERSIONS[-1]
 #: Where the cached rows live (beside the user's runs; ``--cache`` names another folder).
@@ -372,7 +372,7 @@ def _law_method(name: str) -> Method:
     agents' 50 Hz), which is the law at every control step, bit for bit, in a quarter of the Python steps;
     the incremental expert at its own rate."""
     method = non_learned_method(name)
-    if name.startswith("incremental"):
+    if name.removeprefix(FILTERED).startswith("incremental"):
         return method
     return Method(method.name, method.predict, {**method.env_kwargs, "action_repeat": 4})
 
@@ -489,7 +489,9 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
     vs_best: dict[str, dict[str, np.ndarray]] = {e.name: {} for e in entries}
     departures: dict[str, dict[str, int]] = {e.name: {} for e in entries}
     for cell in cells:
-        methods = rows[cell.key]
+        # in the entries' order (the protocol's for its rows), whatever order the workers returned them in: of
+        # rows flying a cell alike (a filtered row in still air) the first is the best
+        methods = {e.name: rows[cell.key][e.name] for e in entries if e.name in rows[cell.key]}
         ref = methods[reference]
         learned_free = {n: m for n, m in methods.items() if m["kind"] == "non_learned"}
         best = min(

@@ -275,7 +275,11 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
     bench.add_argument("--agent", nargs="+", metavar="ZIP", help="SB3 model zip(s); loads only these paths")
     bench.add_argument("--name", nargs="+", metavar="NAME", help="row names, one per --agent (default: file stems)")
     bench.add_argument(
-        "--baseline", nargs="+", metavar="NAME", help=f"more non-learned rows (one of {', '.join(NON_LEARNED)})"
+        "--baseline",
+        nargs="+",
+        metavar="NAME",
+        help=f"more non-learned rows: a law or incremental[+LAW], behind compensated+ and then filtered+ if wanted "
+        f"({len(NON_LEARNED)} names, such as {NON_LEARNED[-1]}; an unknown name lists them)",
     )
     bench.add_argument("--tasks", nargs="+", metavar="TASK", help="the protocol's tasks to fly (default: all)")
     bench.add_argument(

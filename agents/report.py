@@ -32,10 +32,12 @@ from inversion_gym.scenarios import PAPER_REPORTED
 
 from .files import write_text_atomic
 from .seeds import VALIDATION_SEED
-from .suite import COMPENSATED
+from .suite import COMPENSATED, FILTERED
 
 __all__ = [
     "fmt",
+    "filter_gain",
+    "filter_table",
     "ci",
     "write_json",
     "paper_table",
@@ -366,6 +368,8 @@ AGENT_LABELS = {
     "incremental correction and anti-windup + allocation law, phi_theta_beta (shipped)",
     "sac_compensated_allocation_sequence": "SAC residual on the lag-compensated anti-windup + allocation law, "
     "sequences (shipped)",
+    "sac_filtered_compensated_incremental_reconfigure_phi_alpha_beta": "SAC residual on the attitude-filtered, "
+    "lag-compensated held incremental correction and reconfiguration law, phi_alpha_beta (shipped)",
     "sac_incremental_reconfigure_phi_alpha_beta": "SAC residual on the held incremental correction and the "
     "reconfiguration law, phi_alpha_beta (retired)",
     "sac_incremental_reconfigure_p_alpha_beta": "SAC residual on the held incremental correction and the "
@@ -707,17 +711,39 @@ def _method_label(name: str, kind: str) -> str:
     return f"`{name}` ({tag})"
 
 
+#: The non-learned rows a leaderboard table lists beside the agents, the ceiling, the paper's law and (per task)
+#: each cell's best: the best by IQM score; the record holds every row.
+SHOWN_NON_LEARNED = 8
+
+
+def _shown(results: dict, ranked: list[str], cells: list[dict]) -> tuple[list[str], int]:
+    """Of ``ranked`` (best first): every agent and ceiling row, the paper's law, each of ``cells``' best
+    non-learned row and the ``SHOWN_NON_LEARNED`` best other non-learned rows, in rank order; and how many
+    rows are left out."""
+    kinds = {n: results["methods"][n]["kind"] for n in ranked}
+    keep = {c["best_non_learned"] for c in cells} | {results["scoring"]["reference"]}
+    keep |= {n for n in ranked if kinds[n] != "non_learned"}
+    keep |= set([n for n in ranked if kinds[n] == "non_learned"][:SHOWN_NON_LEARNED])
+    shown = [n for n in ranked if n in keep]
+    return shown, len(ranked) - len(shown)
+
+
+def _left_out(n: int) -> str:
+    return f" {n} more non-learned rows, worse by IQM score, are in the record." if n else ""
+
+
 def leaderboard_overall(results: dict) -> str:
-    """Every method over every cell it flies: the IQM and mean of its normalised scores (against the paper's
-    law on the same draw) with their intervals, its departure rate and its compute per control step, best IQM
-    first."""
+    """Every agent and ceiling row and the best non-learned rows (``_shown``) over every cell each flies: the
+    IQM and mean of its normalised scores (against the paper's law on the same draw) with their intervals,
+    its departure rate and its compute per control step, best IQM first."""
     agg = results["aggregates"]["overall"]["methods"]
     methods = results["methods"]
     lines = [
         "| method | cells | IQM score [95 % CI] | mean score [95 % CI] | departures | compute per control step |",
         "|---|---|---|---|---|---|",
     ]
-    for name in sorted(agg, key=lambda n: agg[n]["iqm"]):
+    shown, left = _shown(results, sorted(agg, key=lambda n: agg[n]["iqm"]), [])
+    for name in shown:
         a, m = agg[name], methods[name]
         lines.append(
             f"| {_method_label(name, m['kind'])} | {a['cells']} | {a['iqm']:.3g} {ci(a['iqm_ci95'])} | "
@@ -725,7 +751,7 @@ def leaderboard_overall(results: dict) -> str:
             f"{_seconds(m['compute_per_control_step_s'])} |"
         )
     lines.append("")
-    lines.append(_benchmark_note(results))
+    lines.append(_benchmark_note(results) + _left_out(left))
     return "\n".join(lines)
 
 
@@ -749,7 +775,7 @@ def leaderboard_task(results: dict, task: str) -> str:
     agg = results["aggregates"]["tasks"][task]
     cells = [c for c in results["cells"] if c["task"] == task]
     conditions = [c["condition"] for c in cells]
-    names = sorted(agg["methods"], key=lambda n: agg["methods"][n]["iqm"])
+    names, left = _shown(results, sorted(agg["methods"], key=lambda n: agg["methods"][n]["iqm"]), cells)
     head = ["method", "IQM score [95 % CI]", "IQM vs best non-learned [95 % CI]", "departures"] + conditions
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name in names:
@@ -770,7 +796,7 @@ def leaderboard_task(results: dict, task: str) -> str:
     lines.append("")
     lines.append(
         "Per condition: mean episode RMS deg (departures of the cell's draws); * the best non-learned method "
-        "there (fewest departures, then the lowest mean)."
+        "there (fewest departures, then the lowest mean)." + _left_out(left)
     )
     return "\n".join(lines)
 
@@ -988,10 +1014,15 @@ def _agent_wins(results: dict) -> list[tuple[str, str, str]]:
 
 
 def leaderboard_commands(results: dict) -> str:
-    """The command that flies each row, and the tasks it is scored on."""
-    lines = ["| method | tasks | command |", "|---|---|---|"]
+    """The command that flies each row, and the tasks it is scored on; the rows that share one command and
+    the same tasks (the protocol's non-learned rows) on one line."""
+    groups: dict[tuple, list[str]] = {}
     for name, m in results["methods"].items():
-        lines.append(f"| {_method_label(name, m['kind'])} | {', '.join(m['tasks'])} | `{m['command']}` |")
+        groups.setdefault((m["kind"], tuple(m["tasks"]), m["command"]), []).append(name)
+    lines = ["| method | tasks | command |", "|---|---|---|"]
+    for (kind, tasks, command), names in groups.items():
+        label = _method_label(names[0], kind) if len(names) == 1 else f"the {len(names)} {kind.replace('_', '-')} rows"
+        lines.append(f"| {label} | {', '.join(tasks)} | `{command}` |")
     return "\n".join(lines)
 
 
@@ -1010,9 +1041,15 @@ def protocol_table(protocol_yaml: dict) -> str:
     for name, spec in protocol_yaml["conditions"].items():
         lines.append(f"| {name} | `{spec.get('env') or {}}` | {spec.get('fault') or '-'} |")
     s = protocol_yaml["scoring"]
+    rows = list(protocol_yaml["non_learned"])
+    plain = [n for n in rows if not n.startswith(FILTERED)]
+    twinned = all(FILTERED + n in rows for n in plain) and len(rows) == 2 * len(plain)
+    listed = ", ".join(f"`{n}`" for n in (plain if twinned else rows))
+    if twinned:
+        listed += f", and the `{FILTERED}` twin of each"
     lines += [
         "",
-        f"Non-learned rows: {', '.join(f'`{n}`' for n in protocol_yaml['non_learned'])}. Ceiling: "
+        f"Non-learned rows: {listed}. Ceiling: "
         f"`{protocol_yaml['ceiling']['name']}` on {', '.join(protocol_yaml['ceiling']['tasks'])}. Scoring: "
         f"against `{s['reference']}`, a departure {s['cap']:g}, a completed draw its ratio at most {s['cap']:g} "
         "(at most 1 where the reference departed).",
@@ -1021,13 +1058,15 @@ def protocol_table(protocol_yaml: dict) -> str:
 
 
 def benchmark_profile_figure(results: dict, path: Path) -> None:
-    """The performance profiles of every method over all its cells: the fraction of draws scoring at most tau."""
+    """The performance profiles of the leaderboard's rows (``_shown``) over all their cells: the fraction of
+    draws scoring at most tau."""
     agg = results["aggregates"]["overall"]
     fig = Figure(figsize=(7, 4.5), dpi=100)
     ax = fig.subplots()
-    for name, a in sorted(agg["methods"].items(), key=lambda item: item[1]["iqm"]):
+    shown, _ = _shown(results, sorted(agg["methods"], key=lambda n: agg["methods"][n]["iqm"]), [])
+    for name in shown:
         style = {"agent": "-", "ceiling": ":", "non_learned": "--"}[results["methods"][name]["kind"]]
-        ax.plot(agg["thresholds"], a["profile"], style, label=name)
+        ax.plot(agg["thresholds"], agg["methods"][name]["profile"], style, label=name)
     ax.set_xscale("log")
     ax.set_xlabel("normalised score tau (episode RMS over the paper's law's; a departure 10)")
     ax.set_ylabel("fraction of draws scoring <= tau")
@@ -1039,12 +1078,13 @@ def benchmark_profile_figure(results: dict, path: Path) -> None:
 
 
 def benchmark_compute_figure(results: dict, path: Path) -> None:
-    """Accuracy against compute: each method's overall IQM score against its compute per control step."""
+    """Accuracy against compute: the overall IQM score of each of the leaderboard's rows (``_shown``) against its
+    compute per control step."""
     agg = results["aggregates"]["overall"]["methods"]
     fig = Figure(figsize=(7, 4.5), dpi=100)
     ax = fig.subplots()
-    for name, a in agg.items():
-        m = results["methods"][name]
+    for name in _shown(results, sorted(agg, key=lambda n: agg[n]["iqm"]), [])[0]:
+        a, m = agg[name], results["methods"][name]
         if m["compute_per_control_step_s"] is None:
             continue
         marker = {"agent": "o", "ceiling": "s", "non_learned": "^"}[m["kind"]]
@@ -1234,3 +1274,49 @@ def bounds_attitude(r: dict) -> str:
 
     note = f"The real cell's IQM vs its best non-learned row [95 % CI], {r['episodes']} draws"
     return _bounds_task_table(r, "attitude_noise", heads, cells, note)
+
+
+def filter_gain(results: dict, task: str) -> dict:
+    """What the attitude filter's rows change in one task of a board: per cell its best row beside the best
+    row without the filter (by departures, then mean episode RMS, as the board picks), and the IQM [95 % CI]
+    of the per-draw scores of the first against the second (``benchmark.score``)."""
+    from .benchmark import aggregate, score
+
+    scores, departures, lines = {}, {}, []
+    for c in (c for c in results["cells"] if c["task"] == task):
+        plain = {n: m for n, m in c["methods"].items() if m["kind"] == "non_learned" and not n.startswith(FILTERED)}
+        ref = min(plain, key=lambda n: (plain[n]["departures"], plain[n]["mean_episode_rms_error_deg"]))
+        best, r = c["methods"][c["best_non_learned"]], plain[ref]
+        scores[c["condition"]] = score(best["episode_rms_deg"], best["departed"], r["episode_rms_deg"], r["departed"])
+        departures[c["condition"]] = best["departures"]
+        lines.append({"condition": c["condition"], "best": c["best_non_learned"], "unfiltered": ref})
+        lines[-1]["median_score"] = float(np.median(scores[c["condition"]]))
+        lines[-1].update(departures=(best["departures"], r["departures"]))
+        lines[-1].update(mean=(best["mean_episode_rms_error_deg"], r["mean_episode_rms_error_deg"]))
+    agg = aggregate({"x": scores}, {"x": departures}, seed=0)["methods"]["x"]
+    return {"cells": lines, "iqm": agg["iqm"], "iqm_ci95": agg["iqm_ci95"]}
+
+
+def filter_table(first: dict, second: dict) -> str:
+    """``filter_gain`` of every task on the benchmark's test draws and on a second set."""
+    lines = [
+        "| draws from | task | cells a filtered row is best | departures: best (best unfiltered) | "
+        "real cell: median score | IQM vs best unfiltered [95 % CI] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for results in (first, second):
+        for task in results["aggregates"]["tasks"]:
+            g = filter_gain(results, task)
+            filtered = sum(c["best"].startswith(FILTERED) and c["mean"][0] != c["mean"][1] for c in g["cells"])
+            ours, theirs = (sum(c["departures"][i] for c in g["cells"]) for i in (0, 1))
+            real = next((f"{c['median_score']:.3g}" for c in g["cells"] if c["condition"] == "real"), "-")
+            cols = [f"{results['seed']:,}", task, f"{filtered} of {len(g['cells'])}", f"{ours} ({theirs})", real]
+            lines.append("| " + " | ".join([*cols, f"{g['iqm']:.3g} {ci(g['iqm_ci95'])}"]) + " |")
+    lines.append("")
+    lines.append(
+        f"Draws from {first['seed']:,} (the test draws) and {second['seed']:,}, {first['episodes']} a cell; each "
+        "cell's best non-learned row scored draw by draw against its best row without the filter (protocol v2's "
+        "best); a filtered row counts as best where it flies otherwise than its twin. Source: "
+        "`docs/results/benchmark.json`, `docs/results/benchmark_2.json`."
+    )
+    return "\n".join(lines)

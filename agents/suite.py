@@ -26,7 +26,7 @@ from collections.abc import Callable
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from inversion_gym import LAG_COMPENSATION
+from inversion_gym import ATTITUDE_FILTER_S, LAG_COMPENSATION
 from inversion_gym.envs import EnvConfig, ManeuverVectorEnv
 from inversion_gym.envs.config import Fault
 from inversion_gym.inversion import tracked_slots
@@ -53,7 +53,7 @@ __all__ = [
 #: The env arguments an agent brings with it (its interface); the suite sets the rest.
 _AGENT_FIELDS = EnvConfig.agent_fields()
 #: An agent's base settings the incremental expert does not take from it (``incremental_method``).
-_BASE_FIELDS = ("incremental_deg", "incremental_hold", "lag_compensation")
+_BASE_FIELDS = ("incremental_deg", "incremental_hold", "lag_compensation", "attitude_filter_s")
 
 
 @dataclasses.dataclass
@@ -93,7 +93,8 @@ def incremental_method(env_kwargs: dict | None = None, law: str | None = None) -
     """The ``IncrementalExpert`` (INDI-style mismatch canceller), by default with a 20 deg residual at
     200 Hz on the paper's law; ``env_kwargs`` (e.g. an agent's) override, observe_mismatch forced on, but for
     an incremental agent's own correction and lag compensation (``_BASE_FIELDS``: the expert adds its own
-    correction, and its compensated twin is ``compensated+incremental``). With ``law`` (a saturation mode) it
+    correction, and its compensated and filtered twins are ``compensated+incremental`` and
+    ``filtered+incremental``). With ``law`` (a saturation mode) it
     flies on that law and is named ``incremental+LAW``."""
     kwargs = {"residual_scale_deg": (20.0, 20.0, 20.0), "clip_command": True}
     kwargs.update({k: v for k, v in (env_kwargs or {}).items() if k in _AGENT_FIELDS and k not in _BASE_FIELDS})
@@ -112,18 +113,29 @@ def incremental_method(env_kwargs: dict | None = None, law: str | None = None) -
 _UNCOMPENSATED = (*BASELINES, "incremental", *(f"incremental+{law}" for law in BASELINES[1:]))
 #: The prefix of a non-learned method flown through the actuators' lag compensation at ``LAG_COMPENSATION``.
 COMPENSATED = "compensated+"
-NON_LEARNED = (*_UNCOMPENSATED, *(COMPENSATED + name for name in _UNCOMPENSATED))
+_UNFILTERED = (*_UNCOMPENSATED, *(COMPENSATED + name for name in _UNCOMPENSATED))
+#: The prefix of a non-learned method that flies the complementary attitude filter's (phi, theta) at
+#: ``ATTITUDE_FILTER_S`` (the env's ``attitude_filter_s``) in place of the attitude gyros'.
+FILTERED = "filtered+"
+NON_LEARNED = (*_UNFILTERED, *(FILTERED + name for name in _UNFILTERED))
 
 
 def non_learned_method(name: str) -> Method:
     """A non-learned method by its name (``NON_LEARNED``); ``compensated+NAME`` is NAME through the
-    actuators' lag compensation (the env's ``lag_compensation`` at ``LAG_COMPENSATION``)."""
-    if name.startswith(COMPENSATED):
-        inner = name.removeprefix(COMPENSATED)
-        if inner not in _UNCOMPENSATED:
-            raise ValueError(f"unknown non-learned method {name!r}; valid choices are {list(NON_LEARNED)}")
-        method = non_learned_method(inner)
-        return Method(name, method.predict, {**method.env_kwargs, "lag_compensation": LAG_COMPENSATION})
+    actuators' lag compensation (the env's ``lag_compensation`` at ``LAG_COMPENSATION``), ``filtered+NAME``
+    NAME on the complementary attitude filter's estimate (``attitude_filter_s`` at ``ATTITUDE_FILTER_S``)."""
+    #: prefix: (the names it may stand before, the env setting it adds)
+    prefixes = {
+        FILTERED: (_UNFILTERED, {"attitude_filter_s": ATTITUDE_FILTER_S}),
+        COMPENSATED: (_UNCOMPENSATED, {"lag_compensation": LAG_COMPENSATION}),
+    }
+    for prefix, (inner_names, setting) in prefixes.items():
+        if name.startswith(prefix):
+            inner = name.removeprefix(prefix)
+            if inner not in inner_names:
+                raise ValueError(f"unknown non-learned method {name!r}; valid choices are {list(NON_LEARNED)}")
+            method = non_learned_method(inner)
+            return Method(name, method.predict, {**method.env_kwargs, **setting})
     if name == "incremental":
         return incremental_method()
     if name.startswith("incremental+"):

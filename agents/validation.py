@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from inversion_gym import LAG_COMPENSATION
+from inversion_gym import ATTITUDE_FILTER_S, LAG_COMPENSATION
 
 from .benchmark import CACHE, LATEST_PROTOCOL, agent_tasks, load_protocol, run_benchmark
 from .errors import CLIError
@@ -37,7 +37,7 @@ from .files import write_text_atomic
 from .loading import load_agent
 from .report import GOAL_IQM
 from .selection import checkpoints
-from .suite import COMPENSATED, NON_LEARNED, Method, agent_method
+from .suite import COMPENSATED, FILTERED, NON_LEARNED, Method, agent_method
 
 __all__ = ["base_method_name", "summarise_candidate", "validate", "learning_curve", "BenchmarkSelection", "main"]
 
@@ -50,7 +50,8 @@ def base_method_name(env_kwargs: dict) -> str | None:
     """The non-learned method an agent's env settings fly with a zero action (``suite.NON_LEARNED``): the
     saturation-aware law named by ``saturation``, with ``incremental_deg`` its incremental variant; None if
     the settings name no such method (a mapping of saturation options, the held incremental correction, a
-    ``lag_compensation`` other than ``LAG_COMPENSATION``); with the compensation at it, ``compensated+``."""
+    ``lag_compensation`` other than ``LAG_COMPENSATION``, an ``attitude_filter_s`` other than
+    ``ATTITUDE_FILTER_S``); with the compensation at it, ``compensated+``, with the filter, ``filtered+``."""
     law = env_kwargs.get("saturation") or "inversion"
     if not isinstance(law, str) or env_kwargs.get("incremental_hold"):
         return None
@@ -61,6 +62,11 @@ def base_method_name(env_kwargs: dict) -> str | None:
         if lag != LAG_COMPENSATION:
             return None
         law = COMPENSATED + law
+    tau = env_kwargs.get("attitude_filter_s")
+    if tau is not None:
+        if tau != ATTITUDE_FILTER_S:
+            return None
+        law = FILTERED + law
     return law if law in NON_LEARNED else None
 
 

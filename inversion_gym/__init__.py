@@ -11,6 +11,10 @@ __version__ = "0.1.0"
 #: closed in one control sample) of the compensated agents' bases and of the benchmark's ``compensated+NAME``
 #: rows; chosen on the benchmark's validation draws among 0.3 and 0.6 (docs/actuators.md).
 LAG_COMPENSATION = 0.6
+#: The complementary attitude filter's time constant, s (the env's ``attitude_filter_s``) of the benchmark's
+#: ``filtered+NAME`` rows; chosen on the benchmark's validation draws among 0.25, 0.5, 1, 2 and 4
+#: (docs/sensors.md).
+ATTITUDE_FILTER_S = 2.0
 
 ENV_IDS = {
     "InversionGym/Maneuver-v0": {},
@@ -63,6 +67,15 @@ COMPENSATED_AGENTS = {
     env_id.replace("Incremental", "CompensatedIncremental"): {**kwargs, "lag_compensation": LAG_COMPENSATION}
     for env_id, kwargs in INCREMENTAL_AGENTS.items()
 }
+#: The (phi, alpha, beta) agent's settings with the complementary attitude filter in its base as well
+#: (``attitude_filter_s`` at ``ATTITUDE_FILTER_S``, docs/turbulence.md); its recipe is
+#: agents/hyperparams/sac_filtered_compensated_incremental_reconfigure_phi_alpha_beta.yml.
+FILTERED_AGENTS = {
+    "InversionGym/PhiAlphaBetaFilteredCompensatedIncrementalReconfigureResidual-v0": {
+        **COMPENSATED_AGENTS["InversionGym/PhiAlphaBetaCompensatedIncrementalReconfigureResidual-v0"],
+        "attitude_filter_s": ATTITUDE_FILTER_S,
+    },
+}
 #: The sequence agent's settings (agents/hyperparams/sac_compensated_allocation_sequence.yml): random maneuver
 #: sequences on the sequences' best non-learned base, the anti-windup with the prioritized allocation and the
 #: lag compensation, a gated 5 deg residual, the model mismatch and the commanded maneuver observed.
@@ -80,6 +93,7 @@ SEQUENCE_AGENTS = {
 AGENT_ENV_IDS = {
     **INCREMENTAL_AGENTS,
     **COMPENSATED_AGENTS,
+    **FILTERED_AGENTS,
     **SEQUENCE_AGENTS,
     "InversionGym/PhiAlphaBetaIncrementalReconfigureUngatedResidual-v0": {
         **INCREMENTAL_AGENTS["InversionGym/PhiAlphaBetaIncrementalReconfigureResidual-v0"],
@@ -172,8 +186,10 @@ __all__ = [
     "ENV_IDS",
     "AGENT_ENV_IDS",
     "LAG_COMPENSATION",
+    "ATTITUDE_FILTER_S",
     "INCREMENTAL_AGENTS",
     "COMPENSATED_AGENTS",
+    "FILTERED_AGENTS",
     "SEQUENCE_AGENTS",
     "load_condition",
 ]

@@ -16,6 +16,12 @@ The angular accelerations that incremental control needs are not measured: they 
 differentiated over each control step and low-passed (first order, ``accel_filter_tau_s``), and the design
 model's prediction they are compared with passes through the same filter, so that the two stay in step
 (the synchronisation of Sieberling, Chu and Mulder 2010).
+
+A flight computer need not fly the attitude gyros' raw output: ``complementary_attitude`` is a complementary
+filter that carries its estimate of (phi, theta) over each sample by the Euler kinematics of Eq. (1) from the
+measured rates and pulls it toward the measured attitude with a time constant tau (the env's
+``attitude_filter_s``). The attitude noise reaches the estimate low-passed, the gyro noise integrated and
+high-passed; a gyro bias b leaves an offset of about b tau.
 """
 
 from __future__ import annotations
@@ -26,9 +32,20 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .jit import kernel
 from .validation import number
 
-__all__ = ["SensorNoise", "SENSORS", "TYPICAL", "TYPICAL_BIAS_DEG", "NOISE_CHANNEL", "BIAS_CHANNEL"]
+__all__ = [
+    "SensorNoise",
+    "SENSORS",
+    "TYPICAL",
+    "TYPICAL_BIAS_DEG",
+    "NOISE_CHANNEL",
+    "BIAS_CHANNEL",
+    "complementary_attitude",
+    "euler_rates",
+    "attitude_filter_gain",
+]
 
 #: Measured quantities, in state order (p, q, r, alpha, beta, phi, theta): the group each belongs to.
 SENSORS = ("rate_gyro", "rate_gyro", "rate_gyro", "air_data", "air_data", "attitude", "attitude")
@@ -111,3 +128,35 @@ class SensorNoise:
     @property
     def bias_rad(self) -> tuple[float, ...]:
         return tuple(math.radians(v) for v in self.bias_deg)
+
+
+def attitude_filter_gain(dt: float, tau_s: float) -> float:
+    """The complementary filter's pull toward the measured attitude over one sample: 1 - exp(-dt / tau)."""
+    return 1.0 - math.exp(-dt / tau_s)
+
+
+@kernel
+def euler_rates(phi, theta, p, q, r):
+    """(phi', theta') of Eq. (1)'s Euler kinematics: p + tan(theta) (q sin(phi) + r cos(phi)), q cos(phi) -
+    r sin(phi)."""
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    return p + math.tan(theta) * (q * sphi + r * cphi), q * cphi - r * sphi
+
+
+@kernel
+def complementary_attitude(phi_hat, theta_hat, p0, q0, r0, p1, q1, r1, phi_m, theta_m, dt, gain):
+    """One sample of the complementary attitude filter: the estimate (phi, theta) at the new sample.
+
+    The estimate (phi_hat, theta_hat) at the previous sample is carried over the sample ``dt`` by the Euler
+    kinematics of Eq. (1) (``euler_rates``) from the measured rates at its two ends, (p0, q0, r0) and
+    (p1, q1, r1), by Heun's rule (second order); the prediction then moves by ``gain``
+    (``attitude_filter_gain``) toward the measured attitude (phi_m, theta_m). Near level flight, with k the
+    gain: white attitude noise of variance s^2 alone leaves an error of variance s^2 k / (2 - k); white rate
+    noise of variance w^2 alone, (1 - k)^2 dt^2 w^2 / (2 k); a constant rate bias b, an offset
+    (1 - k) dt b / k.
+    """
+    dphi0, dtheta0 = euler_rates(phi_hat, theta_hat, p0, q0, r0)
+    dphi1, dtheta1 = euler_rates(phi_hat + dt * dphi0, theta_hat + dt * dtheta0, p1, q1, r1)
+    phi_pred = phi_hat + 0.5 * dt * (dphi0 + dphi1)
+    theta_pred = theta_hat + 0.5 * dt * (dtheta0 + dtheta1)
+    return phi_pred + gain * (phi_m - phi_pred), theta_pred + gain * (theta_m - theta_pred)

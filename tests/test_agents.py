@@ -477,6 +477,32 @@ def test_the_sequence_agent_is_its_recipe_on_the_sequences_cells():
             assert np.isfinite(obs).all() and np.isfinite(reward) and not terminated
 
 
+def test_the_filtered_agent_is_its_recipe_on_the_attitude_filter():
+    """The filtered (phi, alpha, beta) agent ships under its recipe's name, records the recipe's id and
+    settings (the attitude filter among them), and flies on ``gym.make`` of that id, where the law and the
+    policy see the filter's (phi, theta) under sensor noise."""
+    from inversion_gym.envs.layout import S
+
+    for env_id, kwargs in inversion_gym.FILTERED_AGENTS.items():
+        recipes = [p for p in HYPERPARAMS.glob("sac_filtered_*.yml") if env_id in p.read_text()]
+        (recipe,) = [p for p in recipes if not p.stem.endswith("_short")]
+        path = AGENTS_DIR / "pretrained" / f"{recipe.stem}.zip"
+        assert path in PRETRAINED, (env_id, path.name)
+        model, meta = load_agent(path)
+        assert meta["algo"] == "sac" and meta["env_id"] == env_id
+        assert meta["env_kwargs"] == yaml.safe_load(recipe.read_text())[env_id]["env_kwargs"] == kwargs
+        assert kwargs["attitude_filter_s"] == inversion_gym.ATTITUDE_FILTER_S
+        env = gym.make(env_id, sensor_noise="typical")
+        obs, _ = env.reset(seed=1_000_000)
+        s = env.unwrapped._s
+        errors = []
+        for _ in range(50):
+            obs, reward, terminated, truncated, _ = env.step(model.predict(obs, deterministic=True)[0])
+            assert np.isfinite(obs).all() and np.isfinite(reward) and not terminated
+            errors.append(s[S["measured"]][5:7] - s[S["x"]][5:7])
+        assert np.std(errors) < np.radians(0.573) / 5  # the filter's estimate, not the raw attitude
+
+
 def test_the_full_envelope_agent_carries_its_recipe_and_the_saturation_aware_law():
     """The full-envelope agent is the ensemble of the law-skip DAgger students of iterations 11 to 25
     (docs/saturation.md), flown on the hedged law over the env's default envelope."""

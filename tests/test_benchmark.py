@@ -35,7 +35,7 @@ def small(tmp_path_factory):
 def test_the_record_names_its_protocol_draws_and_rows(small):
     results, out, run = small
     protocol = B.load_protocol()
-    assert results["protocol"] == B.LATEST_PROTOCOL == "v2" and results["protocol_digest"] == protocol.digest
+    assert results["protocol"] == B.LATEST_PROTOCOL == "v3" and results["protocol_digest"] == protocol.digest
     assert results["episodes"] == 3 and results["seed"] == 1_000_000 and results["protocol_draws"] is False
     assert [c["condition"] for c in results["cells"]] == list(CONDITIONS) == results["conditions"]
     names = set(protocol.non_learned) | {"sac_residual_p_alpha_beta"}
@@ -135,7 +135,8 @@ def test_the_leaderboards_rows_and_commands(small):
     assert "`inversion` (non-learned)" in names and len(names) == len(set(names))
     commands = report.leaderboard_commands(results)
     assert f"`python evaluate.py benchmark --agent {P_AGENT}`" in commands
-    assert "| `inversion` (non-learned) | p_alpha_beta | `python evaluate.py benchmark` |" in commands
+    rows = len(B.load_protocol().non_learned)
+    assert f"| the {rows} non-learned rows | p_alpha_beta | `python evaluate.py benchmark` |" in commands
     assert "**p_alpha_beta**\n\n| method |" in (out / "b.md").read_text()
 
 
@@ -310,3 +311,57 @@ def test_the_goal_table_checks_each_part_of_the_goal(cells, iqm, met, counts):
     cols = [c.strip() for c in row.strip("|").split("|")]
     assert cols[3:6] == [counts[0], counts[1], met]
     assert cols[6] == f"{(1 - iqm[0]) / 0.6:.0%}"  # (1 - 0.7) / (1 - 0.4) of the way to the ceiling
+
+
+def _row(rms, departed, kind="non_learned"):
+    rms, departed = np.asarray(rms, float), np.asarray(departed, bool)
+    return {
+        "kind": kind,
+        "episode_rms_deg": rms.tolist(),
+        "departed": departed.tolist(),
+        "departures": int(departed.sum()),
+        "mean_episode_rms_error_deg": float(rms.mean()),
+        "episodes": len(rms),
+    }
+
+
+def test_the_filter_gain_scores_each_cells_best_against_its_best_unfiltered_row():
+    """Two cells: in one the filtered twin halves every draw's error, in the other (still air) it flies as its
+    twin does. Scored against the best unfiltered row, the first cell's draws score 0.5 and the second's 1, so
+    that the IQM over the 40 draws is 0.75 with no spread; only the first counts as won by a filtered row."""
+    ones, none = np.ones(20), np.zeros(20, bool)
+    cells = [
+        {
+            "task": "t",
+            "condition": "real",
+            "best_non_learned": "filtered+law",
+            "methods": {"law": _row(ones, none), "filtered+law": _row(ones / 2, none), "me": _row(ones, none, "agent")},
+        },
+        {
+            "task": "t",
+            "condition": "clean",
+            "best_non_learned": "filtered+law",
+            "methods": {"law": _row(ones, none), "filtered+law": _row(ones, none), "other": _row(3 * ones, none)},
+        },
+    ]
+    results = {"cells": cells, "aggregates": {"tasks": {"t": {}}}, "seed": 1, "episodes": 20}
+    gain = report.filter_gain(results, "t")
+    assert [c["unfiltered"] for c in gain["cells"]] == ["law", "law"]
+    assert gain["iqm"] == pytest.approx(0.75) and gain["iqm_ci95"] == pytest.approx([0.75, 0.75])
+    row = report.filter_table(results, results).splitlines()[2]
+    assert row.startswith("| 1 | t | 1 of 2 | 0 (0) | 0.5 | 0.75 [0.75, 0.75] |")
+
+
+def test_the_leaderboard_lists_every_agent_each_cells_best_and_the_best_rows():
+    """Of twelve non-learned rows ranked by IQM, the table keeps the paper's law, the cell's best (ranked last
+    here) and the best ``SHOWN_NON_LEARNED`` of the rest, beside every agent, and says how many it leaves out."""
+    names = [f"law{i}" for i in range(12)]
+    results = {
+        "methods": {**{n: {"kind": "non_learned"} for n in names}, "inversion": {"kind": "non_learned"}},
+        "scoring": {"reference": "inversion"},
+    }
+    results["methods"]["me"] = {"kind": "agent"}
+    ranked = ["me", *names, "inversion"]
+    shown, left = report._shown(results, ranked, [{"best_non_learned": "law11"}])
+    assert shown == ["me", *names[: report.SHOWN_NON_LEARNED], "law11", "inversion"]
+    assert left == 12 - report.SHOWN_NON_LEARNED - 1

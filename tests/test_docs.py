@@ -151,37 +151,57 @@ def test_append_adds_a_checked_entry_and_refuses_a_repeated_id(tmp_path):
     assert [e["id"] for e in ledger.read(path)] == ["a", "b"]
 
 
-def test_the_bounds_record_scores_against_the_boards_own_best_rows():
-    """docs/results/bounds.json compares each study with the best non-learned row of the committed board of
-    the same draws (benchmark.json, benchmark_2.json): its references are the board's, method and numbers,
-    and the error budget's "both" flight is the board's real cell, bit for bit."""
-    bounds = json.loads((ROOT / "docs" / "results" / "bounds.json").read_text())
-    boards = {}
+def _v2_boards() -> dict:
+    """Protocol v2's best rows per draw set and cell (docs/results/benchmark_v2.json)."""
+    record = json.loads((ROOT / "docs" / "results" / "benchmark_v2.json").read_text())
+    assert {b["protocol"] for b in record["boards"].values()} == {"v2"}
+    return {seed: board["cells"] for seed, board in record["boards"].items()}
+
+
+def test_the_v2_record_is_the_v2_rows_of_the_committed_board():
+    """The committed board flies every v2 row again: on each cell of both draw sets the v2 record's best row
+    is the best of the board's v2 rows, with the same numbers, bit for bit."""
+    from inversion_gym.agents.benchmark import load_protocol
+
+    v2_rows = load_protocol("v2").non_learned
+    v2 = _v2_boards()
     for name in ("benchmark.json", "benchmark_2.json"):
         board = json.loads((ROOT / "docs" / "results" / name).read_text())
-        boards[str(board["seed"])] = {f"{c['task']}/{c['condition']}": c for c in board["cells"]}
+        assert board["protocol"] != "v2"
+        for c in board["cells"]:
+            kept = v2[str(board["seed"])][f"{c['task']}/{c['condition']}"]
+            row = c["methods"][kept["best_non_learned"]]
+            for key in ("mean_episode_rms_error_deg", "median_episode_rms_error_deg", "departures"):
+                assert row[key] == kept[key], (name, c["task"], c["condition"], key)
+            ranks = {n: (c["methods"][n]["departures"], c["methods"][n]["mean_episode_rms_error_deg"]) for n in v2_rows}
+            assert min(ranks, key=ranks.get) == kept["best_non_learned"], (name, c["task"], c["condition"])
+
+
+def test_the_bounds_record_scores_against_the_v2_boards_best_rows():
+    """docs/results/bounds.json compares each study with the best non-learned row of protocol v2's board of
+    the same draws (benchmark_v2.json): its references are that board's, method and numbers, and the error
+    budget's "both" flight is its real cell, bit for bit."""
+    bounds = json.loads((ROOT / "docs" / "results" / "bounds.json").read_text())
+    boards = _v2_boards()
     checked = 0
     for seed, record in bounds["oracle"].items():
         for key, cell in record["cells"].items():
-            best = boards[seed][key]["best_non_learned"]
-            assert cell["real_best"] == best, (seed, key)
-            assert cell["real_mean_episode_rms_deg"] == boards[seed][key]["methods"][best]["mean_episode_rms_error_deg"]
+            best = boards[seed][key]
+            assert cell["real_best"] == best["best_non_learned"], (seed, key)
+            assert cell["real_mean_episode_rms_deg"] == best["mean_episode_rms_error_deg"]
             checked += 1
     for seed, tasks in bounds["error_budget"].items():
         for task, row in tasks.items():
-            board = boards[seed][f"{task}/real"]
-            assert row["method"] == board["best_non_learned"], (seed, task)
-            assert row["both"]["mean_episode_rms_deg"] == board["methods"][row["method"]]["mean_episode_rms_error_deg"]
-            assert row["both"]["departures"] == board["methods"][row["method"]]["departures"]
+            best = boards[seed][f"{task}/real"]
+            assert row["method"] == best["best_non_learned"], (seed, task)
+            assert row["both"]["mean_episode_rms_deg"] == best["mean_episode_rms_error_deg"]
+            assert row["both"]["departures"] == best["departures"]
             checked += 1
     for seed, cells in bounds["ceiling"].items():
         for key, cell in cells.items():
-            board = boards[seed][key]
-            assert cell["best_non_learned"] == board["best_non_learned"], (seed, key)
-            assert (
-                cell["best_mean_episode_rms_deg"]
-                == board["methods"][cell["best_non_learned"]]["mean_episode_rms_error_deg"]
-            )
+            best = boards[seed][key]
+            assert cell["best_non_learned"] == best["best_non_learned"], (seed, key)
+            assert cell["best_mean_episode_rms_deg"] == best["mean_episode_rms_error_deg"]
             checked += 1
     assert checked >= 45 + 5 + 2
 

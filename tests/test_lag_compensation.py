@@ -152,7 +152,7 @@ def test_protocol_v2_is_v1_with_the_compensated_rows():
     from inversion_gym.agents.benchmark import LATEST_PROTOCOL, load_protocol
 
     v1, v2 = load_protocol("v1"), load_protocol("v2")
-    assert LATEST_PROTOCOL == "v2" and v1.digest != v2.digest
+    assert LATEST_PROTOCOL == "v3" and v1.digest != v2.digest
     for field in ("common", "tasks", "conditions", "draws", "ceiling", "scoring"):
         assert getattr(v2, field) == getattr(v1, field), field
     assert v2.non_learned[: len(v1.non_learned)] == v1.non_learned
@@ -235,3 +235,16 @@ def test_the_suite_flies_a_compensated_row_as_a_plain_gym_loop_does(tmp_path):
         rms.append(info["rms_error_deg"])
     assert row["episodes"] == 3 and row["departures"] == 0
     assert row["mean_episode_rms_error_deg"] == pytest.approx(float(np.mean(rms)), rel=1e-9)
+
+
+def test_protocol_v3_is_v2_with_a_filtered_twin_of_each_row():
+    """Version 3 flies version 2's cells, draws, ceiling and scoring; its non-learned rows are version 2's and
+    the filtered twin of each."""
+    from inversion_gym.agents.benchmark import load_protocol
+    from inversion_gym.agents.suite import FILTERED
+
+    v2, v3 = load_protocol("v2"), load_protocol("v3")
+    assert v2.digest != v3.digest
+    for field in ("common", "tasks", "conditions", "draws", "ceiling", "scoring"):
+        assert getattr(v3, field) == getattr(v2, field), field
+    assert v3.non_learned == (*v2.non_learned, *(FILTERED + n for n in v2.non_learned))

@@ -180,7 +180,9 @@ def test_each_short_variant_is_its_recipe_with_fewer_steps():
     assert len(shorts) == len(inversion_gym.INCREMENTAL_AGENTS) == len(compensated)
     sequence = sorted(HYPERPARAMS.glob("sac_compensated_*_sequence_short.yml"))
     assert len(sequence) == len(inversion_gym.SEQUENCE_AGENTS)
-    shorts += compensated + sequence
+    filtered = sorted(HYPERPARAMS.glob("sac_filtered_*_short.yml"))
+    assert len(filtered) == len(inversion_gym.FILTERED_AGENTS)
+    shorts += compensated + sequence + filtered
     for short in shorts:
         full = yaml.safe_load(short.with_name(short.name.replace("_short", "")).read_text())
         got = yaml.safe_load(short.read_text())
@@ -260,3 +262,23 @@ def test_the_runs_table_leaves_out_only_repeats_of_the_candidate_before():
     rows = [line.split("|")[2].strip() for line in text.splitlines() if line.startswith("| `r/seed1`")]
     assert rows == ["0", "20", "30"]  # 10 repeats 0; 20 repeats it too but is the pick
     assert "1 candidates that scored as the one before them" in text
+
+
+def test_the_filtered_recipe_is_the_compensated_one_on_the_attitude_filter():
+    """The filtered agent's recipe trains on its own id with the id's settings: the compensated (phi, alpha,
+    beta) recipe's, entry for entry, with the attitude filter at ATTITUDE_FILTER_S added to its base."""
+    for env_id, kwargs in inversion_gym.FILTERED_AGENTS.items():
+        (recipe,) = [
+            p for p in HYPERPARAMS.glob("sac_filtered_*.yml") if env_id in p.read_text() and "_short" not in p.stem
+        ]
+        entry = yaml.safe_load(recipe.read_text())[env_id]
+        twin_id = env_id.replace("FilteredCompensated", "Compensated")
+        twin = yaml.safe_load((HYPERPARAMS / recipe.name.replace("sac_filtered_", "sac_")).read_text())[twin_id]
+        assert (
+            entry["env_kwargs"]
+            == kwargs
+            == {**twin["env_kwargs"], "attitude_filter_s": inversion_gym.ATTITUDE_FILTER_S}
+        )
+        assert {k: v for k, v in entry.items() if k != "env_kwargs"} == {
+            k: v for k, v in twin.items() if k != "env_kwargs"
+        }

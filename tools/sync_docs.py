@@ -133,6 +133,11 @@ RENDER = {
     ),
     "leaderboard-protocol": _protocol,
     "compensation": lambda: report.compensation_table(_benchmark(), _load(RESULTS / "benchmark_2.json")),
+    "bounds-filter": lambda: report.filter_table(_benchmark(), _load(RESULTS / "benchmark_2.json")),
+    "learning-runs-filtered": lambda: report.learning_runs(
+        _load(RESULTS / "learning_runs_filtered.json"), "docs/results/learning_runs_filtered.json"
+    ),
+    "filtered-seeds-phi": lambda: _seeds("learning_seeds_filtered_phi"),
     "learning-bases": lambda: report.learning_bases(_load(RESULTS / "learning_bases.json")),
     "learning-runs": lambda: report.learning_runs(_load(RESULTS / "learning_runs.json")),
     "learning-runs-compensated": lambda: report.learning_runs(

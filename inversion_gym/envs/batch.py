@@ -12,6 +12,7 @@ import numpy as np
 from ..dynamics import SURFACES
 from ..inversion import TASKS, Gains, task_index
 from ..scenarios import initial_state
+from ..sensors import attitude_filter_gain
 from ..turbulence import packed as turbulence_packed
 from . import kernel
 from .config import FAULT_TYPES, EnvConfig, Episode, episode_samples
@@ -98,6 +99,8 @@ def shared_constants(cfg: EnvConfig) -> np.ndarray:
         g[G["sensor_sigma"]] = cfg.sensor_noise.noise_rad
         g[G["bias_sigma"]] = cfg.sensor_noise.bias_rad
         g[G.accel_filter] = 1.0 - math.exp(-cfg.control_dt / cfg.sensor_noise.accel_filter_tau_s)
+        if cfg.attitude_filter_s is not None:
+            g[G.attitude_filter] = attitude_filter_gain(cfg.control_dt, cfg.attitude_filter_s)
     return g
 
 

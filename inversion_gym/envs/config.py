@@ -186,6 +186,7 @@ class EnvConfig:
     incremental_deg: tuple[float, float, float] | None = _agent(None)
     incremental_hold: bool = _agent(False)
     lag_compensation: float | None = _agent(None)
+    attitude_filter_s: float | None = _agent(None)
     actuators: str = "ideal"
     clip_command: bool = _agent(False)
     clip_inversion: bool = _agent(False)
@@ -246,6 +247,12 @@ class EnvConfig:
                 self,
                 "lag_compensation",
                 number("lag_compensation", self.lag_compensation, low=0.0, low_open=True, high=1.0),
+            )
+        if self.attitude_filter_s is not None:
+            object.__setattr__(
+                self,
+                "attitude_filter_s",
+                number("attitude_filter_s", self.attitude_filter_s, low=0.0, low_open=True, high=100.0),
             )
         object.__setattr__(
             self,

@@ -80,7 +80,12 @@ S = Layout(
         ("elevator_out", 1, "1 once the surface monitor has found the elevator not answering (latched)"),
         ("gust_state", NG_STATE, "the Dryden filters' state (turbulence.py)"),
         ("gust", NG_OUT, "the gust at the present sample: u_g, v_g, w_g ft/s; p_g, q_g, r_g rad/s"),
-        ("measured", NX, "the state as the sensors measure it at the present sample (sensors.py)"),
+        (
+            "measured",
+            NX,
+            "the state as the sensors measure it at the present sample (sensors.py); with attitude_filter_s its "
+            "(phi, theta) are the complementary filter's estimate (sensors.complementary_attitude)",
+        ),
         ("sensor_bias", NX, "the sensors' biases in this episode"),
         ("xi_rate", NXI, "the law's integrator rates at the present sample (with sensor noise)"),
         ("rate_before", 3, "the measured (p, q, r) at the previous sample"),
@@ -230,6 +235,7 @@ G = Layout(
         ("sensor_sigma", NX, "white-noise standard deviation per measured state, rad or rad/s"),
         ("bias_sigma", NX, "bias standard deviation per measured state"),
         ("accel_filter", 1, "low-pass of the measured accelerations over a control step, 1 - exp(-dt / tau)"),
+        ("attitude_filter", 1, "the complementary attitude filter's gain, 1 - exp(-dt / attitude_filter_s); 0 = off"),
         ("incremental", NU, "the incremental correction's bound per surface, rad (incremental_deg; 0 = off)"),
         ("incremental_hold", 1, "1: the correction is zero while the anti-windup holds the integrators"),
         ("lag_compensation", 1, "lambda / lag: the compensated command's gain on its gap to the surface; 0 = off"),

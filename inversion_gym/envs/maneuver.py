@@ -263,6 +263,14 @@ class ManeuverEnv(gym.Env):
       the true one. The mismatch (``observe_mismatch``, the gate) is then the measured rates differentiated
       over each control step, low-passed with 0.02 s, minus the design model's accelerations at the measured
       state through the same low-pass.
+    * ``attitude_filter_s`` (None: off): with ``sensor_noise``, the law and the agent see (phi, theta) from a
+      complementary filter of this time constant in s (0 < tau <= 100; the benchmark's ``filtered+NAME`` rows
+      fly ``inversion_gym.ATTITUDE_FILTER_S`` = 2): the estimate is carried over each sample by the Euler
+      kinematics of Eq. (1) from the measured rates (Heun's rule) and pulled toward the measured attitude by
+      1 - exp(-control_dt / tau) (``inversion_gym.sensors.complementary_attitude``). It starts converged, as
+      if it had flown the steady flight before the episode. At tau = 2 s the typical noise (0.573 deg on the
+      attitude, 0.14 deg/s on the gyros) leaves 0.023 deg on the estimate; a roll-gyro bias b leaves about
+      b tau. Without sensor errors the law sees the true state and the filter is off.
     * ``sequence`` (None: one task per episode): ``"random"`` (three phases drawn per episode), a phase
       count, a list of phases (``Phase`` or mappings ``{"task", "terminal", "lambda_c", "start",
       "rolls"}``; the first starting at 0, each start on the agent's step grid and before ``duration``), or

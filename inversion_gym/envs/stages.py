@@ -36,7 +36,7 @@ from ..jit import kernel
 from ..law import law_at_sample
 from ..reference import PHASE, REF, RV, reference_from_phase, reference_kernel
 from ..saturation import SAT, advance_governor, elevator_monitor, elevator_out
-from ..sensors import BIAS_CHANNEL, NOISE_CHANNEL
+from ..sensors import BIAS_CHANNEL, NOISE_CHANNEL, complementary_attitude
 from ..turbulence import GUST_OUT, NG_OUT, NG_STATE, gaussian, gust_output, gust_start, gust_step
 from ..turbulence import PACKED as GUST_FILTER
 from .layout import NU, NX, NXI, OBS, OBS_CLIP, OBS_DIM, OBS_MISMATCH_SIZE, OUT, TERMINATION_REASONS, C, G, S, W
@@ -326,13 +326,60 @@ def check_state(s, g, w):
 @kernel
 def measure(s, c, g, counter):
     """The sensors at the present sample: x + bias + white noise (turbulence.gaussian at ``counter``) into
-    s's measured state."""
+    s's measured state; with the attitude filter on, its (phi, theta) are the filter's estimate
+    (``sensors.complementary_attitude``) from the last sample's estimate and the two samples' measured rates,
+    and at the first sample the filter's start (``start_attitude_filter``)."""
     key_hi, key_lo = c[C.noise_key], c[C.noise_key + 1]
+    gain = g[G.attitude_filter]
+    filtered = gain > 0.0 and counter > 0
+    phi_hat, theta_hat = s[S.measured + X.phi], s[S.measured + X.theta]
+    p0, q0, r0 = s[S.measured + X.p], s[S.measured + X.q], s[S.measured + X.r]
     for i in range(NX):
         s[S.measured + i] = (
             s[S.x + i]
             + s[S.sensor_bias + i]
             + g[G.sensor_sigma + i] * gaussian(key_hi, key_lo, counter, NOISE_CHANNEL + i)
+        )
+    if gain > 0.0 and counter == 0:
+        start_attitude_filter(s, g, key_hi, key_lo, gain)
+    if filtered:
+        m = S.measured
+        s[m + X.phi], s[m + X.theta] = complementary_attitude(
+            phi_hat,
+            theta_hat,
+            p0,
+            q0,
+            r0,
+            s[m + X.p],
+            s[m + X.q],
+            s[m + X.r],
+            s[m + X.phi],
+            s[m + X.theta],
+            g[G.dt],
+            gain,
+        )
+
+
+@kernel
+def start_attitude_filter(s, g, key_hi, key_lo, gain):
+    """The attitude filter at the episode's first sample, as if it had flown the steady flight before it: the
+    true (phi, theta) plus the attitude sensors' bias, the offset the rate gyros' biases leave, (1 - k) dt
+    b / k with b their bias carried into phi' and theta' by the Euler kinematics, and a draw of the error's
+    stationary spread, sqrt(s^2 k / (2 - k) + (1 - k)^2 dt^2 w^2 / (2 k)) with s the attitude noise and w the
+    roll (for phi) or pitch (for theta) gyro's (``sensors.complementary_attitude``), from the first
+    measurement's unit draw."""
+    dt = g[G.dt]
+    carry = (1.0 - gain) * dt / gain
+    phi, theta = s[S.x + X.phi], s[S.x + X.theta]
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    bp, bq, br = s[S.sensor_bias + X.p], s[S.sensor_bias + X.q], s[S.sensor_bias + X.r]
+    offset_phi = carry * (bp + math.tan(theta) * (bq * sphi + br * cphi))
+    offset_theta = carry * (bq * cphi - br * sphi)
+    for i, rate, offset in ((X.phi, X.p, offset_phi), (X.theta, X.q, offset_theta)):
+        a, w = g[G.sensor_sigma + i], g[G.sensor_sigma + rate]
+        spread = math.sqrt(a * a * gain / (2.0 - gain) + carry * carry * gain * w * w / 2.0)
+        s[S.measured + i] = (
+            s[S.x + i] + s[S.sensor_bias + i] + offset + spread * gaussian(key_hi, key_lo, 0, NOISE_CHANNEL + i)
         )
 
 
