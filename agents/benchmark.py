@@ -67,6 +67,7 @@ __all__ = [
     "seeded_numpy",
     "PROTOCOL_VERSIONS",
     "LATEST_PROTOCOL",
+    "filter_gain",
 ]
 
 PROTOCOL_VERSIONS = ("v1", "v2", "v3")
@@ -569,3 +570,22 @@ def agent_tasks(protocol: Protocol, meta: dict) -> tuple[str, ...]:
         return tuple(t for t, settings in protocol.tasks.items() if settings.get("sequence") is not None)
     task = kwargs.get("task") or spec.get("task") or "phi_alpha_beta"
     return tuple(t for t, settings in protocol.tasks.items() if settings.get("task") == task)
+
+
+def filter_gain(results: dict, task: str) -> dict:
+    """What the attitude filter's rows change in one task of a board: per cell its best row beside the best
+    row without the filter (by departures, then mean episode RMS, as the board picks), and the IQM [95 % CI]
+    of the per-draw scores of the first against the second (``benchmark.score``)."""
+    scores, departures, lines = {}, {}, []
+    for c in (c for c in results["cells"] if c["task"] == task):
+        plain = {n: m for n, m in c["methods"].items() if m["kind"] == "non_learned" and not n.startswith(FILTERED)}
+        ref = min(plain, key=lambda n: (plain[n]["departures"], plain[n]["mean_episode_rms_error_deg"]))
+        best, r = c["methods"][c["best_non_learned"]], plain[ref]
+        scores[c["condition"]] = score(best["episode_rms_deg"], best["departed"], r["episode_rms_deg"], r["departed"])
+        departures[c["condition"]] = best["departures"]
+        lines.append({"condition": c["condition"], "best": c["best_non_learned"], "unfiltered": ref})
+        lines[-1]["median_score"] = float(np.median(scores[c["condition"]]))
+        lines[-1].update(departures=(best["departures"], r["departures"]))
+        lines[-1].update(mean=(best["mean_episode_rms_error_deg"], r["mean_episode_rms_error_deg"]))
+    agg = aggregate({"x": scores}, {"x": departures}, seed=0)["methods"]["x"]
+    return {"cells": lines, "iqm": agg["iqm"], "iqm_ci95": agg["iqm_ci95"]}

@@ -36,7 +36,6 @@ from .suite import COMPENSATED, FILTERED
 
 __all__ = [
     "fmt",
-    "filter_gain",
     "filter_table",
     "ci",
     "write_json",
@@ -1276,29 +1275,9 @@ def bounds_attitude(r: dict) -> str:
     return _bounds_task_table(r, "attitude_noise", heads, cells, note)
 
 
-def filter_gain(results: dict, task: str) -> dict:
-    """What the attitude filter's rows change in one task of a board: per cell its best row beside the best
-    row without the filter (by departures, then mean episode RMS, as the board picks), and the IQM [95 % CI]
-    of the per-draw scores of the first against the second (``benchmark.score``)."""
-    from .benchmark import aggregate, score
-
-    scores, departures, lines = {}, {}, []
-    for c in (c for c in results["cells"] if c["task"] == task):
-        plain = {n: m for n, m in c["methods"].items() if m["kind"] == "non_learned" and not n.startswith(FILTERED)}
-        ref = min(plain, key=lambda n: (plain[n]["departures"], plain[n]["mean_episode_rms_error_deg"]))
-        best, r = c["methods"][c["best_non_learned"]], plain[ref]
-        scores[c["condition"]] = score(best["episode_rms_deg"], best["departed"], r["episode_rms_deg"], r["departed"])
-        departures[c["condition"]] = best["departures"]
-        lines.append({"condition": c["condition"], "best": c["best_non_learned"], "unfiltered": ref})
-        lines[-1]["median_score"] = float(np.median(scores[c["condition"]]))
-        lines[-1].update(departures=(best["departures"], r["departures"]))
-        lines[-1].update(mean=(best["mean_episode_rms_error_deg"], r["mean_episode_rms_error_deg"]))
-    agg = aggregate({"x": scores}, {"x": departures}, seed=0)["methods"]["x"]
-    return {"cells": lines, "iqm": agg["iqm"], "iqm_ci95": agg["iqm_ci95"]}
-
-
-def filter_table(first: dict, second: dict) -> str:
-    """``filter_gain`` of every task on the benchmark's test draws and on a second set."""
+def filter_table(first: dict, second: dict, filter_gain) -> str:
+    """``filter_gain`` (``benchmark.filter_gain``) of every task on the benchmark's test draws and on a second
+    set."""
     lines = [
         "| draws from | task | cells a filtered row is best | departures: best (best unfiltered) | "
         "real cell: median score | IQM vs best unfiltered [95 % CI] |",

@@ -345,10 +345,10 @@ def test_the_filter_gain_scores_each_cells_best_against_its_best_unfiltered_row(
         },
     ]
     results = {"cells": cells, "aggregates": {"tasks": {"t": {}}}, "seed": 1, "episodes": 20}
-    gain = report.filter_gain(results, "t")
+    gain = B.filter_gain(results, "t")
     assert [c["unfiltered"] for c in gain["cells"]] == ["law", "law"]
     assert gain["iqm"] == pytest.approx(0.75) and gain["iqm_ci95"] == pytest.approx([0.75, 0.75])
-    row = report.filter_table(results, results).splitlines()[2]
+    row = report.filter_table(results, results, B.filter_gain).splitlines()[2]
     assert row.startswith("| 1 | t | 1 of 2 | 0 (0) | 0.5 | 0.75 [0.75, 0.75] |")
 
 
