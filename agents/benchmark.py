@@ -583,9 +583,15 @@ def filter_gain(results: dict, task: str) -> dict:
         best, r = c["methods"][c["best_non_learned"]], plain[ref]
         scores[c["condition"]] = score(best["episode_rms_deg"], best["departed"], r["episode_rms_deg"], r["departed"])
         departures[c["condition"]] = best["departures"]
-        lines.append({"condition": c["condition"], "best": c["best_non_learned"], "unfiltered": ref})
-        lines[-1]["median_score"] = float(np.median(scores[c["condition"]]))
-        lines[-1].update(departures=(best["departures"], r["departures"]))
-        lines[-1].update(mean=(best["mean_episode_rms_error_deg"], r["mean_episode_rms_error_deg"]))
+        lines.append(
+            {
+                "condition": c["condition"],
+                "best": c["best_non_learned"],
+                "unfiltered": ref,
+                "median_score": float(np.median(scores[c["condition"]])),
+                "departures": (best["departures"], r["departures"]),
+                "mean": (best["mean_episode_rms_error_deg"], r["mean_episode_rms_error_deg"]),
+            }
+        )
     agg = aggregate({"x": scores}, {"x": departures}, seed=0)["methods"]["x"]
     return {"cells": lines, "iqm": agg["iqm"], "iqm_ci95": agg["iqm_ci95"]}

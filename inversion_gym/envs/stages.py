@@ -36,7 +36,7 @@ from ..jit import kernel
 from ..law import law_at_sample
 from ..reference import PHASE, REF, RV, reference_from_phase, reference_kernel
 from ..saturation import SAT, advance_governor, elevator_monitor, elevator_out
-from ..sensors import BIAS_CHANNEL, NOISE_CHANNEL, complementary_attitude
+from ..sensors import BIAS_CHANNEL, NOISE_CHANNEL, complementary_attitude, euler_rates
 from ..turbulence import GUST_OUT, NG_OUT, NG_STATE, gaussian, gust_output, gust_start, gust_step
 from ..turbulence import PACKED as GUST_FILTER
 from .layout import NU, NX, NXI, OBS, OBS_CLIP, OBS_DIM, OBS_MISMATCH_SIZE, OUT, TERMINATION_REASONS, C, G, S, W
@@ -370,12 +370,9 @@ def start_attitude_filter(s, g, key_hi, key_lo, gain):
     measurement's unit draw."""
     dt = g[G.dt]
     carry = (1.0 - gain) * dt / gain
-    phi, theta = s[S.x + X.phi], s[S.x + X.theta]
-    sphi, cphi = math.sin(phi), math.cos(phi)
-    bp, bq, br = s[S.sensor_bias + X.p], s[S.sensor_bias + X.q], s[S.sensor_bias + X.r]
-    offset_phi = carry * (bp + math.tan(theta) * (bq * sphi + br * cphi))
-    offset_theta = carry * (bq * cphi - br * sphi)
-    for i, rate, offset in ((X.phi, X.p, offset_phi), (X.theta, X.q, offset_theta)):
+    b = S.sensor_bias
+    dphi, dtheta = euler_rates(s[S.x + X.phi], s[S.x + X.theta], s[b + X.p], s[b + X.q], s[b + X.r])
+    for i, rate, offset in ((X.phi, X.p, carry * dphi), (X.theta, X.q, carry * dtheta)):
         a, w = g[G.sensor_sigma + i], g[G.sensor_sigma + rate]
         spread = math.sqrt(a * a * gain / (2.0 - gain) + carry * carry * gain * w * w / 2.0)
         s[S.measured + i] = (
