@@ -51,7 +51,17 @@ from .errors import CLIError
 from .files import write_text_atomic
 from .mpc import ENV_KWARGS as MPC_KWARGS
 from .mpc import MPCSettings, fly
-from .suite import FILTERED, NON_LEARNED, Method, episode_rms, evaluate_method, non_learned_method, scored_task
+from .suite import (
+    COMPENSATED,
+    FILTERED,
+    NON_LEARNED,
+    Method,
+    base_method_name,
+    episode_rms,
+    evaluate_method,
+    non_learned_method,
+    scored_task,
+)
 
 __all__ = [
     "Protocol",
@@ -70,7 +80,7 @@ __all__ = [
     "filter_gain",
 ]
 
-PROTOCOL_VERSIONS = ("v1", "v2", "v3")
+PROTOCOL_VERSIONS = ("v1", "v2", "v3", "v4")
 #: The protocol a run flies unless told otherwise: the newest.
 LATEST_PROTOCOL = PROTOCOL_VERSIONS[-1]
 #: Where the cached rows live (beside the user's runs; ``--cache`` names another folder).
@@ -366,14 +376,16 @@ class Entry:
     tasks: tuple[str, ...]
     kind: str  # "non_learned", "agent" or "ceiling"
     command: str = "python evaluate.py benchmark"  # what flies this row
+    base: str | None = None  # an agent's base: the row its env settings fly with a zero action, if flown
 
 
 def _law_method(name: str) -> Method:
     """A non-learned method as the benchmark flies it: a law's zero residual held over four control steps (the
     agents' 50 Hz), which is the law at every control step, bit for bit, in a quarter of the Python steps;
-    the incremental expert at its own rate."""
+    the incremental expert at its own rate, through the lag compensation and on the filter too; the held
+    correction is the env's, under a zero action held like the law's."""
     method = non_learned_method(name)
-    if name.removeprefix(FILTERED).startswith("incremental"):
+    if name.removeprefix(FILTERED).removeprefix(COMPENSATED).startswith("incremental"):
         return method
     return Method(method.name, method.predict, {**method.env_kwargs, "action_repeat": 4})
 
@@ -424,7 +436,9 @@ def run_benchmark(
     for n in extra:
         entries.append(Entry(n, None, tuple(tasks), "non_learned", f"python evaluate.py benchmark --baseline {n}"))
     for name, method, agent_tasks, command in agents:
-        entries.append(Entry(name, method, tuple(t for t in tasks if t in agent_tasks), "agent", command))
+        base = base_method_name(method.env_kwargs)
+        base = base if base in names else None
+        entries.append(Entry(name, method, tuple(t for t in tasks if t in agent_tasks), "agent", command, base))
     if ceiling:
         ceiling_tasks = tuple(t for t in tasks if t in protocol.ceiling["tasks"])
         entries.append(Entry(protocol.ceiling["name"], None, ceiling_tasks, "ceiling"))
@@ -488,6 +502,8 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
     out_cells = []
     scores: dict[str, dict[str, np.ndarray]] = {e.name: {} for e in entries}
     vs_best: dict[str, dict[str, np.ndarray]] = {e.name: {} for e in entries}
+    bases = {e.name: e.base for e in entries if e.base is not None}
+    vs_base: dict[str, dict[str, np.ndarray]] = {name: {} for name in bases}
     departures: dict[str, dict[str, int]] = {e.name: {} for e in entries}
     for cell in cells:
         # in the entries' order (the protocol's for its rows), whatever order the workers returned them in: of
@@ -513,6 +529,11 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
                 m["episode_rms_deg"], m["departed"], best_row["episode_rms_deg"], best_row["departed"], cap, floor
             )
             scores[name][cell.key], vs_best[name][cell.key] = s, b
+            if name in bases:
+                own = methods[bases[name]]
+                vs_base[name][cell.key] = score(
+                    m["episode_rms_deg"], m["departed"], own["episode_rms_deg"], own["departed"], cap, floor
+                )
             departures[name][cell.key] = int(m["departures"])
             record["methods"][name] = {
                 **{k: v for k, v in m.items() if k not in ("kind",)},
@@ -531,6 +552,8 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
         aggregates["tasks"][task] = aggregate(per, dep, seed, reps=reps)
         per_best = {n: {k: v for k, v in cs.items() if k in keys} for n, cs in vs_best.items()}
         aggregates["tasks"][task]["vs_best_non_learned"] = aggregate(per_best, dep, seed, reps=reps)["methods"]
+        per_base = {n: {k: v for k, v in cs.items() if k in keys} for n, cs in vs_base.items()}
+        aggregates["tasks"][task]["vs_base"] = aggregate(per_base, dep, seed, reps=reps)["methods"]
     compute = {}
     for e in entries:
         values = [rows[c.key][e.name]["compute_per_control_step_s"] for c in cells if e.name in rows[c.key]]
@@ -551,6 +574,7 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
                 "cells": [c.key for c in cells if e.name in rows[c.key]],
                 "compute_per_control_step_s": compute[e.name],
                 "command": e.command,
+                **({"base": e.base} if e.base is not None else {}),
             }
             for e in entries
         },

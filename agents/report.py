@@ -360,15 +360,19 @@ def jump_figure_file(out_dir: Path) -> None:
 #: The shipped agents' labels (the laws' are ``saturation.LAW_NAMES``).
 AGENT_LABELS = {
     "sac_compensated_incremental_reconfigure_phi_alpha_beta": "SAC residual on the lag-compensated held "
-    "incremental correction and reconfiguration law, phi_alpha_beta (shipped)",
+    "incremental correction and reconfiguration law, phi_alpha_beta (retired)",
     "sac_compensated_incremental_reconfigure_p_alpha_beta": "SAC residual on the lag-compensated held "
     "incremental correction and reconfiguration law, p_alpha_beta (shipped)",
     "sac_compensated_incremental_allocation_phi_theta_beta": "SAC residual on the lag-compensated held "
-    "incremental correction and anti-windup + allocation law, phi_theta_beta (shipped)",
+    "incremental correction and anti-windup + allocation law, phi_theta_beta (retired)",
     "sac_compensated_allocation_sequence": "SAC residual on the lag-compensated anti-windup + allocation law, "
-    "sequences (shipped)",
+    "sequences (retired)",
     "sac_filtered_compensated_incremental_reconfigure_phi_alpha_beta": "SAC residual on the attitude-filtered, "
     "lag-compensated held incremental correction and reconfiguration law, phi_alpha_beta (shipped)",
+    "sac_filtered_compensated_incremental_allocation_phi_theta_beta": "SAC residual on the attitude-filtered, "
+    "lag-compensated held incremental correction and anti-windup + allocation law, phi_theta_beta (shipped)",
+    "sac_filtered_compensated_incremental_allocation_sequence": "SAC residual on the attitude-filtered, "
+    "lag-compensated held incremental correction and anti-windup + allocation law, sequences (shipped)",
     "sac_incremental_reconfigure_phi_alpha_beta": "SAC residual on the held incremental correction and the "
     "reconfiguration law, phi_alpha_beta (retired)",
     "sac_incremental_reconfigure_p_alpha_beta": "SAC residual on the held incremental correction and the "
@@ -810,11 +814,11 @@ def leaderboard_goal(results: dict) -> str:
     controller [95 % CI] (at most ``GOAL_IQM`` and the upper end below 1), the cells where it departs more often
     than that controller and where its mean episode RMS is higher (none of either), whether all hold, and the
     share of the distance from the best non-learned controller (1) to the ceiling's IQM it closes where the
-    ceiling flies every cell of the task."""
+    ceiling flies every cell of the task, and its IQM against its own base row where the board has it."""
     lines = [
         "| task | agent | IQM vs best non-learned [95 % CI] | cells departing more | cells with a higher mean RMS "
-        "| goal met | distance to the ceiling closed |",
-        "|---|---|---|---|---|---|---|",
+        "| goal met | distance to the ceiling closed | IQM vs its base [95 % CI] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for task, agg in results["aggregates"]["tasks"].items():
         cells = [c for c in results["cells"] if c["task"] == task]
@@ -831,17 +835,20 @@ def leaderboard_goal(results: dict) -> str:
                 top = agg["vs_best_non_learned"][ceiling]["iqm"]
                 share = (1.0 - b["iqm"]) / (1.0 - top) if top < 1.0 else None
                 closed = "-" if share is None else ("none" if share <= 0 else f"{share:.0%}")
+            own = agg.get("vs_base", {}).get(name)
+            base = "-" if own is None else f"{own['iqm']:.3g} {ci(own['iqm_ci95'])}"
             lines.append(
                 f"| {task} | `{name}` | {b['iqm']:.3g} {ci(b['iqm_ci95'])} | {len(more)} of {len(cells)}"
                 f"{_listed(more)} | {len(higher)} of {len(cells)}{_listed(higher)} | {'yes' if met else 'no'} | "
-                f"{closed} |"
+                f"{closed} | {base} |"
             )
     lines.append("")
     lines.append(
         f"Goal: an IQM of at most {GOAL_IQM} against each cell's best non-learned controller with the interval's "
         "upper end below 1, and in no cell more departures or a higher mean episode RMS than that controller. "
         "Distance closed: (1 - the agent's IQM) / (1 - the ceiling's), on the tasks where the ceiling flies "
-        "every cell (none: the agent is no better than the best non-learned)."
+        "every cell (none: the agent is no better than the best non-learned). Its base: the row its env "
+        "settings fly with a zero action (what learning adds over it; - where the board has no such row)."
     )
     return "\n".join(lines)
 
@@ -1294,8 +1301,8 @@ def filter_table(first: dict, second: dict, filter_gain) -> str:
     lines.append("")
     lines.append(
         f"Draws from {first['seed']:,} (the test draws) and {second['seed']:,}, {first['episodes']} a cell; each "
-        "cell's best non-learned row scored draw by draw against its best row without the filter (protocol v2's "
-        "best); a filtered row counts as best where it flies otherwise than its twin. Source: "
+        "cell's best non-learned row scored draw by draw against its best row without the filter; a filtered row "
+        "counts as best where it flies otherwise than its twin. Source: "
         "`docs/results/benchmark.json`, `docs/results/benchmark_2.json`."
     )
     return "\n".join(lines)

@@ -40,8 +40,12 @@ __all__ = [
     "EpisodeRecord",
     "baseline_method",
     "incremental_method",
+    "held_method",
+    "zero_action",
+    "HELD",
     "NON_LEARNED",
     "non_learned_method",
+    "base_method_name",
     "agent_method",
     "run_method",
     "episode_rms",
@@ -108,9 +112,44 @@ def incremental_method(env_kwargs: dict | None = None, law: str | None = None) -
     return Method(name, lambda obs: expert.predict(obs)[0], kwargs)
 
 
+#: The prefix of the incremental correction held while the anti-windup holds the integrators, as the
+#: incremental agents fly it: the env's own correction (``incremental_deg`` at ``HELD_INCREMENTAL_DEG`` with
+#: ``incremental_hold``) under a zero action, an incremental agent's base with its residual at zero.
+HELD = "held+"
+HELD_INCREMENTAL_DEG = (20.0, 20.0, 20.0)
+#: The laws the correction can be held on: those with the anti-windup (the hold is the anti-windup's).
+_HELD_LAWS = tuple(law for law in BASELINES if "anti_windup" in law)
+
+
+def zero_action(obs):
+    """A zero action per observation row: the residual at zero, the base law alone."""
+    return np.zeros((len(obs), 3), np.float32)
+
+
+def held_method(law: str) -> Method:
+    """The incremental correction held while the anti-windup holds (``HELD``) on ``law``, named
+    ``held+incremental+LAW``: the env's correction under a zero action, an incremental agent's base."""
+    if law not in _HELD_LAWS:
+        valid = list(_HELD_LAWS)
+        raise ValueError(f"unknown law {law!r} for the held incremental correction; valid choices are {valid}")
+    kwargs = {
+        "action_mode": "residual",
+        "clip_command": True,
+        "incremental_deg": HELD_INCREMENTAL_DEG,
+        "incremental_hold": True,
+        "saturation": law,
+    }
+    return Method(f"{HELD}incremental+{law}", zero_action, kwargs)
+
+
 #: The non-learned methods by name: the paper's law, each saturation-aware law, the incremental expert on
-#: the paper's law and on each saturation-aware law.
-_UNCOMPENSATED = (*BASELINES, "incremental", *(f"incremental+{law}" for law in BASELINES[1:]))
+#: the paper's law and on each saturation-aware law, the held correction on each law with the anti-windup.
+_UNCOMPENSATED = (
+    *BASELINES,
+    "incremental",
+    *(f"incremental+{law}" for law in BASELINES[1:]),
+    *(f"{HELD}incremental+{law}" for law in _HELD_LAWS),
+)
 #: The prefix of a non-learned method flown through the actuators' lag compensation at ``LAG_COMPENSATION``.
 COMPENSATED = "compensated+"
 _UNFILTERED = (*_UNCOMPENSATED, *(COMPENSATED + name for name in _UNCOMPENSATED))
@@ -123,7 +162,8 @@ NON_LEARNED = (*_UNFILTERED, *(FILTERED + name for name in _UNFILTERED))
 def non_learned_method(name: str) -> Method:
     """A non-learned method by its name (``NON_LEARNED``); ``compensated+NAME`` is NAME through the
     actuators' lag compensation (the env's ``lag_compensation`` at ``LAG_COMPENSATION``), ``filtered+NAME``
-    NAME on the complementary attitude filter's estimate (``attitude_filter_s`` at ``ATTITUDE_FILTER_S``)."""
+    NAME on the complementary attitude filter's estimate (``attitude_filter_s`` at ``ATTITUDE_FILTER_S``);
+    ``held+incremental+LAW`` is ``held_method``."""
     #: prefix: (the names it may stand before, the env setting it adds)
     prefixes = {
         FILTERED: (_UNFILTERED, {"attitude_filter_s": ATTITUDE_FILTER_S}),
@@ -136,6 +176,8 @@ def non_learned_method(name: str) -> Method:
                 raise ValueError(f"unknown non-learned method {name!r}; valid choices are {list(NON_LEARNED)}")
             method = non_learned_method(inner)
             return Method(name, method.predict, {**method.env_kwargs, **setting})
+    if name.startswith(HELD + "incremental+"):
+        return held_method(name.removeprefix(HELD + "incremental+"))
     if name == "incremental":
         return incremental_method()
     if name.startswith("incremental+"):
@@ -143,6 +185,35 @@ def non_learned_method(name: str) -> Method:
     if name in BASELINES:
         return baseline_method(name)
     raise ValueError(f"unknown non-learned method {name!r}; valid choices are {list(NON_LEARNED)}")
+
+
+def base_method_name(env_kwargs: dict) -> str | None:
+    """The non-learned method an agent's env settings fly with a zero action (``NON_LEARNED``): the
+    saturation-aware law named by ``saturation``, with ``incremental_deg`` its incremental variant, with
+    ``incremental_hold`` too ``held+incremental+LAW``; with the compensation at ``LAG_COMPENSATION``,
+    ``compensated+``, with the filter at ``ATTITUDE_FILTER_S``, ``filtered+``. None if the settings name no
+    such method: the direct action mode, a mapping of saturation options, a held correction of another
+    bound, another compensation or time constant."""
+    law = env_kwargs.get("saturation") or "inversion"
+    if not isinstance(law, str) or env_kwargs.get("action_mode") == "direct":
+        return None
+    if env_kwargs.get("incremental_hold"):
+        if tuple(env_kwargs.get("incremental_deg") or ()) != HELD_INCREMENTAL_DEG:
+            return None
+        law = f"{HELD}incremental+{law}"
+    elif env_kwargs.get("incremental_deg") is not None:
+        law = "incremental" if law in ("inversion", "none") else f"incremental+{law}"
+    lag = env_kwargs.get("lag_compensation")
+    if lag is not None:
+        if lag != LAG_COMPENSATION:
+            return None
+        law = COMPENSATED + law
+    tau = env_kwargs.get("attitude_filter_s")
+    if tau is not None:
+        if tau != ATTITUDE_FILTER_S:
+            return None
+        law = FILTERED + law
+    return law if law in NON_LEARNED else None
 
 
 def agent_method(name: str, model, meta: dict) -> Method:

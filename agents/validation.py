@@ -29,45 +29,19 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from inversion_gym import ATTITUDE_FILTER_S, LAG_COMPENSATION
-
 from .benchmark import CACHE, LATEST_PROTOCOL, agent_tasks, load_protocol, run_benchmark
 from .errors import CLIError
 from .files import write_text_atomic
 from .loading import load_agent
 from .report import GOAL_IQM
 from .selection import checkpoints
-from .suite import COMPENSATED, FILTERED, NON_LEARNED, Method, agent_method
+from .suite import Method, agent_method, base_method_name, zero_action
 
 __all__ = ["base_method_name", "summarise_candidate", "validate", "learning_curve", "BenchmarkSelection", "main"]
 
 #: The name the base law (the agent's env settings with a zero action) flies under beside a candidate.
 BASE = "base (zero action)"
 NOMINAL_TOLERANCE = 1.05
-
-
-def base_method_name(env_kwargs: dict) -> str | None:
-    """The non-learned method an agent's env settings fly with a zero action (``suite.NON_LEARNED``): the
-    saturation-aware law named by ``saturation``, with ``incremental_deg`` its incremental variant; None if
-    the settings name no such method (a mapping of saturation options, the held incremental correction, a
-    ``lag_compensation`` other than ``LAG_COMPENSATION``, an ``attitude_filter_s`` other than
-    ``ATTITUDE_FILTER_S``); with the compensation at it, ``compensated+``, with the filter, ``filtered+``."""
-    law = env_kwargs.get("saturation") or "inversion"
-    if not isinstance(law, str) or env_kwargs.get("incremental_hold"):
-        return None
-    if env_kwargs.get("incremental_deg") is not None:
-        law = "incremental" if law in ("inversion", "none") else f"incremental+{law}"
-    lag = env_kwargs.get("lag_compensation")
-    if lag is not None:
-        if lag != LAG_COMPENSATION:
-            return None
-        law = COMPENSATED + law
-    tau = env_kwargs.get("attitude_filter_s")
-    if tau is not None:
-        if tau != ATTITUDE_FILTER_S:
-            return None
-        law = FILTERED + law
-    return law if law in NON_LEARNED else None
 
 
 def summarise_candidate(results: dict, name: str, base_nominal: dict | None) -> dict:
@@ -111,10 +85,6 @@ def summarise_candidate(results: dict, name: str, base_nominal: dict | None) -> 
     }
 
 
-def _zero(obs):
-    return np.zeros((len(obs), 3), np.float32)
-
-
 def validate(model, meta: dict, name: str, episodes: int, protocol, base_nominal: dict | None = None):
     """One candidate on the validation draws of its tasks' cells: ``(summarise_candidate``'s record, its base's
     nominal error per cell)``. The base law (the same env settings flown with a zero action, ``BASE``) flies
@@ -123,7 +93,7 @@ def validate(model, meta: dict, name: str, episodes: int, protocol, base_nominal
     agent = agent_method(name, model, meta)
     entries = [(name, agent, tasks, "validation")]
     if base_nominal is None:
-        entries.append((BASE, Method(BASE, _zero, agent.env_kwargs), tasks, "zero action"))
+        entries.append((BASE, Method(BASE, zero_action, agent.env_kwargs), tasks, "zero action"))
     results = run_benchmark(
         protocol,
         entries,

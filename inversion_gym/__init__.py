@@ -67,15 +67,6 @@ COMPENSATED_AGENTS = {
     env_id.replace("Incremental", "CompensatedIncremental"): {**kwargs, "lag_compensation": LAG_COMPENSATION}
     for env_id, kwargs in INCREMENTAL_AGENTS.items()
 }
-#: The (phi, alpha, beta) agent's settings with the complementary attitude filter in its base as well
-#: (``attitude_filter_s`` at ``ATTITUDE_FILTER_S``, docs/turbulence.md); its recipe is
-#: agents/hyperparams/sac_filtered_compensated_incremental_reconfigure_phi_alpha_beta.yml.
-FILTERED_AGENTS = {
-    "InversionGym/PhiAlphaBetaFilteredCompensatedIncrementalReconfigureResidual-v0": {
-        **COMPENSATED_AGENTS["InversionGym/PhiAlphaBetaCompensatedIncrementalReconfigureResidual-v0"],
-        "attitude_filter_s": ATTITUDE_FILTER_S,
-    },
-}
 #: The sequence agent's settings (agents/hyperparams/sac_compensated_allocation_sequence.yml): random maneuver
 #: sequences on the sequences' best non-learned base, the anti-windup with the prioritized allocation and the
 #: lag compensation, a gated 5 deg residual, the model mismatch and the commanded maneuver observed.
@@ -88,6 +79,28 @@ SEQUENCE_AGENTS = {
         "saturation": "anti_windup+allocation",
         "lag_compensation": LAG_COMPENSATION,
         "reward_error_scale_deg": [0.5, 0.1, 0.1],
+    },
+}
+#: The compensated (phi, alpha, beta) and (phi, theta, beta) agents' settings with the complementary attitude
+#: filter in their base as well (``attitude_filter_s`` at ``ATTITUDE_FILTER_S``, docs/turbulence.md), each
+#: under its twin's id with "Filtered" before "Compensated"; and the sequence agent's on the sequences' best
+#: row of the validation draws, the filtered, compensated, held incremental correction on the anti-windup with
+#: the allocation. Their recipes are agents/hyperparams/sac_filtered_*.yml. The (p, alpha, beta) agent has
+#: none: its task flies no attitude, so the filter changes little there.
+_FILTER = {"attitude_filter_s": ATTITUDE_FILTER_S}
+FILTERED_AGENTS = {
+    **{
+        env_id.replace("Compensated", "FilteredCompensated"): {**COMPENSATED_AGENTS[env_id], **_FILTER}
+        for env_id in (
+            "InversionGym/PhiAlphaBetaCompensatedIncrementalReconfigureResidual-v0",
+            "InversionGym/PhiThetaBetaCompensatedIncrementalAllocationResidual-v0",
+        )
+    },
+    "InversionGym/SequenceFilteredCompensatedIncrementalAllocationResidual-v0": {
+        **SEQUENCE_AGENTS["InversionGym/SequenceCompensatedAllocationResidual-v0"],
+        "incremental_deg": _INCREMENTAL["incremental_deg"],
+        "incremental_hold": True,
+        **_FILTER,
     },
 }
 AGENT_ENV_IDS = {

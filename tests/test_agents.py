@@ -439,13 +439,15 @@ def test_hyperparameter_files_have_defaults_and_named_recipes():
 
 
 def test_each_task_ships_the_agent_of_its_recipe():
-    """Each compensated recipe's agent is shipped under the recipe's name (the algorithm and the base), records
-    the recipe's env id and settings, and is a residual on its base; the uncompensated ones are retired."""
+    """Each compensated recipe's agent is kept under the recipe's name (the algorithm and the base), records
+    the recipe's env id and settings, and is a residual on its base; the uncompensated ones are retired, and
+    so is each compensated one whose twin on the attitude filter ships in its place."""
+    replaced = {env_id.replace("FilteredCompensated", "Compensated") for env_id in inversion_gym.FILTERED_AGENTS}
     for env_id, kwargs in inversion_gym.COMPENSATED_AGENTS.items():
         recipes = [p for p in HYPERPARAMS.glob("sac_compensated_incremental_*.yml") if env_id in p.read_text()]
         (recipe,) = [p for p in recipes if not p.stem.endswith("_short")]
-        path = AGENTS_DIR / "pretrained" / f"{recipe.stem}.zip"
-        assert path in PRETRAINED, (env_id, path.name)
+        path = AGENTS_DIR / ("retired" if env_id in replaced else "pretrained") / f"{recipe.stem}.zip"
+        assert path.is_file() and (path in PRETRAINED) == (env_id not in replaced), (env_id, path)
         retired = AGENTS_DIR / "retired" / f"{recipe.stem.replace('sac_compensated_', 'sac_')}.zip"
         assert retired.is_file() and load_agent(retired)[1]["env_id"] == env_id.replace("Compensated", "")
         model, meta = load_agent(path)
@@ -457,14 +459,17 @@ def test_each_task_ships_the_agent_of_its_recipe():
 
 
 def test_the_sequence_agent_is_its_recipe_on_the_sequences_cells():
-    """The sequence agent ships under its recipe's name, records the recipe's id and settings, is scored on
-    the protocol's sequence cells, and flies a sequence (its observation holds the sequence's entries)."""
+    """Each sequence agent (on the lag-compensated base, retired; on the filtered base, shipped) is kept under
+    its recipe's name, records the recipe's id and settings, is scored on the protocol's sequence cells, and
+    flies a sequence (its observation holds the sequence's entries)."""
     from inversion_gym.agents.benchmark import agent_tasks, load_protocol
 
-    for env_id, kwargs in inversion_gym.SEQUENCE_AGENTS.items():
-        (recipe,) = [p for p in HYPERPARAMS.glob("sac_compensated_*_sequence.yml") if env_id in p.read_text()]
-        path = AGENTS_DIR / "pretrained" / f"{recipe.stem}.zip"
-        assert path in PRETRAINED, (env_id, path.name)
+    filtered = {k: v for k, v in inversion_gym.FILTERED_AGENTS.items() if "sequence" in v}
+    replaced = set(inversion_gym.SEQUENCE_AGENTS) if filtered else set()  # the filtered one replaced them
+    for env_id, kwargs in {**inversion_gym.SEQUENCE_AGENTS, **filtered}.items():
+        (recipe,) = [p for p in HYPERPARAMS.glob("sac_*_sequence.yml") if f"{env_id}:" in p.read_text()]
+        path = AGENTS_DIR / ("retired" if env_id in replaced else "pretrained") / f"{recipe.stem}.zip"
+        assert path.is_file() and (path in PRETRAINED) == (env_id not in replaced), (env_id, path)
         model, meta = load_agent(path)
         assert meta["algo"] == "sac" and meta["env_id"] == env_id
         assert meta["env_kwargs"] == yaml.safe_load(recipe.read_text())[env_id]["env_kwargs"] == kwargs
@@ -478,7 +483,7 @@ def test_the_sequence_agent_is_its_recipe_on_the_sequences_cells():
 
 
 def test_the_filtered_agent_is_its_recipe_on_the_attitude_filter():
-    """The filtered (phi, alpha, beta) agent ships under its recipe's name, records the recipe's id and
+    """Each agent on the filtered base ships under its recipe's name, records the recipe's id and
     settings (the attitude filter among them), and flies on ``gym.make`` of that id, where the law and the
     policy see the filter's (phi, theta) under sensor noise."""
     from inversion_gym.envs.layout import S
@@ -694,3 +699,16 @@ def test_a_zip_on_an_env_of_another_width_names_the_env_to_fly_it_on():
     message = str(err.value)
     assert "observes 39 entries" in message and "gives 36" in message and "\n" not in message
     assert message.endswith("gym.make('InversionGym/PhiAlphaBetaAuthorityResidual-v0')")
+
+
+def test_each_agents_label_says_where_its_zip_is():
+    """The docs' label of an agent says shipped where its zip is in agents/pretrained and retired where it is in
+    agents/retired; every shipped zip has a label."""
+    from inversion_gym.agents.report import AGENT_LABELS
+
+    for name, text in AGENT_LABELS.items():
+        if "(shipped)" in text:
+            assert (AGENTS_DIR / "pretrained" / f"{name}.zip").is_file(), name
+        elif "(retired" in text:
+            assert (AGENTS_DIR / "retired" / f"{name}.zip").is_file(), name
+    assert {p.stem for p in PRETRAINED} <= {n for n, t in AGENT_LABELS.items() if "(shipped)" in t}

@@ -35,7 +35,7 @@ def small(tmp_path_factory):
 def test_the_record_names_its_protocol_draws_and_rows(small):
     results, out, run = small
     protocol = B.load_protocol()
-    assert results["protocol"] == B.LATEST_PROTOCOL == "v3" and results["protocol_digest"] == protocol.digest
+    assert results["protocol"] == B.LATEST_PROTOCOL == "v4" and results["protocol_digest"] == protocol.digest
     assert results["episodes"] == 3 and results["seed"] == 1_000_000 and results["protocol_draws"] is False
     assert [c["condition"] for c in results["cells"]] == list(CONDITIONS) == results["conditions"]
     names = set(protocol.non_learned) | {"sac_residual_p_alpha_beta"}
@@ -311,6 +311,10 @@ def test_the_goal_table_checks_each_part_of_the_goal(cells, iqm, met, counts):
     cols = [c.strip() for c in row.strip("|").split("|")]
     assert cols[3:6] == [counts[0], counts[1], met]
     assert cols[6] == f"{(1 - iqm[0]) / 0.6:.0%}"  # (1 - 0.7) / (1 - 0.4) of the way to the ceiling
+    assert cols[7] == "-"  # no base row on this board
+    results["aggregates"]["tasks"]["p_alpha_beta"]["vs_base"] = {"me": {"iqm": 0.97, "iqm_ci95": [0.95, 0.99]}}
+    row = next(line for line in leaderboard_goal(results).splitlines() if "`me`" in line)
+    assert row.rstrip().endswith("| 0.97 [0.95, 0.99] |")
 
 
 def _row(rms, departed, kind="non_learned"):
@@ -365,3 +369,47 @@ def test_the_leaderboard_lists_every_agent_each_cells_best_and_the_best_rows():
     shown, left = report._shown(results, ranked, [{"best_non_learned": "law11"}])
     assert shown == ["me", *names[: report.SHOWN_NON_LEARNED], "law11", "inversion"]
     assert left == 12 - report.SHOWN_NON_LEARNED - 1
+
+
+def test_each_row_flies_at_its_own_rate():
+    """The benchmark holds a law's zero residual over four control steps (the law at every step, bit for bit)
+    and flies the incremental expert, plain, compensated, filtered or both, at every control step (200 Hz):
+    holding its correction over four steps flies it otherwise."""
+    from inversion_gym.agents.suite import COMPENSATED, FILTERED, Method, run_method
+
+    protocol = B.load_protocol()
+    for name in protocol.non_learned:
+        inner = name.removeprefix(FILTERED).removeprefix(COMPENSATED)
+        repeat = B._law_method(name).env_kwargs.get("action_repeat", 1)
+        assert repeat == (1 if inner.startswith("incremental") else 4), name
+    suite = {"task": "phi_theta_beta", **protocol.common, "turbulence": "moderate", "sensor_noise": "typical"}
+    seeds = [950_000, 950_001]
+    for name in ("anti_windup+allocation", "compensated+held+incremental+anti_windup+allocation"):
+        law = B._law_method(name)
+        every = Method(name, law.predict, {**law.env_kwargs, "action_repeat": 1})
+        a, b = run_method(law, suite, seeds), run_method(every, suite, seeds)
+        assert all(np.array_equal(x.rms_per_output, y.rms_per_output) for x, y in zip(a, b, strict=True)), name
+    expert = B._law_method("compensated+incremental+anti_windup+allocation")
+    held = Method("held", expert.predict, {**expert.env_kwargs, "action_repeat": 4})
+    a, b = run_method(expert, suite, seeds), run_method(held, suite, seeds)
+    assert not all(np.array_equal(x.rms_per_output, y.rms_per_output) for x, y in zip(a, b, strict=True))
+
+
+def test_an_agent_is_scored_against_its_own_base(small):
+    """An agent whose zero action flies a row of the board (its base) records that row, and each draw's score
+    against it is the agent's episode RMS over the base's on the same draw (``score``, computed here from the
+    cells' per-draw numbers); its task's IQM against the base is scipy's 25 % trimmed mean of those scores."""
+    results, _, _ = small
+    name = "sac_residual_p_alpha_beta"
+    assert results["methods"][name]["base"] == "allocation"
+    assert all("base" not in m for n, m in results["methods"].items() if m["kind"] != "agent")
+    pooled = []
+    for cell in results["cells"]:
+        agent, base = cell["methods"][name], cell["methods"]["allocation"]
+        for rms, dep, ref, ref_dep in zip(
+            agent["episode_rms_deg"], agent["departed"], base["episode_rms_deg"], base["departed"], strict=True
+        ):
+            pooled.append(10.0 if dep else (min(rms / ref, 1.0) if ref_dep else min(rms / ref, 10.0)))
+    got = results["aggregates"]["tasks"]["p_alpha_beta"]["vs_base"][name]
+    assert got["iqm"] == pytest.approx(trim_mean(pooled, 0.25), rel=1e-9)
+    assert got["iqm_ci95"][0] <= got["iqm"] <= got["iqm_ci95"][1]

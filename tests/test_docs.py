@@ -160,21 +160,33 @@ def _v2_boards() -> dict:
 
 def test_the_v2_record_is_the_v2_rows_of_the_committed_board():
     """The committed board flies every v2 row again: on each cell of both draw sets the v2 record's best row
-    is the best of the board's v2 rows, with the same numbers, bit for bit."""
+    is the best of the board's v2 rows, with the same numbers, bit for bit; but for the compensated incremental
+    expert, which v2's board held over four control steps and later boards fly at every step (its numbers
+    differ wherever it was the best)."""
     from inversion_gym.agents.benchmark import load_protocol
+    from inversion_gym.agents.suite import COMPENSATED
 
-    v2_rows = load_protocol("v2").non_learned
+    def at_every_step(row: str) -> bool:
+        return row.startswith(COMPENSATED + "incremental")
+
+    v2_rows = [n for n in load_protocol("v2").non_learned if not at_every_step(n)]
     v2 = _v2_boards()
+    checked = 0
     for name in ("benchmark.json", "benchmark_2.json"):
         board = json.loads((ROOT / "docs" / "results" / name).read_text())
         assert board["protocol"] != "v2"
         for c in board["cells"]:
             kept = v2[str(board["seed"])][f"{c['task']}/{c['condition']}"]
             row = c["methods"][kept["best_non_learned"]]
+            if at_every_step(kept["best_non_learned"]):
+                assert row["mean_episode_rms_error_deg"] != kept["mean_episode_rms_error_deg"]
+                continue
             for key in ("mean_episode_rms_error_deg", "median_episode_rms_error_deg", "departures"):
                 assert row[key] == kept[key], (name, c["task"], c["condition"], key)
             ranks = {n: (c["methods"][n]["departures"], c["methods"][n]["mean_episode_rms_error_deg"]) for n in v2_rows}
             assert min(ranks, key=ranks.get) == kept["best_non_learned"], (name, c["task"], c["condition"])
+            checked += 1
+    assert checked >= 45  # of 90 cells
 
 
 def test_the_bounds_record_scores_against_the_v2_boards_best_rows():

@@ -106,8 +106,8 @@ PLACEHOLDERS = {
     "RUN3.zip": "retired/sac_residual_phi_alpha_beta.zip",
     "A.zip": "pretrained/sac_direct_phi_alpha_beta.zip",
     "B.zip": "pretrained/sac_direct_phi_alpha_beta.zip",
-    "SEED1.zip": "pretrained/sac_compensated_incremental_reconfigure_phi_alpha_beta.zip",
-    "SEED2.zip": "pretrained/sac_compensated_incremental_reconfigure_phi_alpha_beta.zip",
+    "SEED1.zip": "pretrained/sac_filtered_compensated_incremental_reconfigure_phi_alpha_beta.zip",
+    "SEED2.zip": "pretrained/sac_filtered_compensated_incremental_reconfigure_phi_alpha_beta.zip",
 }
 #: Run elsewhere: the test command itself, and the docs' generator (``test_docs`` runs it on every block).
 ELSEWHERE = ("python -m pytest", "python tools/sync_docs.py")

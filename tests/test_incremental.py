@@ -134,3 +134,32 @@ def test_the_held_correction_acts_within_authority_only():
 def test_the_hold_needs_the_correction():
     with pytest.raises(ValueError, match="incremental_hold applies with incremental_deg only"):
         ManeuverEnv(incremental_hold=True)
+
+
+def test_a_held_row_is_its_agents_base_with_a_zero_action():
+    """``held+incremental+LAW`` (and its compensated and filtered twins) flies as an incremental agent's env
+    with its residual at zero, draw for draw, under turbulence and sensor noise; the hold changes the flight
+    where the anti-windup holds; a law without the anti-windup is refused by name."""
+    from inversion_gym.agents.suite import Method, non_learned_method, run_method, zero_action
+    from inversion_gym.agents.validation import base_method_name
+
+    import inversion_gym
+
+    seeds = list(range(1_000_000, 1_000_006))
+    cell = {"uncertainty": "uniform", "spread": 0.3, "actuators": "realistic"}
+    for env_id in (
+        "InversionGym/PhiAlphaBetaFilteredCompensatedIncrementalReconfigureResidual-v0",
+        "InversionGym/PhiThetaBetaCompensatedIncrementalAllocationResidual-v0",
+    ):
+        kwargs = dict(inversion_gym.AGENT_ENV_IDS[env_id])
+        suite = {**cell, "task": kwargs.pop("task"), "turbulence": "moderate", "sensor_noise": "typical"}
+        row = run_method(non_learned_method(base_method_name(kwargs)), suite, seeds)
+        agent = run_method(Method("base", zero_action, kwargs), suite, seeds)
+        assert all(np.array_equal(a.rms_per_output, b.rms_per_output) for a, b in zip(row, agent, strict=True))
+    held = non_learned_method("held+incremental+anti_windup+governor")
+    unheld = Method("unheld", zero_action, {**held.env_kwargs, "incremental_hold": False})
+    suite = {**cell, "task": "phi_alpha_beta"}  # the full envelope: the anti-windup holds on some draws
+    pairs = zip(run_method(held, suite, seeds), run_method(unheld, suite, seeds), strict=True)
+    assert any(not np.array_equal(a.rms_per_output, b.rms_per_output) for a, b in pairs)
+    with pytest.raises(ValueError, match="'allocation' for the held incremental correction"):
+        non_learned_method("held+incremental+allocation")

@@ -152,7 +152,7 @@ def test_protocol_v2_is_v1_with_the_compensated_rows():
     from inversion_gym.agents.benchmark import LATEST_PROTOCOL, load_protocol
 
     v1, v2 = load_protocol("v1"), load_protocol("v2")
-    assert LATEST_PROTOCOL == "v3" and v1.digest != v2.digest
+    assert LATEST_PROTOCOL == "v4" and v1.digest != v2.digest
     for field in ("common", "tasks", "conditions", "draws", "ceiling", "scoring"):
         assert getattr(v2, field) == getattr(v1, field), field
     assert v2.non_learned[: len(v1.non_learned)] == v1.non_learned
@@ -248,3 +248,26 @@ def test_protocol_v3_is_v2_with_a_filtered_twin_of_each_row():
     for field in ("common", "tasks", "conditions", "draws", "ceiling", "scoring"):
         assert getattr(v3, field) == getattr(v2, field), field
     assert v3.non_learned == (*v2.non_learned, *(FILTERED + n for n in v2.non_learned))
+
+
+def test_protocol_v4_is_v3_with_the_agents_held_bases():
+    """Version 4 flies version 3's cells, draws, ceiling, scoring and rows, and the held incremental correction
+    on the three anti-windup laws of the rows, each plain, compensated, filtered and both; among them every
+    incremental agent's base (``base_method_name`` of its settings)."""
+    from inversion_gym.agents.benchmark import load_protocol
+    from inversion_gym.agents.suite import FILTERED, HELD
+    from inversion_gym.agents.validation import base_method_name
+
+    import inversion_gym
+
+    v3, v4 = load_protocol("v3"), load_protocol("v4")
+    assert v3.digest != v4.digest
+    for field in ("common", "tasks", "conditions", "draws", "ceiling", "scoring"):
+        assert getattr(v4, field) == getattr(v3, field), field
+    assert v4.non_learned[: len(v3.non_learned)] == v3.non_learned
+    added = v4.non_learned[len(v3.non_learned) :]
+    held = [f"{HELD}incremental+{law}" for law in v3.non_learned if law.startswith("anti_windup+")]
+    assert set(added) == {p + h for p in ("", COMPENSATED, FILTERED, FILTERED + COMPENSATED) for h in held}
+    assert len(added) == 12
+    for env_id in (*inversion_gym.COMPENSATED_AGENTS, *inversion_gym.FILTERED_AGENTS):
+        assert base_method_name(inversion_gym.AGENT_ENV_IDS[env_id]) in v4.non_learned, env_id

@@ -1,6 +1,7 @@
 """Training across the benchmark's conditions and the in-run selection on its validation draws."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -114,7 +115,9 @@ def test_the_base_is_the_non_learned_method_a_zero_action_flies():
     )
     assert base_method_name({"incremental_deg": [20, 20, 20]}) == "incremental"
     assert base_method_name({"saturation": {"anti_windup": True}}) is None
-    assert base_method_name({"incremental_deg": [20, 20, 20], "incremental_hold": True}) is None
+    held = {"saturation": "anti_windup+allocation", "incremental_deg": [20, 20, 20], "incremental_hold": True}
+    assert base_method_name(held) == "held+incremental+anti_windup+allocation"
+    assert base_method_name({**held, "incremental_deg": [10, 10, 10]}) is None  # not the rows' bound
     assert base_method_name({"incremental_deg": [20, 20, 20], "lag_compensation": 0.6}) == "compensated+incremental"
     assert base_method_name({"saturation": "anti_windup+governor", "lag_compensation": 0.3}) is None
 
@@ -265,20 +268,65 @@ def test_the_runs_table_leaves_out_only_repeats_of_the_candidate_before():
 
 
 def test_the_filtered_recipe_is_the_compensated_one_on_the_attitude_filter():
-    """The filtered agent's recipe trains on its own id with the id's settings: the compensated (phi, alpha,
-    beta) recipe's, entry for entry, with the attitude filter at ATTITUDE_FILTER_S added to its base."""
+    """Each filtered agent's recipe trains on its own id with the id's settings: its compensated twin's recipe,
+    entry for entry, with the attitude filter at ATTITUDE_FILTER_S added to its base (and for the sequences,
+    whose twin has no incremental correction, the held correction of the sequences' best row as well)."""
     for env_id, kwargs in inversion_gym.FILTERED_AGENTS.items():
         (recipe,) = [
             p for p in HYPERPARAMS.glob("sac_filtered_*.yml") if env_id in p.read_text() and "_short" not in p.stem
         ]
         entry = yaml.safe_load(recipe.read_text())[env_id]
         twin_id = env_id.replace("FilteredCompensated", "Compensated")
-        twin = yaml.safe_load((HYPERPARAMS / recipe.name.replace("sac_filtered_", "sac_")).read_text())[twin_id]
-        assert (
-            entry["env_kwargs"]
-            == kwargs
-            == {**twin["env_kwargs"], "attitude_filter_s": inversion_gym.ATTITUDE_FILTER_S}
-        )
+        added = {"attitude_filter_s": inversion_gym.ATTITUDE_FILTER_S}
+        if twin_id not in inversion_gym.AGENT_ENV_IDS:
+            twin_id = twin_id.replace("CompensatedIncremental", "Compensated")
+            added.update(incremental_deg=[20, 20, 20], incremental_hold=True)
+        (twin_recipe,) = [
+            p
+            for p in HYPERPARAMS.glob("sac_compensated_*.yml")
+            if f"{twin_id}:" in p.read_text() and "_short" not in p.stem
+        ]
+        twin = yaml.safe_load(twin_recipe.read_text())[twin_id]
+        assert entry["env_kwargs"] == kwargs == {**twin["env_kwargs"], **added}
         assert {k: v for k, v in entry.items() if k != "env_kwargs"} == {
             k: v for k, v in twin.items() if k != "env_kwargs"
         }
+
+
+def test_the_runs_collector_refuses_a_name_with_another_seed(tmp_path):
+    """tools/learning_runs.py names a run by its recipe and seed; a folder's number counts runs, not seeds, so
+    a NAME's seedN is checked against the seed the run's args.yml records."""
+    import subprocess
+    import sys
+
+    run = tmp_path / "InversionGym-X-v0_1"
+    run.mkdir()
+    (run / "args.yml").write_text("algo: sac\nseed: 2\n")
+    candidate = {"steps": 0, "tasks": {}, "cells": {}, "excess_departures": 0}
+    record = {"validation_seed": 950_000, "episodes": 2, "selected_steps": 0, "selected_admissible": True}
+    (run / "selection.json").write_text(json.dumps({**record, "candidates": [candidate]}))
+    tool = [sys.executable, str(Path(__file__).resolve().parents[1] / "tools" / "learning_runs.py")]
+    out = tmp_path / "runs.json"
+    wrong = subprocess.run([*tool, f"r/seed1={run}", "--out", str(out)], capture_output=True, text=True)
+    assert wrong.returncode != 0 and "trained with seed 2, not 1" in wrong.stderr and not out.exists()
+    right = subprocess.run([*tool, f"r/seed2={run}", "--out", str(out)], capture_output=True, text=True)
+    assert right.returncode == 0, right.stderr
+    assert json.loads(out.read_text())["runs"][0]["name"] == "r/seed2"
+
+
+def test_each_recipes_header_command_trains_its_own_entry():
+    """A recipe's header gives the one command that makes its agent: ``--env`` is the recipe's own entry and
+    ``--conf-file`` the recipe itself, so the command a reader copies trains what the file says."""
+    import shlex
+
+    checked = 0
+    for recipe in sorted(HYPERPARAMS.glob("sac_*.yml")):
+        commands = [line.strip("# ").strip() for line in recipe.read_text().splitlines() if "python train.py" in line]
+        if not commands:
+            continue
+        args = shlex.split(commands[0])
+        env_id = args[args.index("--env") + 1]
+        assert args[args.index("--conf-file") + 1] == f"agents/hyperparams/{recipe.name}", recipe.name
+        assert list(yaml.safe_load(recipe.read_text())) == [env_id], recipe.name
+        checked += 1
+    assert checked >= 12

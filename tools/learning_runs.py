@@ -4,7 +4,8 @@ or by ``python -m inversion_gym.agents.validation RUN_DIR``) into ``docs/results
 
     python tools/learning_runs.py NAME=RUN_DIR [NAME=RUN_DIR ...] [--out PATH]
 
-NAME is the recipe and seed a run was made with (``sac_incremental_reconfigure_phi_alpha_beta/seed1``).
+NAME is the recipe and seed a run was made with (``sac_incremental_reconfigure_phi_alpha_beta/seed1``); a
+NAME ending in ``seedN`` is refused where the run's ``args.yml`` records another training seed.
 Where a run has its start among its candidates (step 0: with a zero-initialised residual, its base law), each
 candidate also gets ``nominal_within_5_percent_of_start``: its nominal error within 5 % of the start's in
 every cell.
@@ -14,12 +15,24 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
+import yaml
 from inversion_gym.agents.report import write_json
 from inversion_gym.agents.validation import NOMINAL_TOLERANCE
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _training_seed(folder: Path) -> int | None:
+    """The seed a run was trained with, from its ``args.yml`` (train.py's record of its flags), if it has one:
+    a run's folder number (``_N``) counts runs, not seeds."""
+    args = folder / "args.yml"
+    if not args.is_file():
+        return None
+    seed = yaml.safe_load(args.read_text()).get("seed")
+    return None if seed is None else int(seed)
 
 
 def main(argv=None) -> int:
@@ -32,6 +45,10 @@ def main(argv=None) -> int:
         name, _, folder = item.partition("=")
         if not folder:
             p.error(f"{item!r}: give NAME=RUN_DIR")
+        trained = _training_seed(Path(folder))
+        named = re.search(r"seed(\d+)$", name)
+        if named and trained is not None and int(named.group(1)) != trained:
+            p.error(f"{item!r}: the run in {folder} was trained with seed {trained}, not {named.group(1)}")
         record = json.loads((Path(folder) / "selection.json").read_text())
         config = (Path(folder) / "config.yml").read_text() if (Path(folder) / "config.yml").is_file() else ""
         start = next((c for c in record["candidates"] if c["steps"] == 0), None)

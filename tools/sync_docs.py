@@ -70,6 +70,8 @@ def _protocol() -> str:
 SEED_TASKS = ("phi", "theta", "p")
 #: The same for the agents on the lag-compensated bases, the sequence agent among them.
 COMPENSATED_SEED_TASKS = (*SEED_TASKS, "sequence")
+#: The same for the agents on the attitude filter.
+FILTERED_SEED_TASKS = ("phi", "theta", "sequence")
 
 
 def _seeds(stem: str) -> str:
@@ -138,7 +140,6 @@ RENDER = {
     "learning-runs-filtered": lambda: report.learning_runs(
         _load(RESULTS / "learning_runs_filtered.json"), "docs/results/learning_runs_filtered.json"
     ),
-    "filtered-seeds-phi": lambda: _seeds("learning_seeds_filtered_phi"),
     "learning-bases": lambda: report.learning_bases(_load(RESULTS / "learning_bases.json")),
     "learning-runs": lambda: report.learning_runs(_load(RESULTS / "learning_runs.json")),
     "learning-runs-compensated": lambda: report.learning_runs(
@@ -154,6 +155,10 @@ RENDER = {
     **{
         f"compensated-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_compensated_{task}"))
         for task in COMPENSATED_SEED_TASKS
+    },
+    **{
+        f"filtered-seeds-{task}": (lambda task=task: _seeds(f"learning_seeds_filtered_{task}"))
+        for task in FILTERED_SEED_TASKS
     },
 }
 
