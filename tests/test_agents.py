@@ -559,7 +559,7 @@ def test_suite_on_the_shipped_agents(tmp_path):
     assert "| inversion |" in proc.stdout
     # the gated residual agent is the baseline on the nominal aircraft (the 5 % goal)
     base_nominal = res["methods"]["inversion"]["nominal_rms_error_deg"]
-    agent = res["methods"]["sac_compensated_incremental_reconfigure_phi_alpha_beta"]
+    agent = res["methods"]["sac_filtered_compensated_incremental_reconfigure_phi_alpha_beta"]
     assert agent["nominal_rms_error_deg"] <= 1.05 * base_nominal
     # with --agent-envelope the draws follow the first agent's training envelope
     direct = FIRST_DIRECT[0]  # no base law of its own, trained on its own envelope
