@@ -68,6 +68,9 @@ __all__ = [
     "leaderboard_overall",
     "leaderboard_headline",
     "leaderboard_goal",
+    "GOAL_IQM",
+    "NOMINAL_TOLERANCE",
+    "nominal_above_base",
     "worse_than_best",
     "leaderboard_commands",
     "leaderboard_task",
@@ -808,17 +811,35 @@ def leaderboard_task(results: dict, task: str) -> str:
 #: at most this, with the 95 % interval's upper end below 1.
 GOAL_IQM = 0.8
 
+#: The goal's nominal check: the nominal scenario's error under each condition at most this times its base's.
+NOMINAL_TOLERANCE = 1.05
 
-def leaderboard_goal(results: dict) -> str:
+
+def nominal_above_base(cells: list[dict], name: str, base: str) -> list[str]:
+    """The conditions of ``cells`` where ``name``'s nominal scenario (the design aircraft under the cell's
+    condition) has an error above ``NOMINAL_TOLERANCE`` times that of its base row ``base``."""
+    above = []
+    for c in cells:
+        mine, its = c["methods"].get(name), c["methods"].get(base)
+        if mine is not None and its is not None:
+            if mine["nominal_rms_error_deg"] > NOMINAL_TOLERANCE * its["nominal_rms_error_deg"]:
+                above.append(c["condition"])
+    return above
+
+
+def leaderboard_goal(results: dict, notes: bool = True) -> str:
     """Per task and agent, the goal's checks on these draws: its IQM against each cell's best non-learned
     controller [95 % CI] (at most ``GOAL_IQM`` and the upper end below 1), the cells where it departs more often
-    than that controller and where its mean episode RMS is higher (none of either), whether all hold, and the
-    share of the distance from the best non-learned controller (1) to the ceiling's IQM it closes where the
-    ceiling flies every cell of the task, and its IQM against its own base row where the board has it."""
+    than that controller and where its mean episode RMS is higher (none of either), the cells where its nominal
+    scenario's error is above ``NOMINAL_TOLERANCE`` times its base row's (none; unknown without a base row),
+    whether all hold, the share of the distance from the best non-learned controller (1) to the ceiling's IQM it
+    closes where the ceiling flies every cell of the task, and its IQM against its own base row; below it
+    the goal's statement unless not ``notes``."""
     lines = [
         "| task | agent | IQM vs best non-learned [95 % CI] | cells departing more | cells with a higher mean RMS "
-        "| goal met | distance to the ceiling closed | IQM vs its base [95 % CI] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| cells with the nominal above 1.05 x its base's | goal met | distance to the ceiling closed "
+        "| IQM vs its base [95 % CI] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for task, agg in results["aggregates"]["tasks"].items():
         cells = [c for c in results["cells"] if c["task"] == task]
@@ -829,7 +850,11 @@ def leaderboard_goal(results: dict) -> str:
             b = agg["vs_best_non_learned"][name]
             more = [c["condition"] for c in cells if worse_than_best(c, name, "departures")]
             higher = [c["condition"] for c in cells if worse_than_best(c, name, "mean_episode_rms_error_deg")]
-            met = b["iqm"] <= GOAL_IQM and b["iqm_ci95"][1] < 1.0 and not more and not higher
+            base_row = results["methods"][name].get("base")
+            known = base_row is not None and any(base_row in c["methods"] for c in cells)
+            nominal = nominal_above_base(cells, name, base_row) if known else None
+            nominal_text = "-" if nominal is None else f"{len(nominal)} of {len(cells)}{_listed(nominal)}"
+            met = b["iqm"] <= GOAL_IQM and b["iqm_ci95"][1] < 1.0 and not more and not higher and nominal == []
             closed = "-"
             if ceiling is not None:
                 top = agg["vs_best_non_learned"][ceiling]["iqm"]
@@ -839,13 +864,18 @@ def leaderboard_goal(results: dict) -> str:
             base = "-" if own is None else f"{own['iqm']:.3g} {ci(own['iqm_ci95'])}"
             lines.append(
                 f"| {task} | `{name}` | {b['iqm']:.3g} {ci(b['iqm_ci95'])} | {len(more)} of {len(cells)}"
-                f"{_listed(more)} | {len(higher)} of {len(cells)}{_listed(higher)} | {'yes' if met else 'no'} | "
+                f"{_listed(more)} | {len(higher)} of {len(cells)}{_listed(higher)} | {nominal_text} | "
+                f"{'yes' if met else 'no'} | "
                 f"{closed} | {base} |"
             )
+    if not notes:
+        return "\n".join(lines)
     lines.append("")
     lines.append(
         f"Goal: an IQM of at most {GOAL_IQM} against each cell's best non-learned controller with the interval's "
-        "upper end below 1, and in no cell more departures or a higher mean episode RMS than that controller. "
+        "upper end below 1, in no cell more departures or a higher mean episode RMS than that controller, and "
+        f"in no cell a nominal scenario's error above {NOMINAL_TOLERANCE} times its base's (- without a base row: "
+        "the goal is not shown). "
         "Distance closed: (1 - the agent's IQM) / (1 - the ceiling's), on the tasks where the ceiling flies "
         "every cell (none: the agent is no better than the best non-learned). Its base: the row its env "
         "settings fly with a zero action (what learning adds over it; - where the board has no such row)."

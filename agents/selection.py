@@ -28,6 +28,7 @@ import gymnasium as gym
 from .errors import CLIError
 from .files import write_text_atomic
 from .loading import load_agent
+from .report import NOMINAL_TOLERANCE
 from .seeds import VALIDATION_SEED
 from .suite import agent_method, baseline_method, evaluate_method
 
@@ -55,7 +56,7 @@ def admissible(row: dict, base: dict, disturbed: dict | None = None, paper_distu
     if paper_disturbed is not None:
         if disturbed["departures"] > paper_disturbed["departures"] or not disturbed["rms"] < paper_disturbed["rms"]:
             return False
-    return row["departures"] <= base["departures"] and row["nominal_rms"] <= 1.05 * base["nominal_rms"]
+    return row["departures"] <= base["departures"] and row["nominal_rms"] <= NOMINAL_TOLERANCE * base["nominal_rms"]
 
 
 def checkpoints(run_dir: str | Path) -> list[Path]:

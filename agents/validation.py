@@ -33,7 +33,7 @@ from .benchmark import CACHE, LATEST_PROTOCOL, agent_tasks, load_protocol, run_b
 from .errors import CLIError
 from .files import write_text_atomic
 from .loading import load_agent
-from .report import GOAL_IQM
+from .report import GOAL_IQM, NOMINAL_TOLERANCE
 from .selection import checkpoints
 from .suite import Method, agent_method, base_method_name, zero_action
 
@@ -41,7 +41,6 @@ __all__ = ["base_method_name", "summarise_candidate", "validate", "learning_curv
 
 #: The name the base law (the agent's env settings with a zero action) flies under beside a candidate.
 BASE = "base (zero action)"
-NOMINAL_TOLERANCE = 1.05
 
 
 def summarise_candidate(results: dict, name: str, base_nominal: dict | None) -> dict:

@@ -269,32 +269,27 @@ def test_the_agents_tasks():
     assert B.agent_tasks(protocol, {"env_id": "InversionGym/Sequence-v0", "env_kwargs": {}}) == ("sequence",)
 
 
-def _goal_cell(condition: str, agent: tuple[int, float]) -> dict:
+def _goal_cell(condition: str, agent: tuple[int, float], nominal: tuple[float, float] = (0.10, 0.10)) -> dict:
     best = {"departures": 1, "mean_episode_rms_error_deg": 0.5}
-    mine = {"departures": agent[0], "mean_episode_rms_error_deg": agent[1]}
+    mine = {"departures": agent[0], "mean_episode_rms_error_deg": agent[1], "nominal_rms_error_deg": nominal[0]}
+    base = {"departures": 1, "mean_episode_rms_error_deg": 0.6, "nominal_rms_error_deg": nominal[1]}
     return {
         "task": "p_alpha_beta",
         "condition": condition,
         "best_non_learned": "law",
-        "methods": {"law": best, "me": mine},
+        "methods": {"law": best, "me": mine, "held+law": base},
     }
 
 
-@pytest.mark.parametrize(
-    "cells, iqm, met, counts",
-    [
-        ([(1, 0.4), (0, 0.3)], (0.7, [0.6, 0.9]), "yes", ("0 of 2", "0 of 2")),
-        ([(1, 0.4), (0, 0.3)], (0.7, [0.6, 1.0]), "no", ("0 of 2", "0 of 2")),  # not shown to be better
-        ([(1, 0.4), (0, 0.3)], (0.85, [0.8, 0.9]), "no", ("0 of 2", "0 of 2")),
-        ([(2, 0.4), (0, 0.6)], (0.7, [0.6, 0.9]), "no", ("1 of 2 (clean)", "1 of 2 (real)")),
-    ],
-)
-def test_the_goal_table_checks_each_part_of_the_goal(cells, iqm, met, counts):
-    from inversion_gym.agents.report import leaderboard_goal
-
-    results = {
-        "methods": {"law": {"kind": "non_learned"}, "me": {"kind": "agent"}, "mpc": {"kind": "ceiling"}},
-        "cells": [_goal_cell(c, a) for c, a in zip(("clean", "real"), cells, strict=True)],
+def _goal_results(cells, iqm, nominal) -> dict:
+    return {
+        "methods": {
+            "law": {"kind": "non_learned"},
+            "held+law": {"kind": "non_learned"},
+            "me": {"kind": "agent", "base": "held+law"},
+            "mpc": {"kind": "ceiling"},
+        },
+        "cells": [_goal_cell(c, a, n) for c, a, n in zip(("clean", "real"), cells, nominal, strict=True)],
         "aggregates": {
             "tasks": {
                 "p_alpha_beta": {
@@ -307,14 +302,51 @@ def test_the_goal_table_checks_each_part_of_the_goal(cells, iqm, met, counts):
             }
         },
     }
+
+
+def _goal_columns(results) -> list[str]:
+    from inversion_gym.agents.report import leaderboard_goal
+
     row = next(line for line in leaderboard_goal(results).splitlines() if "`me`" in line)
-    cols = [c.strip() for c in row.strip("|").split("|")]
-    assert cols[3:6] == [counts[0], counts[1], met]
-    assert cols[6] == f"{(1 - iqm[0]) / 0.6:.0%}"  # (1 - 0.7) / (1 - 0.4) of the way to the ceiling
-    assert cols[7] == "-"  # no base row on this board
+    return [c.strip() for c in row.strip("|").split("|")]
+
+
+EVEN = [(0.10, 0.10), (0.10, 0.10)]
+
+
+@pytest.mark.parametrize(
+    "cells, iqm, nominal, met, counts",
+    [
+        ([(1, 0.4), (0, 0.3)], (0.7, [0.6, 0.9]), EVEN, "yes", ("0 of 2", "0 of 2", "0 of 2")),
+        ([(1, 0.4), (0, 0.3)], (0.7, [0.6, 1.0]), EVEN, "no", ("0 of 2", "0 of 2", "0 of 2")),  # not shown better
+        ([(1, 0.4), (0, 0.3)], (0.85, [0.8, 0.9]), EVEN, "no", ("0 of 2", "0 of 2", "0 of 2")),
+        ([(2, 0.4), (0, 0.6)], (0.7, [0.6, 0.9]), EVEN, "no", ("1 of 2 (clean)", "1 of 2 (real)", "0 of 2")),
+        # 0.106 is 6 % above its base's 0.100, 0.104 4 %: only the real cell fails the nominal check
+        (
+            [(1, 0.4), (0, 0.3)],
+            (0.7, [0.6, 0.9]),
+            [(0.104, 0.1), (0.106, 0.1)],
+            "no",
+            ("0 of 2", "0 of 2", "1 of 2 (real)"),
+        ),
+    ],
+)
+def test_the_goal_table_checks_each_part_of_the_goal(cells, iqm, nominal, met, counts):
+    results = _goal_results(cells, iqm, nominal)
+    cols = _goal_columns(results)
+    assert cols[3:7] == [*counts, met]
+    assert cols[7] == f"{(1 - iqm[0]) / 0.6:.0%}"  # (1 - 0.7) / (1 - 0.4) of the way to the ceiling
+    assert cols[8] == "-"  # no vs-base aggregate on this board
     results["aggregates"]["tasks"]["p_alpha_beta"]["vs_base"] = {"me": {"iqm": 0.97, "iqm_ci95": [0.95, 0.99]}}
-    row = next(line for line in leaderboard_goal(results).splitlines() if "`me`" in line)
-    assert row.rstrip().endswith("| 0.97 [0.95, 0.99] |")
+    assert _goal_columns(results)[8] == "0.97 [0.95, 0.99]"
+
+
+def test_without_its_base_row_the_goal_is_not_shown():
+    results = _goal_results([(1, 0.4), (0, 0.3)], (0.7, [0.6, 0.9]), EVEN)
+    for cell in results["cells"]:
+        del cell["methods"]["held+law"]
+    cols = _goal_columns(results)
+    assert cols[5:7] == ["-", "no"]  # the nominal check cannot be made, so the goal is not met
 
 
 def _row(rms, departed, kind="non_learned"):

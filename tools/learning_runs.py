@@ -19,8 +19,7 @@ import re
 from pathlib import Path
 
 import yaml
-from inversion_gym.agents.report import write_json
-from inversion_gym.agents.validation import NOMINAL_TOLERANCE
+from inversion_gym.agents.report import NOMINAL_TOLERANCE, write_json
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -129,6 +129,7 @@ RENDER = {
     "leaderboard-headline": lambda: report.leaderboard_headline(_benchmark()),
     "leaderboard-overall": lambda: report.leaderboard_overall(_benchmark()),
     "leaderboard-goal": lambda: report.leaderboard_goal(_benchmark()),
+    "leaderboard-goal-second": lambda: report.leaderboard_goal(_load(RESULTS / "benchmark_2.json"), notes=False),
     "leaderboard-tasks": _leaderboard_tasks,
     "leaderboard-commands": lambda: report.leaderboard_commands(_benchmark()),
     "leaderboard-replication": lambda: report.leaderboard_replication(
