@@ -78,6 +78,7 @@ __all__ = [
     "PROTOCOL_VERSIONS",
     "LATEST_PROTOCOL",
     "filter_gain",
+    "ceiling_per_cell",
 ]
 
 PROTOCOL_VERSIONS = ("v1", "v2", "v3", "v4")
@@ -619,3 +620,33 @@ def filter_gain(results: dict, task: str) -> dict:
         )
     agg = aggregate({"x": scores}, {"x": departures}, seed=0)["methods"]["x"]
     return {"cells": lines, "iqm": agg["iqm"], "iqm_ci95": agg["iqm_ci95"]}
+
+
+def ceiling_per_cell(results: dict, task: str) -> list[dict]:
+    """Cell by cell of ``task``, where the ceiling flew: the cell's best non-learned row, the ceiling and the
+    task's best agent (by its IQM against each cell's best), each cell's IQM [95 % CI] of the ceiling's and of
+    that agent's per-draw scores against the best row (``score``, ``aggregate``), with the means and
+    departures; a ceiling above 0.8 there says the cell is out of the MPC's reach as well."""
+    agg = results["aggregates"]["tasks"][task]["vs_best_non_learned"]
+    ceilings = [n for n, m in results["methods"].items() if m["kind"] == "ceiling"]
+    agents = [n for n in agg if results["methods"][n]["kind"] == "agent"]
+    agent = min(agents, key=lambda n: agg[n]["iqm"]) if agents else None
+    lines = []
+    for c in (c for c in results["cells"] if c["task"] == task):
+        ceiling = next((n for n in ceilings if n in c["methods"]), None)
+        if ceiling is None:
+            continue
+        best = c["methods"][c["best_non_learned"]]
+        line = {"condition": c["condition"], "best": c["best_non_learned"], "ceiling": ceiling, "agent": agent}
+        for key, name in (("best", c["best_non_learned"]), ("ceiling", ceiling), ("agent", agent)):
+            m = c["methods"].get(name)
+            if m is None:
+                continue
+            line[f"{key}_mean"], line[f"{key}_departures"] = m["mean_episode_rms_error_deg"], m["departures"]
+            if key != "best":
+                x = score(m["episode_rms_deg"], m["departed"], best["episode_rms_deg"], best["departed"])
+                a = aggregate({key: {c["condition"]: x}}, {key: {c["condition"]: m["departures"]}}, seed=0)
+                line[f"{key}_iqm"] = a["methods"][key]["iqm"]
+                line[f"{key}_iqm_ci95"] = a["methods"][key]["iqm_ci95"]
+        lines.append(line)
+    return lines

@@ -37,6 +37,7 @@ from .suite import COMPENSATED, FILTERED
 __all__ = [
     "fmt",
     "filter_table",
+    "ceiling_cells_table",
     "ci",
     "write_json",
     "paper_table",
@@ -1334,5 +1335,29 @@ def filter_table(first: dict, second: dict, filter_gain) -> str:
         "cell's best non-learned row scored draw by draw against its best row without the filter; a filtered row "
         "counts as best where it flies otherwise than its twin. Source: "
         "`docs/results/benchmark.json`, `docs/results/benchmark_2.json`."
+    )
+    return "\n".join(lines)
+
+
+def ceiling_cells_table(results: dict, ceiling_per_cell) -> str:
+    """``ceiling_per_cell`` (``benchmark.ceiling_per_cell``) of every task where the ceiling flew a cell."""
+    lines = [
+        "| task | cell | best non-learned: mean episode RMS deg (departures) | ceiling: mean (departures) | "
+        "ceiling's IQM vs best [95 % CI] | best agent's IQM vs best [95 % CI] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for task in results["aggregates"]["tasks"]:
+        for c in ceiling_per_cell(results, task):
+            agent = f"{c['agent_iqm']:.3g} {ci(c['agent_iqm_ci95'])}" if "agent_iqm" in c else "-"
+            lines.append(
+                f"| {task} | {c['condition']} | `{c['best']}`: {c['best_mean']:.3g} ({c['best_departures']}) | "
+                f"{c['ceiling_mean']:.3g} ({c['ceiling_departures']}) | "
+                f"{c['ceiling_iqm']:.3g} {ci(c['ceiling_iqm_ci95'])} | {agent} |"
+            )
+    lines.append("")
+    lines.append(
+        f"Draws from {results['seed']:,} (the test draws), {results['episodes']} a cell; each draw scored against "
+        "the cell's best non-learned row (`benchmark.score`). The agent is the task's best by its IQM against "
+        "each cell's best. Source: `docs/results/benchmark.json`."
     )
     return "\n".join(lines)

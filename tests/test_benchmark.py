@@ -445,3 +445,44 @@ def test_an_agent_is_scored_against_its_own_base(small):
     got = results["aggregates"]["tasks"]["p_alpha_beta"]["vs_base"][name]
     assert got["iqm"] == pytest.approx(trim_mean(pooled, 0.25), rel=1e-9)
     assert got["iqm_ci95"][0] <= got["iqm"] <= got["iqm_ci95"][1]
+
+
+def test_the_ceiling_per_cell_scores_each_draw_against_the_cells_best():
+    """Cell by cell, the ceiling's and the task's best agent's IQM against the cell's best row is scipy's 25 %
+    trimmed mean of the per-draw ratios written out here (a departure scores 10); cells without the ceiling
+    are left out, and of two agents the one with the lower task IQM is shown."""
+    best_rms = np.array([1.0, 2.0, 1.0, 4.0, 1.0, 1.0, 2.0, 1.0])
+    mpc_rms = np.array([0.5, 0.4, 0.3, 2.0, 0.9, 0.1, 1.0, 0.2])
+    mpc_departed = np.zeros(8, bool)
+    mpc_departed[3] = True
+    me_rms = best_rms * 0.9
+    flown = {
+        "law": _row(best_rms, np.zeros(8, bool)),
+        "mpc": _row(mpc_rms, mpc_departed, kind="ceiling"),
+        "me": _row(me_rms, np.zeros(8, bool), kind="agent"),
+        "other": _row(best_rms * 2, np.zeros(8, bool), kind="agent"),
+    }
+    cells = [
+        {"task": "phi_alpha_beta", "condition": "clean", "best_non_learned": "law", "methods": flown},
+        {"task": "phi_alpha_beta", "condition": "real", "best_non_learned": "law", "methods": {"law": flown["law"]}},
+    ]
+    results = {
+        "methods": {n: {"kind": m["kind"]} for n, m in flown.items()},
+        "cells": cells,
+        "aggregates": {
+            "tasks": {
+                "phi_alpha_beta": {
+                    "vs_best_non_learned": {"me": {"iqm": 0.9}, "other": {"iqm": 2.0}, "mpc": {"iqm": 0.5}},
+                }
+            }
+        },
+    }
+    (line,) = B.ceiling_per_cell(results, "phi_alpha_beta")
+    by_hand = np.where(mpc_departed, 10.0, mpc_rms / best_rms)
+    assert line["condition"] == "clean" and line["agent"] == "me"
+    assert line["ceiling_iqm"] == pytest.approx(trim_mean(by_hand, 0.25), rel=1e-12)
+    assert line["agent_iqm"] == pytest.approx(0.9, rel=1e-12)
+    assert line["ceiling_departures"] == 1 and line["best_mean"] == pytest.approx(1.625)
+    assert "| phi_alpha_beta | clean | `law`: 1.62 (0) |" in report.ceiling_cells_table(
+        {**results, "seed": 1_000_000, "episodes": 8}, B.ceiling_per_cell
+    )
