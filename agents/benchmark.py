@@ -625,8 +625,9 @@ def filter_gain(results: dict, task: str) -> dict:
 def ceiling_per_cell(results: dict, task: str) -> list[dict]:
     """Cell by cell of ``task``, where the ceiling flew: the cell's best non-learned row, the ceiling and the
     task's best agent (by its IQM against each cell's best), each cell's IQM [95 % CI] of the ceiling's and of
-    that agent's per-draw scores against the best row (``score``, ``aggregate``), with the means and
-    departures; a ceiling above 0.8 there says the cell is out of the MPC's reach as well."""
+    that agent's per-draw scores against the best row (the board's ``vs_best_non_learned_scores``, through
+    ``aggregate``), with the means and departures; a ceiling above 0.8 there says the cell is out of the MPC's
+    reach as well."""
     agg = results["aggregates"]["tasks"][task]["vs_best_non_learned"]
     ceilings = [n for n, m in results["methods"].items() if m["kind"] == "ceiling"]
     agents = [n for n in agg if results["methods"][n]["kind"] == "agent"]
@@ -636,7 +637,6 @@ def ceiling_per_cell(results: dict, task: str) -> list[dict]:
         ceiling = next((n for n in ceilings if n in c["methods"]), None)
         if ceiling is None:
             continue
-        best = c["methods"][c["best_non_learned"]]
         line = {"condition": c["condition"], "best": c["best_non_learned"], "ceiling": ceiling, "agent": agent}
         for key, name in (("best", c["best_non_learned"]), ("ceiling", ceiling), ("agent", agent)):
             m = c["methods"].get(name)
@@ -644,8 +644,8 @@ def ceiling_per_cell(results: dict, task: str) -> list[dict]:
                 continue
             line[f"{key}_mean"], line[f"{key}_departures"] = m["mean_episode_rms_error_deg"], m["departures"]
             if key != "best":
-                x = score(m["episode_rms_deg"], m["departed"], best["episode_rms_deg"], best["departed"])
-                a = aggregate({key: {c["condition"]: x}}, {key: {c["condition"]: m["departures"]}}, seed=0)
+                x = {c["condition"]: m["vs_best_non_learned_scores"]}
+                a = aggregate({key: x}, {key: {c["condition"]: m["departures"]}}, seed=0)
                 line[f"{key}_iqm"] = a["methods"][key]["iqm"]
                 line[f"{key}_iqm_ci95"] = a["methods"][key]["iqm_ci95"]
         lines.append(line)

@@ -838,7 +838,7 @@ def leaderboard_goal(results: dict, notes: bool = True) -> str:
     the goal's statement unless not ``notes``."""
     lines = [
         "| task | agent | IQM vs best non-learned [95 % CI] | cells departing more | cells with a higher mean RMS "
-        "| cells with the nominal above 1.05 x its base's | goal met | distance to the ceiling closed "
+        f"| cells with the nominal above {NOMINAL_TOLERANCE} x its base's | goal met | distance to the ceiling closed "
         "| IQM vs its base [95 % CI] |",
         "|---|---|---|---|---|---|---|---|---|",
     ]

@@ -449,18 +449,20 @@ def test_an_agent_is_scored_against_its_own_base(small):
 
 def test_the_ceiling_per_cell_scores_each_draw_against_the_cells_best():
     """Cell by cell, the ceiling's and the task's best agent's IQM against the cell's best row is scipy's 25 %
-    trimmed mean of the per-draw ratios written out here (a departure scores 10); cells without the ceiling
-    are left out, and of two agents the one with the lower task IQM is shown."""
+    trimmed mean of the board's per-draw scores against that row (here the ratios written out, a departure
+    scoring 10); cells without the ceiling are left out, and of two agents the one with the lower task IQM is
+    shown."""
     best_rms = np.array([1.0, 2.0, 1.0, 4.0, 1.0, 1.0, 2.0, 1.0])
     mpc_rms = np.array([0.5, 0.4, 0.3, 2.0, 0.9, 0.1, 1.0, 0.2])
     mpc_departed = np.zeros(8, bool)
     mpc_departed[3] = True
     me_rms = best_rms * 0.9
+    by_hand = np.where(mpc_departed, 10.0, mpc_rms / best_rms)
     flown = {
         "law": _row(best_rms, np.zeros(8, bool)),
-        "mpc": _row(mpc_rms, mpc_departed, kind="ceiling"),
-        "me": _row(me_rms, np.zeros(8, bool), kind="agent"),
-        "other": _row(best_rms * 2, np.zeros(8, bool), kind="agent"),
+        "mpc": {**_row(mpc_rms, mpc_departed, kind="ceiling"), "vs_best_non_learned_scores": by_hand.tolist()},
+        "me": {**_row(me_rms, np.zeros(8, bool), kind="agent"), "vs_best_non_learned_scores": [0.9] * 8},
+        "other": {**_row(best_rms * 2, np.zeros(8, bool), kind="agent"), "vs_best_non_learned_scores": [2.0] * 8},
     }
     cells = [
         {"task": "phi_alpha_beta", "condition": "clean", "best_non_learned": "law", "methods": flown},
@@ -478,7 +480,6 @@ def test_the_ceiling_per_cell_scores_each_draw_against_the_cells_best():
         },
     }
     (line,) = B.ceiling_per_cell(results, "phi_alpha_beta")
-    by_hand = np.where(mpc_departed, 10.0, mpc_rms / best_rms)
     assert line["condition"] == "clean" and line["agent"] == "me"
     assert line["ceiling_iqm"] == pytest.approx(trim_mean(by_hand, 0.25), rel=1e-12)
     assert line["agent_iqm"] == pytest.approx(0.9, rel=1e-12)
@@ -486,3 +487,21 @@ def test_the_ceiling_per_cell_scores_each_draw_against_the_cells_best():
     assert "| phi_alpha_beta | clean | `law`: 1.62 (0) |" in report.ceiling_cells_table(
         {**results, "seed": 1_000_000, "episodes": 8}, B.ceiling_per_cell
     )
+
+
+def test_each_rows_scores_against_the_cells_best_are_its_per_draw_ratios(small):
+    """A row's per-draw scores against its cell's best non-learned row (what the goal and the ceiling tables
+    aggregate) are its episode RMS over the best row's on the same draw, written out here: 10 for a
+    departure, at most 10, and at most 1 where the best row departed."""
+    results, _, _ = small
+    checked = 0
+    for cell in results["cells"]:
+        best = cell["methods"][cell["best_non_learned"]]
+        ref, ref_departed = np.asarray(best["episode_rms_deg"]), np.asarray(best["departed"])
+        for name, m in cell["methods"].items():
+            ratio = np.minimum(np.asarray(m["episode_rms_deg"]) / np.maximum(ref, 1e-6), 10.0)
+            ratio = np.where(ref_departed, np.minimum(ratio, 1.0), ratio)
+            expected = np.where(np.asarray(m["departed"]), 10.0, ratio)
+            np.testing.assert_allclose(m["vs_best_non_learned_scores"], expected, rtol=1e-12, err_msg=name)
+            checked += 1
+    assert checked > len(results["cells"])
