@@ -78,10 +78,12 @@ __all__ = [
     "PROTOCOL_VERSIONS",
     "LATEST_PROTOCOL",
     "filter_gain",
+    "nominal_flights",
+    "ceiling_rows_from",
     "ceiling_per_cell",
 ]
 
-PROTOCOL_VERSIONS = ("v1", "v2", "v3", "v4")
+PROTOCOL_VERSIONS = ("v1", "v2", "v3", "v4", "v5")
 #: The protocol a run flies unless told otherwise: the newest.
 LATEST_PROTOCOL = PROTOCOL_VERSIONS[-1]
 #: Where the cached rows live (beside the user's runs; ``--cache`` names another folder).
@@ -159,10 +161,21 @@ def load_protocol(version: str = LATEST_PROTOCOL) -> Protocol:
     for name in protocol.non_learned:
         if name not in NON_LEARNED:
             raise ValueError(f"protocol {version}: unknown non-learned method {name!r}")
+    nominal = protocol.draws.get("nominal_draws", 1)
+    if not isinstance(nominal, int) or isinstance(nominal, bool) or nominal < 1:
+        raise ValueError(
+            f"protocol {version}: draws.nominal_draws must be a whole number of at least 1, not {nominal!r}"
+        )
     for cell in protocol.cells():
         EnvConfig(**cell.settings)
         cell.options  # noqa: B018  (the fault parses)
     return protocol
+
+
+def nominal_flights(protocol: Protocol, episodes: int) -> int:
+    """How many nominal flights a row of ``episodes`` draws makes: the protocol's ``draws.nominal_draws`` (one
+    before v5), at most the draws."""
+    return min(int(protocol.draws.get("nominal_draws", 1)), int(episodes))
 
 
 def code_revision() -> str:
@@ -205,12 +218,13 @@ def _draw_records(records, task: str) -> tuple[list[float], list[bool]]:
     return rms, departed
 
 
-def run_cell(method: Method, cell: Cell, seeds: list[int], scored: str) -> dict:
+def run_cell(method: Method, cell: Cell, seeds: list[int], scored: str, nominal_draws: int = 1) -> dict:
     """One method on one cell's draws: the suite's summary (``evaluate_method``: departures, pooled RMS, mean
-    and median episode RMS, nominal scenario under the condition) with each draw's episode RMS and departure,
-    and the compute per control step (``compute_per_control_step``)."""
+    and median episode RMS, nominal scenario under the condition, flown on the first ``nominal_draws`` draws'
+    turbulence and noise) with each draw's episode RMS and departure, and the compute per control step
+    (``compute_per_control_step``)."""
     start = time.perf_counter()
-    summary, records = evaluate_method(method, cell.settings, seeds, options=cell.options)
+    summary, records = evaluate_method(method, cell.settings, seeds, options=cell.options, nominal_draws=nominal_draws)
     rms, departed = _draw_records(records, scored)
     return {
         **summary,
@@ -288,10 +302,15 @@ def run_ceiling_cell(cell: Cell, seeds: list[int], workers: int = 1, report=None
 
 
 # ---- caching ----------------------------------------------------------------------------------------------
-def _cache_path(cache: Path, kind: str, cell: Cell, name: str, seed: int, episodes: int, revision: str) -> Path:
-    """Where a row is cached: keyed by what its numbers depend on, the cell's settings and fault, the draws,
-    the method and ``revision`` (the code's for a non-learned row, the MPC's settings for the ceiling)."""
+def _cache_path(
+    cache: Path, kind: str, cell: Cell, name: str, seed: int, episodes: int, revision: str, nominal_draws: int = 1
+) -> Path:
+    """Where a row is cached: keyed by what its numbers depend on, the cell's settings and fault, the draws
+    (and the nominal flights' for a non-learned row), the method and ``revision`` (the code's for a
+    non-learned row, the MPC's settings for the ceiling)."""
     key = {"cell": cell.settings, "fault": cell.fault, "draws": [seed, episodes], "method": name, "rev": revision}
+    if kind == "non_learned":
+        key["nominal_draws"] = nominal_draws
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:20]
     return cache / kind / name.replace("+", "_") / f"{cell.task}-{cell.condition}-{digest}.json"
 
@@ -401,8 +420,8 @@ def _non_learned_job(job) -> tuple[str, str, dict]:
 
 def _flown_here(job) -> tuple[str, str, dict]:
     """A non-learned row flown in this process (``workers`` 1: no pool, the process's own threads)."""
-    name, cell, seeds, scored = job
-    return name, cell.key, run_cell(_law_method(name), cell, seeds, scored)
+    name, cell, seeds, scored, nominal_draws = job
+    return name, cell.key, run_cell(_law_method(name), cell, seeds, scored, nominal_draws)
 
 
 def run_benchmark(
@@ -418,6 +437,7 @@ def run_benchmark(
     progress=None,
     reps: int = 2000,
     conditions: list[str] | None = None,
+    ceiling_rows: dict[str, dict] | None = None,
 ) -> dict:
     """Fly the protocol: every cell of ``tasks`` (all by default) with the non-learned rows (the protocol's,
     and ``baselines``; in ``workers`` processes, or in this one with ``workers`` 1), the ceiling where the
@@ -425,11 +445,14 @@ def run_benchmark(
     its cache holds, the record listing them), and each agent ``(name, method, its tasks, the command that
     flies it)`` on its tasks' cells (in this process). ``progress(done, total, what)`` hears each row;
     ``reps`` is the bootstrap's replications; ``conditions`` narrows the cells (development; the record says
-    which were flown). Returns the results record (``evaluate.py benchmark --json``)."""
+    which were flown); ``ceiling_rows`` (``ceiling_rows_from``) gives the ceiling's rows by cell instead of
+    flying or reading the cache (a cell it lacks is left out). Returns the results record (``evaluate.py
+    benchmark --json``)."""
     tasks = list(protocol.tasks) if tasks is None else list(tasks)
     episodes = int(protocol.draws["episodes"]) if episodes is None else int(episodes)
     seed = int(protocol.draws["test_seed"]) if seed is None else int(seed)
     seeds = [seed + i for i in range(episodes)]
+    nominal_draws = nominal_flights(protocol, episodes)
     rev = code_revision()
     names = list(protocol.non_learned) + [b for b in baselines or [] if b not in protocol.non_learned]
     entries = [Entry(n, None, tuple(tasks), "non_learned") for n in protocol.non_learned]
@@ -458,7 +481,7 @@ def run_benchmark(
         if cache is None:
             return None
         revision = rev if kind == "non_learned" else ceiling_revision(protocol)
-        return _cache_path(cache, kind, cell, name, seed, episodes, revision)
+        return _cache_path(cache, kind, cell, name, seed, episodes, revision, nominal_draws)
 
     jobs = []
     for e in entries:
@@ -467,7 +490,7 @@ def run_benchmark(
             if p is not None and p.is_file():
                 record(e.name, cell.key, json.loads(p.read_text()), e.kind)
             else:
-                jobs.append((e.name, cell, seeds, protocol.scored_task(cell.task)))
+                jobs.append((e.name, cell, seeds, protocol.scored_task(cell.task), nominal_draws))
     if jobs:
         by_key = {c.key: c for c in cells}
         with Pool(min(workers, len(jobs))) if workers > 1 else contextlib.nullcontext() as pool:
@@ -480,7 +503,13 @@ def run_benchmark(
     for e in entries:
         for cell in (c for c in cells if c.task in e.tasks):
             if e.kind == "agent":
-                record(e.name, cell.key, run_cell(e.method, cell, seeds, protocol.scored_task(cell.task)), e.kind)
+                row = run_cell(e.method, cell, seeds, protocol.scored_task(cell.task), nominal_draws)
+                record(e.name, cell.key, row, e.kind)
+            elif e.kind == "ceiling" and ceiling_rows is not None:
+                if cell.key in ceiling_rows:
+                    record(e.name, cell.key, ceiling_rows[cell.key], e.kind)
+                else:
+                    done[0] += 1  # not in the record given: left out, as an uncached cell
             elif e.kind == "ceiling":
                 measured = bool(protocol.ceiling.get("measured", True))
 
@@ -493,7 +522,41 @@ def run_benchmark(
                     continue
                 row = _cached(where, make)
                 record(e.name, cell.key, row, e.kind)
-    return _results(protocol, entries, cells, rows, episodes, seed, rev, reps)
+    results = _results(protocol, entries, cells, rows, episodes, seed, rev, reps)
+    return {**results, "nominal_draws": nominal_draws, "ceiling_revision": ceiling_revision(protocol)}
+
+
+#: What a board adds to a row it records (scores against other rows), dropped when a row is taken back.
+_DERIVED = ("kind", "normalised_score", "normalised_scores", "vs_best_non_learned", "vs_best_non_learned_scores")
+
+
+def ceiling_rows_from(board: dict, protocol: Protocol, seed: int, episodes: int, source: str = "the board") -> dict:
+    """The ceiling's rows of an earlier results record ``board`` (``run_benchmark``'s), by cell key, for a run of
+    ``protocol`` on the draws from ``seed``, ``episodes`` a cell: the MPC's 1,800 draws take about 5
+    core-hours, and its rows depend on the cell, the draws and its settings alone. Refuses a record of other
+    draws, another ceiling, another MPC revision, or a cell whose settings or fault differ from the protocol's."""
+    name = protocol.ceiling["name"]
+    if (board.get("seed"), board.get("episodes")) != (seed, episodes):
+        raise CLIError(
+            f"--ceiling-from {source}: its draws are {board.get('episodes')} from seed {board.get('seed')}, "
+            f"not {episodes} from {seed}"
+        )
+    if board.get("ceiling_revision", ceiling_revision(protocol)) != ceiling_revision(protocol):
+        raise CLIError(f"--ceiling-from {source}: its ceiling was flown with other MPC settings")
+    cells = {c.key: c for c in protocol.cells()}
+    out = {}
+    for record in board.get("cells", []):
+        row = record.get("methods", {}).get(name)
+        if row is None:
+            continue
+        key = f"{record['task']}/{record['condition']}"
+        cell = cells.get(key)
+        if cell is None or record.get("settings") != cell.settings or record.get("fault") != cell.fault:
+            raise CLIError(f"--ceiling-from {source}: cell {key} differs from protocol {protocol.version}'s")
+        out[key] = {k: v for k, v in row.items() if k not in _DERIVED}
+    if not out:
+        raise CLIError(f"--ceiling-from {source}: it holds no {name} row")
+    return out
 
 
 def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:

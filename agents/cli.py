@@ -297,6 +297,12 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="the offset-free MPC's rows only on the cells its cache holds (--quick does this too)",
     )
+    bench.add_argument(
+        "--ceiling-from",
+        metavar="JSON",
+        help="take the offset-free MPC's rows from an earlier --json record of the same draws (about 5 core-hours "
+        "to fly)",
+    )
     bench.add_argument("--workers", type=int, default=2, help="processes for the non-learned rows and the MPC")
     bench.add_argument(
         "--cache", default=str(CACHE), help=f"folder of the cached non-learned and ceiling rows (default: {CACHE})"

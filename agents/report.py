@@ -875,8 +875,8 @@ def leaderboard_goal(results: dict, notes: bool = True) -> str:
     lines.append(
         f"Goal: an IQM of at most {GOAL_IQM} against each cell's best non-learned controller with the interval's "
         "upper end below 1, in no cell more departures or a higher mean episode RMS than that controller, and "
-        f"in no cell a nominal scenario's error above {NOMINAL_TOLERANCE} times its base's (- without a base row: "
-        "the goal is not shown). "
+        f"in no cell a nominal scenario's error above {NOMINAL_TOLERANCE} times its base's (pooled over "
+        f"{results.get('nominal_draws', 1)} flights a row; - without a base row: the goal is not shown). "
         "Distance closed: (1 - the agent's IQM) / (1 - the ceiling's), on the tasks where the ceiling flies "
         "every cell (none: the agent is no better than the best non-learned). Its base: the row its env "
         "settings fly with a zero action (what learning adds over it; - where the board has no such row)."
@@ -1063,12 +1063,22 @@ def leaderboard_commands(results: dict) -> str:
     return "\n".join(lines)
 
 
+def _nominal_flights_text(flights: int) -> str:
+    if flights == 1:
+        return "The nominal scenario: one flight a row under the cell's condition (the first draw's noise)."
+    return (
+        f"The nominal scenario: {flights} flights a row under the cell's condition (the first {flights} draws' "
+        "turbulence and noise), its error pooled over them."
+    )
+
+
 def protocol_table(protocol_yaml: dict) -> str:
     """The protocol's definition as the docs show it."""
     lines = [
         f"Version {protocol_yaml['version']}. Every cell: {protocol_yaml['common']}. "
         f"Draws: {protocol_yaml['draws']['episodes']} a cell from seed {protocol_yaml['draws']['test_seed']:,} "
-        f"(validation from {protocol_yaml['draws']['validation_seed']:,}).",
+        f"(validation from {protocol_yaml['draws']['validation_seed']:,}). "
+        f"{_nominal_flights_text(protocol_yaml['draws'].get('nominal_draws', 1))}",
         "",
         "| task | settings |",
         "|---|---|",

@@ -352,19 +352,26 @@ def evaluate_method(
     seed: int = 0,
     trace: int | None = None,
     options: dict | None = None,
+    nominal_draws: int = 1,
 ):
     """The suite's summary of one method on the held-out draws ``seeds`` plus the task's nominal paper
     scenario (``nominal_rms_error_deg``, ``nominal_departures``); returns (summary, records). ``options``
-    (a fault, say) are every draw's and the nominal flight's reset options."""
+    (a fault, say) are every draw's and the nominal flight's reset options. The nominal scenario flies on the
+    nominal aircraft once per seed of the first ``nominal_draws`` draws (each its own turbulence and sensor
+    noise; at most all of them), and its error is the RMS pooled over those flights."""
+    if nominal_draws < 1:
+        raise ValueError(f"nominal_draws must be at least 1, not {nominal_draws}")
     task = scored_task(suite_kwargs)
     records = run_method(method, suite_kwargs, seeds, options=options, trace=trace)
     summary = summarise(records, task, seed=seed)
     nominal_kwargs = {**suite_kwargs, "uncertainty": "none"}
-    # a sequence's nominal flight: the nominal aircraft on the first draw's sequence (no paper scenario)
+    # a sequence's nominal flight: the nominal aircraft on the draw's sequence (no paper scenario)
     nominal_options = dict(options or {}) if task == "sequence" else {**(options or {}), "scenario": "nominal"}
-    nominal = summarise(run_method(method, nominal_kwargs, seeds[:1], options=nominal_options or None), task)
+    flights = run_method(method, nominal_kwargs, seeds[:nominal_draws], options=nominal_options or None)
+    nominal = summarise(flights, task)
     summary["nominal_rms_error_deg"] = nominal["rms_error_deg"]
     summary["nominal_departures"] = nominal["departures"]
+    summary["nominal_episodes"] = len(flights)
     return summary, records
 
 

@@ -35,7 +35,7 @@ def small(tmp_path_factory):
 def test_the_record_names_its_protocol_draws_and_rows(small):
     results, out, run = small
     protocol = B.load_protocol()
-    assert results["protocol"] == B.LATEST_PROTOCOL == "v4" and results["protocol_digest"] == protocol.digest
+    assert results["protocol"] == B.LATEST_PROTOCOL == "v5" and results["protocol_digest"] == protocol.digest
     assert results["episodes"] == 3 and results["seed"] == 1_000_000 and results["protocol_draws"] is False
     assert [c["condition"] for c in results["cells"]] == list(CONDITIONS) == results["conditions"]
     names = set(protocol.non_learned) | {"sac_residual_p_alpha_beta"}
@@ -244,6 +244,8 @@ def test_the_cached_ceiling_mode_flies_no_mpc_and_records_the_cells_it_has(tmp_p
         (["--protocol", "v9"], "protocol"),
         (["--json", "."], "--json"),
         (["--agent", "missing.zip"], "model file not found"),
+        (["--ceiling-from", "missing.json"], "--ceiling-from missing.json"),
+        (["--ceiling-from", "missing.json", "--no-ceiling"], "--ceiling-from"),
     ],
 )
 def test_bad_benchmark_arguments_are_one_line(extra, culprit, tmp_path):
@@ -505,3 +507,90 @@ def test_each_rows_scores_against_the_cells_best_are_its_per_draw_ratios(small):
             np.testing.assert_allclose(m["vs_best_non_learned_scores"], expected, rtol=1e-12, err_msg=name)
             checked += 1
     assert checked > len(results["cells"])
+
+
+def test_protocol_v5_is_v4_with_ten_nominal_flights():
+    """Version 5 flies version 4's cells, draws, rows, ceiling and scoring; only the nominal scenario's flights
+    change, ten a row (one before), never more than the draws flown."""
+    v4, v5 = B.load_protocol("v4"), B.load_protocol("v5")
+    assert v4.digest != v5.digest
+    for field in ("common", "tasks", "conditions", "non_learned", "ceiling", "scoring"):
+        assert getattr(v5, field) == getattr(v4, field), field
+    assert v5.draws == {**v4.draws, "nominal_draws": 10}
+    assert [B.nominal_flights(v4, 100), B.nominal_flights(v5, 100), B.nominal_flights(v5, 3)] == [1, 10, 3]
+
+
+def test_the_nominal_error_pools_the_flights_on_the_first_draws():
+    """Under turbulence and sensor noise the nominal error of ``nominal_draws`` flights is the RMS pooled over
+    the single flights flown one by one on those draws' seeds (pooled by hand here from their records), and
+    one flight is the first draw's."""
+    from inversion_gym.agents.suite import evaluate_method, run_method
+
+    protocol = B.load_protocol()
+    (cell,) = protocol.cells(["phi_theta_beta"], ["real"])
+    method = B._law_method("inversion")
+    seeds = [1_000_000 + i for i in range(4)]
+    pooled, _ = evaluate_method(method, cell.settings, seeds, options=cell.options, nominal_draws=3)
+    nominal = {**cell.settings, "uncertainty": "none"}
+    flights = [run_method(method, nominal, [s], options={"scenario": "nominal"})[0] for s in seeds[:3]]
+    rms = np.array([f.rms_tracked for f in flights])
+    samples = np.array([f.tracked_errors for f in flights], dtype=float)
+    assert np.ptp(rms) > 0.01 * rms.mean()  # the noise draws differ
+    assert pooled["nominal_rms_error_deg"] == pytest.approx(np.sqrt(np.sum(rms**2 * samples) / samples.sum()))
+    assert pooled["nominal_episodes"] == 3 and pooled["nominal_departures"] == 0
+    one, _ = evaluate_method(method, cell.settings, seeds, options=cell.options)
+    assert one["nominal_rms_error_deg"] == pytest.approx(rms[0]) and one["nominal_episodes"] == 1
+    with pytest.raises(ValueError, match="nominal_draws"):
+        evaluate_method(method, cell.settings, seeds, options=cell.options, nominal_draws=0)
+
+
+def _board_with_a_planted_ceiling(tmp_path):
+    """A two-cell board of 2 draws whose ceiling row (the paper's law's numbers, planted in the cache) is on
+    the clean cell alone; returns (protocol, the row planted, the board)."""
+    protocol = B.load_protocol()
+    clean = protocol.cells(["phi_alpha_beta"], ["clean"])[0]
+    seed = int(protocol.draws["test_seed"])
+    row = B.run_cell(B._law_method("inversion"), clean, [seed, seed + 1], protocol.scored_task(clean.task))
+    planted = B._cache_path(tmp_path, "ceiling", clean, "offset_free_mpc", seed, 2, B.ceiling_revision(protocol))
+    planted.parent.mkdir(parents=True, exist_ok=True)
+    planted.write_text(json.dumps(row))
+    kwargs = dict(tasks=["phi_alpha_beta"], conditions=["clean", "real"], episodes=2, workers=1, reps=50)
+    return protocol, row, B.run_benchmark(protocol, [], ceiling="cached", cache=tmp_path, **kwargs), kwargs
+
+
+def test_the_ceiling_rows_of_an_earlier_board_fly_as_flown(tmp_path, monkeypatch):
+    """``ceiling_rows_from`` gives back the row a board recorded, without what the board added to it, and a
+    run given those rows flies no MPC and scores them as the board did."""
+    protocol, row, board, kwargs = _board_with_a_planted_ceiling(tmp_path)
+    rows = B.ceiling_rows_from(board, protocol, board["seed"], board["episodes"])
+    assert list(rows) == ["phi_alpha_beta/clean"] and rows["phi_alpha_beta/clean"] == row
+
+    def no_mpc(*args, **kwargs):
+        raise AssertionError("a run given the ceiling's rows started an MPC flight")
+
+    monkeypatch.setattr(B, "run_ceiling_cell", no_mpc)
+    again = B.run_benchmark(protocol, [], ceiling=True, cache=None, ceiling_rows=rows, **kwargs)
+    was, now = board["cells"][0]["methods"]["offset_free_mpc"], again["cells"][0]["methods"]["offset_free_mpc"]
+    assert (
+        now["normalised_scores"] == was["normalised_scores"]
+        and now["vs_best_non_learned"] == was["vs_best_non_learned"]
+    )
+    assert "offset_free_mpc" not in again["cells"][1]["methods"]
+    assert again["ceiling_revision"] == B.ceiling_revision(protocol)
+
+
+def test_the_ceiling_rows_of_other_draws_or_cells_are_refused(tmp_path):
+    protocol, _, board, _ = _board_with_a_planted_ceiling(tmp_path)
+    with pytest.raises(B.CLIError, match="its draws are 2 from seed 1000000, not 2 from 2000000"):
+        B.ceiling_rows_from(board, protocol, 2_000_000, 2)
+    changed = json.loads(json.dumps(board))
+    changed["cells"][0]["settings"]["spread"] = 0.2
+    with pytest.raises(B.CLIError, match="cell phi_alpha_beta/clean differs"):
+        B.ceiling_rows_from(changed, protocol, board["seed"], 2)
+    changed["ceiling_revision"] = "another"
+    with pytest.raises(B.CLIError, match="other MPC settings"):
+        B.ceiling_rows_from(changed, protocol, board["seed"], 2)
+    for cell in board["cells"]:
+        cell["methods"].pop("offset_free_mpc", None)
+    with pytest.raises(B.CLIError, match="holds no offset_free_mpc row"):
+        B.ceiling_rows_from(board, protocol, board["seed"], 2)

@@ -160,7 +160,9 @@ def _v2_boards() -> dict:
 
 def test_the_v2_record_is_the_v2_rows_of_the_committed_board():
     """The committed board flies every v2 row again: on each cell of both draw sets the v2 record's best row
-    is the best of the board's v2 rows, with the same numbers, bit for bit; but for the compensated incremental
+    is the best of the board's v2 rows, with the same departures and the same mean and median episode RMS to a
+    part in a million (boards flown on other processors differ in the last bits, which a saturated flight can
+    carry to 1e-10: numba compiles for the host's instruction set); but for the compensated incremental
     expert, which v2's board held over four control steps and later boards fly at every step (its numbers
     differ wherever it was the best)."""
     from inversion_gym.agents.benchmark import load_protocol
@@ -179,10 +181,11 @@ def test_the_v2_record_is_the_v2_rows_of_the_committed_board():
             kept = v2[str(board["seed"])][f"{c['task']}/{c['condition']}"]
             row = c["methods"][kept["best_non_learned"]]
             if at_every_step(kept["best_non_learned"]):
-                assert row["mean_episode_rms_error_deg"] != kept["mean_episode_rms_error_deg"]
+                assert row["mean_episode_rms_error_deg"] != pytest.approx(kept["mean_episode_rms_error_deg"], rel=1e-6)
                 continue
-            for key in ("mean_episode_rms_error_deg", "median_episode_rms_error_deg", "departures"):
-                assert row[key] == kept[key], (name, c["task"], c["condition"], key)
+            assert row["departures"] == kept["departures"], (name, c["task"], c["condition"])
+            for key in ("mean_episode_rms_error_deg", "median_episode_rms_error_deg"):
+                assert row[key] == pytest.approx(kept[key], rel=1e-6), (name, c["task"], c["condition"], key)
             ranks = {n: (c["methods"][n]["departures"], c["methods"][n]["mean_episode_rms_error_deg"]) for n in v2_rows}
             assert min(ranks, key=ranks.get) == kept["best_non_learned"], (name, c["task"], c["condition"])
             checked += 1

@@ -152,7 +152,7 @@ def test_protocol_v2_is_v1_with_the_compensated_rows():
     from inversion_gym.agents.benchmark import LATEST_PROTOCOL, load_protocol
 
     v1, v2 = load_protocol("v1"), load_protocol("v2")
-    assert LATEST_PROTOCOL == "v4" and v1.digest != v2.digest
+    assert LATEST_PROTOCOL == "v5" and v1.digest != v2.digest
     for field in ("common", "tasks", "conditions", "draws", "ceiling", "scoring"):
         assert getattr(v2, field) == getattr(v1, field), field
     assert v2.non_learned[: len(v1.non_learned)] == v1.non_learned
