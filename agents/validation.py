@@ -8,10 +8,11 @@ them), and scores it as the benchmark does against each cell's best non-learned 
 *admissible* if in every cell it departs no more often than that cell's best non-learned controller and its
 nominal scenario's error is within 5 % of its base law's (its env settings flown with a zero action, in the
 same run). The run's ``selected_model.zip`` is the admissible candidate with the lowest mean over its
-tasks of the IQM against the best non-learned (with none admissible: the fewest excess departures, then that
-mean); ``selection.json`` records every candidate, its per-task IQMs and 95 % intervals, and its per-cell
-departures beside the best non-learned controller's; ``selection.png`` draws them against the env steps (the
-run's learning curve on the validation draws, redrawn at every candidate).
+tasks of the IQM against the best non-learned (with none admissible: the fewest excess departures, then a
+nominal within 5 % of the base's, then that mean); ``selection.json`` records every candidate, its
+per-task IQMs and 95 % intervals, and its per-cell departures beside the best non-learned controller's;
+``selection.png`` draws them against the env steps (the run's learning curve on the validation draws,
+redrawn at every candidate).
 
 The same selection over the saved checkpoints of a run made without ``select`` (``selection.checkpoints``)::
 
@@ -143,7 +144,13 @@ def learning_curve(record: dict, path: Path):
 
 
 def _rank(summary: dict) -> tuple:
-    return (not summary["admissible"], summary["excess_departures"], summary["criterion"])
+    """Admissible first; then the fewest excess departures, the nominal check passed, the lowest criterion."""
+    return (
+        not summary["admissible"],
+        summary["excess_departures"],
+        not summary["nominal_within_5_percent"],
+        summary["criterion"],
+    )
 
 
 class BenchmarkSelection(BaseCallback):

@@ -147,6 +147,25 @@ def test_a_candidate_departing_more_than_a_cells_best_is_not_admissible():
     assert got["excess_departures"] == 0 and not got["nominal_within_5_percent"] and not got["admissible"]
 
 
+def test_with_none_admissible_a_nominal_above_the_base_ranks_after_the_base():
+    """With no candidate admissible (each departs once beyond a cell's best), the fewest excess departures
+    rank first; among equals one whose nominal is more than 5 % above its base's ranks after the start (the
+    base itself, whose nominal is its own), however low its IQM; an admissible one ranks before both."""
+    from inversion_gym.agents.validation import _rank
+
+    def candidate(steps, excess, nominal_ok, criterion):
+        admissible = excess == 0 and nominal_ok
+        return {"steps": steps, "excess_departures": excess, "nominal_within_5_percent": nominal_ok,
+                "admissible": admissible, "criterion": criterion}  # fmt: skip
+
+    start = candidate(0, 1, True, 1.005)
+    low_but_off_nominal = candidate(250, 1, False, 0.97)
+    more_departures = candidate(100, 2, True, 0.90)
+    admissible = candidate(300, 0, True, 1.2)
+    ranked = sorted([low_but_off_nominal, more_departures, start, admissible], key=_rank)
+    assert [c["steps"] for c in ranked] == [300, 0, 250, 100]
+
+
 def test_every_incremental_recipe_is_its_registered_env():
     """Each incremental agent's recipe trains on its own id, with the id's settings as its env_kwargs (the zip
     records them, and ``gym.make`` of the id flies it)."""
