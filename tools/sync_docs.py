@@ -142,6 +142,9 @@ RENDER = {
     "learning-runs-filtered": lambda: report.learning_runs(
         _load(RESULTS / "learning_runs_filtered.json"), "docs/results/learning_runs_filtered.json"
     ),
+    "learning-runs-v5": lambda: report.learning_runs(
+        _load(RESULTS / "learning_runs_v5.json"), "docs/results/learning_runs_v5.json"
+    ),
     "learning-bases": lambda: report.learning_bases(_load(RESULTS / "learning_bases.json")),
     "learning-runs": lambda: report.learning_runs(_load(RESULTS / "learning_runs.json")),
     "learning-runs-compensated": lambda: report.learning_runs(
