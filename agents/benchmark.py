@@ -5,7 +5,8 @@ the non-learned rows, the accuracy ceiling and the scoring. A *cell* is a task u
 (sub-env i reset with seed ``test_seed + i``; the draws depend on the seed and the cell's settings alone, not on
 the method), every method flown on the same draws and scored against the commanded maneuver by the suite
 (``suite.evaluate_method``), so that every number of a cell is what ``evaluate.py suite`` gives for the same
-method, condition and draws. The nominal paper scenario is flown under the cell's condition too.
+method, condition and draws. The nominal paper scenario is flown under the cell's condition too, on the first
+``draws.nominal_draws`` draws' turbulence and noise (``evaluate.py suite --nominal-draws``).
 
 The normalised score of a draw (``score``) is a method's episode RMS over a reference method's on the same
 draw (the paper's law in the protocol; the best non-learned method in ``vs_best_non_learned``): lower is

@@ -228,6 +228,13 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
         help="also fly agents.IncrementalExpert (INDI-style mismatch canceller; the first agent's "
         "residual settings if given)",
     )
+    suite.add_argument(
+        "--nominal-draws",
+        type=int,
+        default=1,
+        help="fly the nominal scenario on the first N draws' turbulence and noise, its error pooled (default: 1; "
+        "the benchmark's protocol v5 flies 10)",
+    )
     suite.add_argument("--json", metavar="PATH")
     suite.add_argument("--csv", metavar="PATH")
     suite.add_argument("--plots", default="figures", help="folder for the plots (default: figures)")

@@ -220,13 +220,13 @@ def _fault_key(f) -> str:
     return f"{f.type}:{f.surface}:{f.time:g}" + ("" if f.value is None else f":{f.value:g}")
 
 
-def _fly_suite(methods, settings, seeds, faults, seed) -> tuple[dict, dict, dict]:
-    """Every method on the held-out draws, the nominal scenario and each fault: (results, traces, per-episode
-    RMS)."""
+def _fly_suite(methods, settings, seeds, faults, seed, nominal_draws: int = 1) -> tuple[dict, dict, dict]:
+    """Every method on the held-out draws, the nominal scenario (on the first ``nominal_draws`` draws' noise)
+    and each fault: (results, traces, per-episode RMS)."""
     results = {"methods": {}, "faults": {}}
     traces, per_episode = {}, {}
     for m in methods:
-        summary, records = evaluate_method(m, settings, seeds, seed=seed, trace=0)
+        summary, records = evaluate_method(m, settings, seeds, seed=seed, trace=0, nominal_draws=nominal_draws)
         results["methods"][m.name] = summary
         traces[m.name] = records[0].trace
         per_episode[m.name] = episode_rms(records, scored_task(settings)).tolist()
@@ -264,6 +264,8 @@ def check_draws(args) -> None:
 def run_suite(args) -> int:
     """The held-out robustness suite of the baselines and the agents on the same draws."""
     check_draws(args)
+    if not 1 <= args.nominal_draws <= args.episodes:
+        raise CLIError(f"--nominal-draws must be 1 to --episodes ({args.episodes}), got {args.nominal_draws}")
     json_path = output_file(args.json, "--json") if args.json else None
     csv_path = output_file(args.csv, "--csv") if args.csv else None
     plots = None if args.no_plots else output_dir(args.plots, "--plots")
@@ -284,13 +286,14 @@ def run_suite(args) -> int:
     settings = _suite_settings(args, agents)
     methods = _suite_methods(args, agents, settings)
     seeds = [args.seed + i for i in range(args.episodes)]
-    results, traces, per_episode = _fly_suite(methods, settings, seeds, faults, args.seed)
+    results, traces, per_episode = _fly_suite(methods, settings, seeds, faults, args.seed, args.nominal_draws)
     results = {
         "settings": {
             **settings,
             "flown_envelope": _flown_envelope(settings),
             "episodes": args.episodes,
             "seed": args.seed,
+            "nominal_draws": args.nominal_draws,
             "faults": [dataclasses.asdict(f) for f in faults],
         },
         **results,

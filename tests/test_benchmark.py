@@ -52,9 +52,12 @@ def test_the_record_names_its_protocol_draws_and_rows(small):
 
 
 def test_a_cells_numbers_are_the_suites_for_the_same_draws(small, tmp_path):
-    """evaluate.py suite on the same draws, condition and fault gives every number of the cells."""
+    """evaluate.py suite on the same draws, condition and fault gives every number of the cells (the nominal
+    scenario on as many draws as the protocol flies, here all 3)."""
     results, _, _ = small
+    assert results["nominal_draws"] == 3
     flags = ["--task", "p_alpha_beta", "--episodes", 3, "--turbulence", "moderate", "--sensor-noise", "typical"]
+    flags += ["--nominal-draws", 3]
     flags += ["--baseline", "anti_windup+governor", "allocation", "--no-plots", "--agent", P_AGENT]
     flags += ["--faults", "stuck:aileron:2", "floating:elevator:2"]
     run = cli.run("evaluate.py", "suite", *flags, "--json", tmp_path / "s.json")

@@ -279,6 +279,8 @@ def test_foreign_and_damaged_zips_are_refused_before_any_flying(tmp_path):
         (["paper", "--out", __file__], "--out"),
         (["paper", "--no-figures", "--json", "."], "--json"),
         (["suite", "--episodes", "1", "--faults", "stuck:aileron", "stuck:aileron"], "given more than once"),
+        (["suite", "--episodes", "2", "--nominal-draws", "3"], "--nominal-draws"),
+        (["suite", "--episodes", "2", "--nominal-draws", "0"], "--nominal-draws"),
     ],
 )
 def test_evaluate_checks_its_outputs_before_flying(argv, culprit, capsys):
