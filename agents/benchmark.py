@@ -438,7 +438,8 @@ def run_benchmark(
     progress=None,
     reps: int = 2000,
     conditions: list[str] | None = None,
-    ceiling_rows: dict[str, dict] | None = None,
+    ceiling_from: dict | None = None,
+    ceiling_source: str = "the record",
 ) -> dict:
     """Fly the protocol: every cell of ``tasks`` (all by default) with the non-learned rows (the protocol's,
     and ``baselines``; in ``workers`` processes, or in this one with ``workers`` 1), the ceiling where the
@@ -446,14 +447,18 @@ def run_benchmark(
     its cache holds, the record listing them), and each agent ``(name, method, its tasks, the command that
     flies it)`` on its tasks' cells (in this process). ``progress(done, total, what)`` hears each row;
     ``reps`` is the bootstrap's replications; ``conditions`` narrows the cells (development; the record says
-    which were flown); ``ceiling_rows`` (``ceiling_rows_from``) gives the ceiling's rows by cell instead of
-    flying or reading the cache (a cell it lacks is left out). Returns the results record (``evaluate.py
+    which were flown); ``ceiling_from``, an earlier results record (named ``ceiling_source`` in errors), gives
+    the ceiling's rows by cell instead of flying or reading the cache (``ceiling_rows_from``; a cell it lacks is
+    left out). Returns the results record (``evaluate.py
     benchmark --json``)."""
     tasks = list(protocol.tasks) if tasks is None else list(tasks)
     episodes = int(protocol.draws["episodes"]) if episodes is None else int(episodes)
     seed = int(protocol.draws["test_seed"]) if seed is None else int(seed)
     seeds = [seed + i for i in range(episodes)]
     nominal_draws = nominal_flights(protocol, episodes)
+    ceiling_rows = (
+        None if ceiling_from is None else ceiling_rows_from(ceiling_from, protocol, seed, episodes, ceiling_source)
+    )
     rev = code_revision()
     names = list(protocol.non_learned) + [b for b in baselines or [] if b not in protocol.non_learned]
     entries = [Entry(n, None, tuple(tasks), "non_learned") for n in protocol.non_learned]

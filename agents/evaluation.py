@@ -28,7 +28,7 @@ from inversion_gym.plotting import bifurcation_figure, time_history_figure
 from inversion_gym.scenarios import CASE_CONDITIONS, paper_scenarios
 from inversion_gym.simulation import simulate_scenario
 
-from .benchmark import agent_tasks, ceiling_rows_from, load_protocol
+from .benchmark import agent_tasks, load_protocol
 from .benchmark import run_benchmark as fly_protocol
 from .errors import CLIError
 from .expert import InversionExpert
@@ -556,17 +556,11 @@ def run_benchmark(args) -> int:
     md_path = output_file(args.md, "--md") if args.md else None
     plot_path = output_file(args.plot, "--plot") if args.plot else None
     cache = None if args.no_cache else output_dir(args.cache, "--cache")
-    ceiling_rows = None
+    ceiling_from = None
     if args.ceiling_from is not None:
         if args.no_ceiling:
             raise CLIError("--ceiling-from and --no-ceiling exclude each other")
-        ceiling_rows = ceiling_rows_from(
-            _read_board(args.ceiling_from),
-            protocol,
-            int(protocol.draws["test_seed"]) if args.seed is None else args.seed,
-            int(protocol.draws["episodes"]) if episodes is None else episodes,
-            args.ceiling_from,
-        )
+        ceiling_from = _read_board(args.ceiling_from)
     agents = []
     for path, (name, model, meta) in zip(args.agent or [], load_agents(args.agent, args.name), strict=True):
         own = agent_tasks(protocol, meta)
@@ -599,9 +593,10 @@ def run_benchmark(args) -> int:
         progress=progress,
         reps=200 if args.quick else 2000,
         conditions=args.conditions,
-        ceiling_rows=ceiling_rows,
+        ceiling_from=ceiling_from,
+        ceiling_source=args.ceiling_from,
     )
-    if ceiling_rows is not None:
+    if ceiling_from is not None:
         results["ceiling_from"] = str(args.ceiling_from)
     if bar is not None:
         bar.close()

@@ -572,7 +572,7 @@ def test_the_ceiling_rows_of_an_earlier_board_fly_as_flown(tmp_path, monkeypatch
         raise AssertionError("a run given the ceiling's rows started an MPC flight")
 
     monkeypatch.setattr(B, "run_ceiling_cell", no_mpc)
-    again = B.run_benchmark(protocol, [], ceiling=True, cache=None, ceiling_rows=rows, **kwargs)
+    again = B.run_benchmark(protocol, [], ceiling=True, cache=None, ceiling_from=board, **kwargs)
     was, now = board["cells"][0]["methods"]["offset_free_mpc"], again["cells"][0]["methods"]["offset_free_mpc"]
     assert (
         now["normalised_scores"] == was["normalised_scores"]
