@@ -719,3 +719,23 @@ def ceiling_per_cell(results: dict, task: str) -> list[dict]:
                 line[f"{key}_iqm_ci95"] = a["methods"][key]["iqm_ci95"]
         lines.append(line)
     return lines
+
+
+def selector_bound(results: dict, task: str) -> dict:
+    """A bound on switching among the laws: a supervisor that knew, draw by draw, which of the board's
+    non-learned rows flies that draw best. Each draw scores the lowest of every non-learned row's per-draw
+    scores against the cell's best row (``benchmark.score``), and departs only where every row departs.
+    Returns its IQM [95 % CI] over the task's cells (``aggregate``), its median, and per cell its departures
+    beside the best row's; an IQM above 0.8 says no switch among these laws, however chosen, meets the
+    agents' goal on these draws."""
+    scores, departures, cells = {}, {}, []
+    for c in (c for c in results["cells"] if c["task"] == task):
+        best = c["methods"][c["best_non_learned"]]
+        rows = [m for m in c["methods"].values() if m["kind"] == "non_learned"]
+        per_row = [score(m["episode_rms_deg"], m["departed"], best["episode_rms_deg"], best["departed"]) for m in rows]
+        scores[c["condition"]] = np.min(per_row, axis=0)
+        departures[c["condition"]] = int(np.all([m["departed"] for m in rows], axis=0).sum())
+        cells.append({"condition": c["condition"], "departures": (departures[c["condition"]], best["departures"])})
+    agg = aggregate({"x": scores}, {"x": departures}, seed=0)["methods"]["x"]
+    pooled = np.concatenate(list(scores.values()))
+    return {"cells": cells, "iqm": agg["iqm"], "iqm_ci95": agg["iqm_ci95"], "median": float(np.median(pooled))}

@@ -1349,6 +1349,30 @@ def filter_table(first: dict, second: dict, filter_gain) -> str:
     return "\n".join(lines)
 
 
+def selector_table(first: dict, second: dict, selector_bound) -> str:
+    """``selector_bound`` (``benchmark.selector_bound``) of every task on the benchmark's test draws and on a
+    second set."""
+    lines = [
+        "| draws from | task | IQM vs best non-learned [95 % CI] | median | departures: switch (cells' best) |",
+        "|---|---|---|---|---|",
+    ]
+    for results in (first, second):
+        for task in results["aggregates"]["tasks"]:
+            b = selector_bound(results, task)
+            ours, theirs = (sum(c["departures"][i] for c in b["cells"]) for i in (0, 1))
+            lines.append(
+                f"| {results['seed']:,} | {task} | {b['iqm']:.3g} {ci(b['iqm_ci95'])} | {b['median']:.3g} | "
+                f"{ours} ({theirs}) |"
+            )
+    lines.append("")
+    lines.append(
+        f"{first['episodes']} draws a cell; each draw scored by the lowest of every non-learned row's scores against "
+        "the cell's best row, departing only where every row departs. Source: `docs/results/benchmark.json`, "
+        "`docs/results/benchmark_2.json`."
+    )
+    return "\n".join(lines)
+
+
 def ceiling_cells_table(results: dict, ceiling_per_cell) -> str:
     """``ceiling_per_cell`` (``benchmark.ceiling_per_cell``) of every task where the ceiling flew a cell."""
     lines = [

@@ -597,3 +597,41 @@ def test_the_ceiling_rows_of_other_draws_or_cells_are_refused(tmp_path):
         cell["methods"].pop("offset_free_mpc", None)
     with pytest.raises(B.CLIError, match="holds no offset_free_mpc row"):
         B.ceiling_rows_from(board, protocol, board["seed"], 2)
+
+
+def test_the_switch_among_the_laws_scores_each_draw_by_its_best_row():
+    """Two cells of three laws and an agent. Draw by draw the switch scores the lowest of the laws' ratios to
+    the cell's best row (written out here: 10 for a departure, at most 1 where the best row departed), never
+    the agent's, and departs only where all three laws depart; its IQM is scipy's 25 % trimmed mean of those
+    sixteen scores."""
+    best = np.array([1.0, 2.0, 1.0, 4.0, 1.0, 1.0, 2.0, 1.0])
+    a, b = best * np.array([0.5, 1.2, 0.9, 2.0, 3.0, 0.7, 1.1, 0.8]), best * 1.5
+    gone = np.zeros(8, bool)
+    a_gone, b_gone, best_gone = gone.copy(), gone.copy(), gone.copy()
+    a_gone[[1, 4]] = b_gone[[1, 4, 6]] = best_gone[[1, 3]] = True
+    law = {"best": _row(best, best_gone), "a": _row(a, a_gone), "b": _row(b, b_gone)}
+    agent = _row(best * 0.01, gone, kind="agent")
+    cells = [
+        {"task": "t", "condition": "clean", "best_non_learned": "best", "methods": {**law, "me": agent}},
+        {"task": "t", "condition": "real", "best_non_learned": "a", "methods": {"a": law["a"], "b": law["b"]}},
+    ]
+    results = {"cells": cells, "aggregates": {"tasks": {"t": {}}}, "seed": 7, "episodes": 8}
+    clean = [0.5, 10.0, 0.9, 1.0, 1.0, 0.7, 1.0, 0.8]  # draw 1: all three depart; draw 3: the best row departed
+    real = [1.0, 10.0, 1.0, 0.75, 10.0, 1.0, 1.0, 1.0]  # b / a = 1.5 / a's ratios: below 1 on draw 3 only
+    bound = B.selector_bound(results, "t")
+    assert bound["iqm"] == pytest.approx(trim_mean(clean + real, 0.25), rel=1e-12)
+    assert bound["median"] == pytest.approx(np.median(clean + real))
+    assert bound["cells"] == [{"condition": "clean", "departures": (1, 2)}, {"condition": "real", "departures": (2, 2)}]
+    row = report.selector_table(results, results, B.selector_bound).splitlines()[2]
+    assert row.startswith(f"| 7 | t | {trim_mean(clean + real, 0.25):.3g} ")
+
+
+def test_the_switch_among_the_committed_boards_laws_is_no_worse_than_any_one_of_them():
+    """On the committed boards a switch that may fly any non-learned row on each draw scores, by the IQM, no
+    higher than the best single non-learned row of the board's own aggregates, on every task."""
+    for name in ("benchmark.json", "benchmark_2.json"):
+        results = json.loads((ROOT / "docs" / "results" / name).read_text())
+        for task, agg in results["aggregates"]["tasks"].items():
+            rows = agg["vs_best_non_learned"]
+            single = min(v["iqm"] for n, v in rows.items() if results["methods"][n]["kind"] == "non_learned")
+            assert B.selector_bound(results, task)["iqm"] <= single + 1e-12, (name, task)

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from inversion_gym.agents import ledger, report
-from inversion_gym.agents.benchmark import ceiling_per_cell, filter_gain
+from inversion_gym.agents.benchmark import ceiling_per_cell, filter_gain, selector_bound
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
@@ -139,6 +139,7 @@ RENDER = {
     "compensation": lambda: report.compensation_table(_benchmark(), _load(RESULTS / "benchmark_2.json")),
     "bounds-ceiling-cells": lambda: report.ceiling_cells_table(_benchmark(), ceiling_per_cell),
     "bounds-filter": lambda: report.filter_table(_benchmark(), _load(RESULTS / "benchmark_2.json"), filter_gain),
+    "bounds-selector": lambda: report.selector_table(_benchmark(), _load(RESULTS / "benchmark_2.json"), selector_bound),
     "learning-runs-filtered": lambda: report.learning_runs(
         _load(RESULTS / "learning_runs_filtered.json"), "docs/results/learning_runs_filtered.json"
     ),
