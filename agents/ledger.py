@@ -40,14 +40,18 @@ AREAS = (
     "faults",
     "ceiling",
     "hyperparameters",
+    "learning",
 )
-#: The areas of the agents' runs and of the rest; each docs page of the "what was tried" tables and its areas.
+#: The areas of the agents' runs, of the bounds' studies and of the rest; each docs page of the "what was
+#: tried" tables and its areas.
 AGENT_AREAS = ("phi_alpha_beta", "phi_alpha_beta_full_envelope", "phi_theta_beta", "p_alpha_beta")
-LAW_AREAS = tuple(a for a in AREAS if a not in AGENT_AREAS)
+BOUND_AREAS = ("ceiling",)
+LAW_AREAS = tuple(a for a in AREAS if a not in AGENT_AREAS + BOUND_AREAS)
 TRIED_PAGES = {
     "tried.md": LAW_AREAS,
     "tried_agents.md": AGENT_AREAS[:1],
     "tried_tasks.md": AGENT_AREAS[1:],
+    "tried_bounds.md": BOUND_AREAS,
 }
 VERDICTS = ("shipped", "tried", "superseded", "finding")
 _DATE = re.compile(r"\d{4}-\d{2}-\d{2}")

@@ -1176,6 +1176,36 @@ def learning_bases(r: dict) -> str:
     return "\n".join(lines)
 
 
+def learning_objective(r: dict, source: str = "docs/results/learning_objective.json") -> str:
+    """Each run's own objective at its start and at its end: the mean undiscounted episode return over its
+    training conditions' validation draws (and the clean cell's alone), how many conditions it rose in, the
+    mean episode RMS, and on how many draws the return and the RMS moved the same way (the return up where
+    the RMS went down, or the reverse)."""
+    lines = [
+        "| run | return: start, end (change) | clean cell's return | conditions the return rose in | "
+        "mean episode RMS deg: start, end | draws the return and the RMS agree on |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, run in r["runs"].items():
+        conds = run["conditions"]
+        change = 100.0 * (run["return_end"] - run["return_start"]) / abs(run["return_start"])
+        clean = conds["clean"]
+        rose = sum(c["return_end"] > c["return_start"] for c in conds.values())
+        rms = [sum(c[k] for c in conds.values()) / len(conds) for k in ("rms_start", "rms_end")]
+        lines.append(
+            f"| `{name}` | {run['return_start']:.1f}, {run['return_end']:.1f} ({change:+.2f} %) | "
+            f"{clean['return_start']:.1f}, {clean['return_end']:.1f} | {rose} of {len(conds)} | "
+            f"{rms[0]:.3g}, {rms[1]:.3g} | {run['agree']} of {run['compared']} |"
+        )
+    first = next(iter(r["runs"].values()))
+    lines.append("")
+    lines.append(
+        f"Start: the zero residual; end: the model after {first['steps_end']:,} steps; {first['draws']} validation "
+        f"draws a condition from seed {r['validation_seed']:,}, deterministic. Source: `{source}`."
+    )
+    return "\n".join(lines)
+
+
 def learning_runs(r: dict, source: str = "docs/results/learning_runs.json") -> str:
     """Each training run's candidates on the validation draws, as the in-run selection scored them (``source``:
     the runs' ``selection.json`` records); a candidate that scored as the one before it (the actor held during

@@ -349,3 +349,56 @@ def test_each_recipes_header_command_trains_its_own_entry():
         assert list(yaml.safe_load(recipe.read_text())) == [env_id], recipe.name
         checked += 1
     assert checked >= 12
+
+
+def test_the_objective_table_reads_each_runs_start_and_end():
+    """A run of two conditions written out: its return falls by 2 % overall, rises in one condition, and the
+    table says so with the clean cell's return, the mean RMS and the draws the two agree on."""
+    from inversion_gym.agents.report import learning_objective
+
+    def cond(r0, r1, m0, m1):
+        return {"return_start": r0, "return_end": r1, "rms_start": m0, "rms_end": m1}
+
+    run = {
+        "steps_end": 300_000,
+        "draws": 20,
+        "return_start": 200.0,
+        "return_end": 196.0,
+        "agree": 25,
+        "compared": 40,
+        "conditions": {"clean": cond(300.0, 290.0, 0.1, 0.2), "real": cond(100.0, 102.0, 0.3, 0.2)},
+    }
+    text = learning_objective({"validation_seed": 950_000, "runs": {"r/seed1": run}})
+    row = next(line for line in text.splitlines() if line.startswith("| `r/seed1`"))
+    assert row == "| `r/seed1` | 200.0, 196.0 (-2.00 %) | 300.0, 290.0 | 1 of 2 | 0.2, 0.2 | 25 of 40 |"
+    assert "after 300,000 steps; 20 validation draws a condition from seed 950,000" in text
+
+
+def test_the_objective_records_start_is_the_base_laws_return():
+    """The committed record's start of the (p, alpha, beta) recipe (a zero residual) is its base law's: the
+    recipe's env settings of the clean condition flown with a zero action on the same 20 validation draws earn
+    the recorded mean return and mean episode RMS."""
+    from gymnasium.vector import AutoresetMode
+
+    from inversion_gym.envs import ManeuverVectorEnv
+
+    record = json.loads((Path(__file__).resolve().parents[1] / "docs/results/learning_objective.json").read_text())
+    env_id = "InversionGym/PAlphaBetaCompensatedIncrementalReconfigureResidual-v0"
+    hyper = yaml.safe_load((HYPERPARAMS / "sac_compensated_incremental_reconfigure_p_alpha_beta.yml").read_text())
+    entry = dict(hyper[env_id])
+    check_hyperparams(entry)  # "conditions: all" becomes the protocol's names
+    parts = condition_parts(entry)
+    kwargs = {**gym.spec(env_id).kwargs, **parts[0][1]}  # the clean condition's
+    seeds = [record["validation_seed"] + i for i in range(20)]
+    venv = ManeuverVectorEnv(20, autoreset_mode=AutoresetMode.DISABLED, **kwargs)
+    venv.reset(seed=seeds)
+    done, ret, rms = np.zeros(20, bool), np.zeros(20), np.zeros(20)
+    while not done.all():
+        _, r, term, trunc, info = venv.step(np.zeros((20, 3), np.float32))
+        ret += np.where(done, 0.0, r)
+        for i in np.flatnonzero((term | trunc) & ~done):
+            rms[i] = info["rms_error_deg"][i]
+        done |= term | trunc
+    clean = record["runs"]["sac_compensated_incremental_reconfigure_p_alpha_beta/seed1"]["conditions"]["clean"]
+    assert ret.mean() == pytest.approx(clean["return_start"], rel=1e-9)
+    assert rms.mean() == pytest.approx(clean["rms_start"], rel=1e-9)
