@@ -724,7 +724,8 @@ def ceiling_per_cell(results: dict, task: str) -> list[dict]:
 def selector_bound(results: dict, task: str) -> dict:
     """A bound on switching among the laws: a supervisor that knew, draw by draw, which of the board's
     non-learned rows flies that draw best. Each draw scores the lowest of every non-learned row's per-draw
-    scores against the cell's best row (``benchmark.score``), and departs only where every row departs.
+    scores against the cell's best row (the board's ``vs_best_non_learned_scores``, scored with the protocol's
+    cap and floor), and departs only where every row departs.
     Returns its IQM [95 % CI] over the task's cells (``aggregate``), its median, and per cell its departures
     beside the best row's; an IQM above 0.8 says no switch among these laws, however chosen, meets the
     agents' goal on these draws."""
@@ -732,8 +733,7 @@ def selector_bound(results: dict, task: str) -> dict:
     for c in (c for c in results["cells"] if c["task"] == task):
         best = c["methods"][c["best_non_learned"]]
         rows = [m for m in c["methods"].values() if m["kind"] == "non_learned"]
-        per_row = [score(m["episode_rms_deg"], m["departed"], best["episode_rms_deg"], best["departed"]) for m in rows]
-        scores[c["condition"]] = np.min(per_row, axis=0)
+        scores[c["condition"]] = np.min([m["vs_best_non_learned_scores"] for m in rows], axis=0)
         departures[c["condition"]] = int(np.all([m["departed"] for m in rows], axis=0).sum())
         cells.append({"condition": c["condition"], "departures": (departures[c["condition"]], best["departures"])})
     agg = aggregate({"x": scores}, {"x": departures}, seed=0)["methods"]["x"]

@@ -600,21 +600,38 @@ def test_the_ceiling_rows_of_other_draws_or_cells_are_refused(tmp_path):
 
 
 def test_the_switch_among_the_laws_scores_each_draw_by_its_best_row():
-    """Two cells of three laws and an agent. Draw by draw the switch scores the lowest of the laws' ratios to
-    the cell's best row (written out here: 10 for a departure, at most 1 where the best row departed), never
-    the agent's, and departs only where all three laws depart; its IQM is scipy's 25 % trimmed mean of those
-    sixteen scores."""
+    """Two cells of three laws and an agent. Draw by draw the switch scores the lowest of the laws' scores
+    against the cell's best row (written out here: 10 for a departure, at most 1 where the best row departed),
+    never the agent's, and departs only where all three laws depart; its IQM is scipy's 25 % trimmed mean of
+    those sixteen scores."""
     best = np.array([1.0, 2.0, 1.0, 4.0, 1.0, 1.0, 2.0, 1.0])
     a, b = best * np.array([0.5, 1.2, 0.9, 2.0, 3.0, 0.7, 1.1, 0.8]), best * 1.5
     gone = np.zeros(8, bool)
     a_gone, b_gone, best_gone = gone.copy(), gone.copy(), gone.copy()
     a_gone[[1, 4]] = b_gone[[1, 4, 6]] = best_gone[[1, 3]] = True
-    law = {"best": _row(best, best_gone), "a": _row(a, a_gone), "b": _row(b, b_gone)}
-    agent = _row(best * 0.01, gone, kind="agent")
+
+    def scored(rms, departed, vs_best):  # a board row with its scores against the cell's best, by hand
+        return {**_row(rms, departed), "vs_best_non_learned_scores": vs_best}
+
+    law = {
+        "best": scored(best, best_gone, [1, 10, 1, 10, 1, 1, 1, 1]),
+        "a": scored(a, a_gone, [0.5, 10, 0.9, 1, 10, 0.7, 1.1, 0.8]),
+        "b": scored(b, b_gone, [1.5, 10, 1.5, 1, 10, 1.5, 10, 1.5]),
+    }
+    agent = {**_row(best * 0.01, gone, kind="agent"), "vs_best_non_learned_scores": [0.01] * 8}
+    real_rows = {  # a is the best row: b flies 1.5 / a's ratios, at most 1 where a departed (draws 1 and 4)
+        "a": scored(a, a_gone, [1, 10, 1, 1, 10, 1, 1, 1]),
+        "b": scored(b, b_gone, [3, 10, 1.5 / 0.9, 0.75, 10, 1.5 / 0.7, 10, 1.875]),
+    }
     cells = [
         {"task": "t", "condition": "clean", "best_non_learned": "best", "methods": {**law, "me": agent}},
-        {"task": "t", "condition": "real", "best_non_learned": "a", "methods": {"a": law["a"], "b": law["b"]}},
+        {"task": "t", "condition": "real", "best_non_learned": "a", "methods": real_rows},
     ]
+    for cell in cells:  # the scores written out are the board's (benchmark.score against the cell's best)
+        ref = cell["methods"][cell["best_non_learned"]]
+        for m in (m for m in cell["methods"].values() if m["kind"] == "non_learned"):
+            by_score = B.score(m["episode_rms_deg"], m["departed"], ref["episode_rms_deg"], ref["departed"])
+            assert by_score == pytest.approx(m["vs_best_non_learned_scores"], rel=1e-12)
     results = {"cells": cells, "aggregates": {"tasks": {"t": {}}}, "seed": 7, "episodes": 8}
     clean = [0.5, 10.0, 0.9, 1.0, 1.0, 0.7, 1.0, 0.8]  # draw 1: all three depart; draw 3: the best row departed
     real = [1.0, 10.0, 1.0, 0.75, 10.0, 1.0, 1.0, 1.0]  # b / a = 1.5 / a's ratios: below 1 on draw 3 only
