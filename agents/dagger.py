@@ -12,14 +12,18 @@ zip of each iteration is kept (``student_<k>.zip``), with the env settings the s
 ``history.json`` and the labels (``data.npz``).
 
 With ``law_skip`` the student's actor outputs the surface commands and subtracts the law's
-(``skip.LawSkipSACPolicy``). ``train_envelope`` draws the new training maneuvers from a part of the
-envelope; the student's zip and its validation keep the env's default. ``resume`` continues an earlier
-run's folder (its last student flies, its labels are kept); with ``refit`` a fresh student is first fitted
-on the resumed labels (``REFIT_SCHEDULE``), for example to change its architecture.
+(``skip.LawSkipSACPolicy``). ``conditions`` (the benchmark protocol's condition names, or ``all``)
+flies training draw k under condition k modulo their number (its turbulence, sensor noise and fault, as a
+recipe's ``conditions``: ``experiment.condition_parts``), the teacher still labelling from the true state, and
+validates the student on ``validation_episodes`` draws of each. ``train_envelope`` draws the new training
+maneuvers from a part of the envelope; the student's zip and its validation keep the env's default.
+``resume`` continues an earlier run's folder (its last student flies, its labels are kept); with ``refit`` a
+fresh student is first fitted on the resumed labels (``REFIT_SCHEDULE``), for example to change its
+architecture.
 
     python -m inversion_gym.agents.dagger --out logs/dagger [--iterations 5] [--episodes 64] [--workers 2]
         [--observe-command] [--teacher-share P] [--law-skip] [--resume DIR [--refit]]
-        [--train-envelope KEY:[LO,HI] ...]
+        [--train-envelope KEY:[LO,HI] ...] [--conditions all | NAME ...]
 """
 
 from __future__ import annotations
@@ -54,6 +58,8 @@ __all__ = [
     "ENV_KWARGS",
     "COMMAND_KWARGS",
     "DAggerConfig",
+    "resolve_conditions",
+    "validate_conditions",
     "teacher_episode",
     "validate",
     "new_student",
@@ -105,10 +111,35 @@ class DAggerConfig:
     law_skip: bool = False
     train_envelope: dict | None = None
     refit: bool = False
+    conditions: tuple[str, ...] | None = None
 
     @property
     def env_kwargs(self) -> dict:
         return COMMAND_KWARGS if self.observe_command else ENV_KWARGS
+
+    def condition_kwargs(self) -> dict[str, dict]:
+        """Each condition's env settings (the student's, with the condition's), in order; without
+        ``conditions`` the student's own under the name ``clean``."""
+        if self.conditions is None:
+            return {"clean": self.env_kwargs}
+        from .experiment import condition_parts
+
+        hyper = {"conditions": list(self.conditions), "n_envs": len(self.conditions), "env_kwargs": self.env_kwargs}
+        return dict(zip(self.conditions, (kwargs for _, kwargs in condition_parts(hyper)), strict=True))
+
+
+def resolve_conditions(names) -> tuple[str, ...] | None:
+    """``all`` or protocol condition names as a tuple of names (None stays None); an unknown name is refused."""
+    if names is None:
+        return None
+    from .benchmark import load_protocol
+
+    valid = list(load_protocol().conditions)
+    names = valid if list(names) == ["all"] else list(names)
+    wrong = [n for n in names if n not in valid]
+    if wrong or not names:
+        raise CLIError(f"conditions: unknown condition(s) {wrong}; the protocol's are {valid}")
+    return tuple(names)
 
 
 def episode_rms(info) -> float:
@@ -183,6 +214,26 @@ def validate(path, episodes: int, env_kwargs=ENV_KWARGS) -> dict:
     }
 
 
+def _validate_job(job) -> dict:
+    return validate(*job)
+
+
+def validate_conditions(pool, path, config: DAggerConfig) -> dict:
+    """The student alone on ``validation_episodes`` validation draws of each condition, side by side in
+    ``pool``: each condition's ``validate`` record, and over them all the mean and median episode RMS and the
+    departures (``pooled``)."""
+    kwargs = config.condition_kwargs()
+    records = pool.map(_validate_job, [(path, config.validation_episodes, kw) for kw in kwargs.values()])
+    rms = [r for record in records for r in record["per_episode"]]
+    pooled = {
+        "mean_episode_rms_deg": float(np.mean(rms)),
+        "median_episode_rms_deg": float(np.median(rms)),
+        "departures": int(sum(r["departures"] for r in records)),
+        "per_episode": rms,
+    }
+    return {"pooled": pooled, **dict(zip(kwargs, records, strict=True))}
+
+
 def new_student(seed: int, net_arch, env_kwargs=ENV_KWARGS, law_skip: bool = False):
     """A SAC model for the student (``law_skip``: ``skip.LawSkipSACPolicy``, whose actor outputs the surface
     commands and subtracts the law's, with the gain limits / residual scale)."""
@@ -243,6 +294,7 @@ def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = config.env_kwargs
+    flown_kwargs = list(config.condition_kwargs().values())
     model = new_student(config.seed, config.net_arch, env_kwargs, config.law_skip)
     xs, ys, history, student, first = [], [], [], None, 0
     if resume is not None:
@@ -266,7 +318,10 @@ def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None)
             start = time.perf_counter()
             seeds = range(TRAIN_SEED + it * 10_000, TRAIN_SEED + it * 10_000 + config.episodes)
             student_flew = student
-            jobs = [(s, student, env_kwargs, config.teacher_share, config.train_envelope) for s in seeds]
+            jobs = [
+                (s, student, flown_kwargs[k % len(flown_kwargs)], config.teacher_share, config.train_envelope)
+                for k, s in enumerate(seeds)
+            ]
             flights = pool.map(teacher_episode, jobs)
             xs += [f[0] for f in flights]
             ys += [f[1] for f in flights]
@@ -284,7 +339,8 @@ def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None)
             model.save(student)
             with atomic_file(out / "data.npz") as tmp:
                 np.savez_compressed(tmp, observations=np.concatenate(xs), labels=np.concatenate(ys))
-            val = validate(student, config.validation_episodes, env_kwargs)
+            checks = validate_conditions(pool, student, config)
+            val = checks["pooled"]
             flown_by = "teacher" if student_flew is None else ("mixture" if config.teacher_share else "student")
             row = {
                 "iteration": it,
@@ -298,6 +354,12 @@ def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None)
                 "total_s": time.perf_counter() - start,
                 "validation": {k: v for k, v in val.items() if k != "per_episode"},
             }
+            if config.conditions is not None:
+                row["validation_conditions"] = {
+                    name: {k: v for k, v in rec.items() if k != "per_episode"}
+                    for name, rec in checks.items()
+                    if name != "pooled"
+                }
             history.append({**row, "validation_per_episode": val["per_episode"]})
             print(row, flush=True)
             _write_history(out, config, history)
@@ -326,6 +388,9 @@ def main(argv=None) -> int:
     parser.add_argument("--train-envelope", nargs="+", default=None, metavar="KEY:[LO,HI]")
     parser.add_argument("--resume", default=None, metavar="DIR", help="continue an earlier run's folder")
     parser.add_argument("--refit", action="store_true", help="with --resume: fit a fresh student first")
+    parser.add_argument(
+        "--conditions", nargs="+", default=None, metavar="NAME", help="fly the protocol's conditions (all, or names)"
+    )
     args = parser.parse_args(argv)
     try:
         envelope = parse_kv(args.train_envelope, "--train-envelope") if args.train_envelope else None
@@ -343,6 +408,7 @@ def main(argv=None) -> int:
             law_skip=args.law_skip,
             train_envelope=envelope,
             refit=args.refit,
+            conditions=resolve_conditions(args.conditions),
         )
         run(config, args.out, args.resume)
     except CLIError as exc:

@@ -189,3 +189,78 @@ def test_an_ensemble_flies_the_mean_of_its_students_actions(tmp_path):
         ensemble.ensemble_students([str(paths[0]), str(tmp_path / "plain.zip")], tmp_path / "bad.zip")
     assert "plain.zip" in str(exc.value) and "law-skip" in str(exc.value) and "\n" not in str(exc.value)
     assert not (tmp_path / "bad.zip").exists()
+
+
+class _InProcess:
+    """A pool that maps in this process: the test's module is not importable by a worker."""
+
+    def __init__(self, workers):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    map = staticmethod(lambda f, jobs: list(map(f, jobs)))
+
+
+def test_conditions_fly_the_protocols_settings_in_turn(tmp_path, monkeypatch):
+    """``conditions``: training draw k flies condition k modulo their number with that condition's turbulence,
+    sensor noise and fault as the protocol file writes them (read here with PyYAML), on the student's own
+    settings; the student is validated on each condition, and the pooled departures are their sum."""
+    import json
+    from pathlib import Path
+
+    import yaml
+    from inversion_gym.agents import benchmark
+
+    protocols = Path(benchmark.__file__).with_name("protocols")
+    protocol = yaml.safe_load(protocols.joinpath(f"{benchmark.LATEST_PROTOCOL}.yml").read_text())
+    names = ("clean", "stuck_aileron", "severe")
+    kwargs = {**distill.COMMAND_KWARGS, "duration": 0.2}
+    monkeypatch.setattr(distill, "COMMAND_KWARGS", kwargs)
+    monkeypatch.setattr(distill, "Pool", _InProcess)
+    flown = []
+    real_episode = distill.teacher_episode
+
+    def recording(job):
+        flown.append(job)
+        return real_episode(job)
+
+    monkeypatch.setattr(distill, "teacher_episode", recording)
+    config = distill.DAggerConfig(
+        iterations=1, episodes=5, workers=1, epochs=1, net_arch=(16, 16), validation_episodes=2,
+        observe_command=True, conditions=distill.resolve_conditions(names),
+    )  # fmt: skip
+    distill.run(config, tmp_path / "out")
+    assert [job[0] for job in flown] == list(range(distill.TRAIN_SEED, distill.TRAIN_SEED + 5))
+    for k, job in enumerate(flown):
+        spec = protocol["conditions"][names[k % 3]]
+        expected = {**kwargs, **(spec.get("env") or {})}
+        if spec.get("fault"):
+            expected["fault"] = spec["fault"]
+        assert job[2] == expected, (k, job[2])
+    assert flown[1][2]["fault"] == "stuck:aileron:2" and "fault" not in flown[0][2]
+    row = json.loads((tmp_path / "out" / "history.json").read_text())["iterations"][-1]
+    assert list(row["validation_conditions"]) == list(names)
+    assert row["validation"]["departures"] == sum(v["departures"] for v in row["validation_conditions"].values())
+    assert len(row["validation_per_episode"]) == 2 * len(names)
+
+
+def test_conditions_all_and_a_wrong_name(capsys):
+    """``all`` is every condition of the protocol file in its order; an unknown name is refused in one line
+    that names it, before any flight."""
+    from pathlib import Path
+
+    import yaml
+    from inversion_gym.agents import benchmark
+
+    protocols = Path(benchmark.__file__).with_name("protocols")
+    protocol = yaml.safe_load(protocols.joinpath(f"{benchmark.LATEST_PROTOCOL}.yml").read_text())
+    assert distill.resolve_conditions(["all"]) == tuple(protocol["conditions"])
+    assert distill.resolve_conditions(None) is None
+    assert distill.main(["--out", "unused", "--conditions", "clean", "stuck_flap"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "stuck_flap" in err[0] and "conditions" in err[0], err
