@@ -269,17 +269,29 @@ def _refit(model, xs, ys, config: DAggerConfig, out: Path, iteration: int) -> di
         losses = behaviour_clone(model, x, y, epochs=epochs, learning_rate=lr, seed=config.seed + epochs)
     path = out / f"student_{iteration}_refit.zip"
     model.save(path)
-    val = validate(str(path), config.validation_episodes, config.env_kwargs)
+    with Pool(config.workers) as pool:
+        checks = validate_conditions(pool, str(path), config)
     row = {
         "iteration": iteration,
         "flown_by": "refit",
         "samples": len(x),
         "final_bc_mse": losses[-1],
         "total_s": time.perf_counter() - start,
-        "validation": {k: v for k, v in val.items() if k != "per_episode"},
     }
+    return _with_validation(row, checks, config)
+
+
+def _with_validation(row: dict, checks: dict, config: DAggerConfig) -> dict:
+    """The history row with its validation (``validate_conditions``' record): pooled, per condition where the
+    run flies conditions, and the pooled episodes' RMS; the row without the episodes is printed."""
+    row = {**row, "validation": {k: v for k, v in checks["pooled"].items() if k != "per_episode"}}
+    if config.conditions is not None:
+        per_condition = {name: rec for name, rec in checks.items() if name != "pooled"}
+        row["validation_conditions"] = {
+            name: {k: v for k, v in rec.items() if k != "per_episode"} for name, rec in per_condition.items()
+        }
     print(row, flush=True)
-    return {**row, "validation_per_episode": val["per_episode"]}
+    return {**row, "validation_per_episode": checks["pooled"]["per_episode"]}
 
 
 def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None) -> list[dict]:
@@ -340,7 +352,6 @@ def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None)
             with atomic_file(out / "data.npz") as tmp:
                 np.savez_compressed(tmp, observations=np.concatenate(xs), labels=np.concatenate(ys))
             checks = validate_conditions(pool, student, config)
-            val = checks["pooled"]
             flown_by = "teacher" if student_flew is None else ("mixture" if config.teacher_share else "student")
             row = {
                 "iteration": it,
@@ -352,16 +363,8 @@ def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None)
                 "final_bc_mse": losses[-1],
                 "collect_s": collect,
                 "total_s": time.perf_counter() - start,
-                "validation": {k: v for k, v in val.items() if k != "per_episode"},
             }
-            if config.conditions is not None:
-                row["validation_conditions"] = {
-                    name: {k: v for k, v in rec.items() if k != "per_episode"}
-                    for name, rec in checks.items()
-                    if name != "pooled"
-                }
-            history.append({**row, "validation_per_episode": val["per_episode"]})
-            print(row, flush=True)
+            history.append(_with_validation(row, checks, config))
             _write_history(out, config, history)
     return history
 

@@ -210,6 +210,7 @@ def test_conditions_fly_the_protocols_settings_in_turn(tmp_path, monkeypatch):
     """``conditions``: training draw k flies condition k modulo their number with that condition's turbulence,
     sensor noise and fault as the protocol file writes them (read here with PyYAML), on the student's own
     settings; the student is validated on each condition, and the pooled departures are their sum."""
+    import dataclasses
     import json
     from pathlib import Path
 
@@ -247,6 +248,10 @@ def test_conditions_fly_the_protocols_settings_in_turn(tmp_path, monkeypatch):
     assert list(row["validation_conditions"]) == list(names)
     assert row["validation"]["departures"] == sum(v["departures"] for v in row["validation_conditions"].values())
     assert len(row["validation_per_episode"]) == 2 * len(names)
+    refit = dataclasses.replace(config, iterations=0, refit=True, law_skip=True)
+    distill.run(refit, tmp_path / "refit", resume=tmp_path / "out")  # a refit is validated the same way
+    row = json.loads((tmp_path / "refit" / "history.json").read_text())["iterations"][-1]
+    assert row["flown_by"] == "refit" and list(row["validation_conditions"]) == list(names)
 
 
 def test_conditions_all_and_a_wrong_name(capsys):
