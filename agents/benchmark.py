@@ -68,6 +68,7 @@ __all__ = [
     "Protocol",
     "Cell",
     "load_protocol",
+    "condition_parts",
     "score",
     "run_cell",
     "run_ceiling_cell",
@@ -171,6 +172,25 @@ def load_protocol(version: str = LATEST_PROTOCOL) -> Protocol:
         EnvConfig(**cell.settings)
         cell.options  # noqa: B018  (the fault parses)
     return protocol
+
+
+def condition_parts(hyper) -> list[tuple[int, dict]] | None:
+    """With ``conditions``: each benchmark condition's share of the training envs and its env settings (the
+    run's, with the condition's turbulence, sensors and fault, then its ``condition_env_kwargs``), else None."""
+    names = hyper.get("conditions")
+    if not names:
+        return None
+    protocol = load_protocol()
+    share = hyper["n_envs"] // len(names)
+    parts = []
+    for name in names:
+        spec = protocol.conditions[name]
+        kwargs = {**hyper["env_kwargs"], **(spec.get("env") or {})}
+        if spec.get("fault"):
+            kwargs["fault"] = spec["fault"]
+        kwargs.update((hyper.get("condition_env_kwargs") or {}).get(name) or {})
+        parts.append((share, kwargs))
+    return parts
 
 
 def nominal_flights(protocol: Protocol, episodes: int) -> int:

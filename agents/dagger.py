@@ -14,7 +14,7 @@ zip of each iteration is kept (``student_<k>.zip``), with the env settings the s
 With ``law_skip`` the student's actor outputs the surface commands and subtracts the law's
 (``skip.LawSkipSACPolicy``). ``conditions`` (the benchmark protocol's condition names, or ``all``)
 flies training draw k under condition k modulo their number (its turbulence, sensor noise and fault, as a
-recipe's ``conditions``: ``experiment.condition_parts``), the teacher still labelling from the true state, and
+recipe's ``conditions``: ``benchmark.condition_parts``), the teacher still labelling from the true state, and
 validates the student on ``validation_episodes`` draws of each. ``train_envelope`` draws the new training
 maneuvers from a part of the envelope; the student's zip and its validation keep the env's default.
 ``resume`` continues an earlier run's folder (its last student flies, its labels are kept); with ``refit`` a
@@ -43,6 +43,7 @@ import torch
 from inversion_gym.envs.config import EnvConfig
 
 from .bc import behaviour_clone
+from .benchmark import condition_parts, load_protocol
 from .errors import CLIError
 from .files import atomic_file, write_text_atomic
 from .loading import load_agent
@@ -122,8 +123,6 @@ class DAggerConfig:
         ``conditions`` the student's own under the name ``clean``."""
         if self.conditions is None:
             return {"clean": self.env_kwargs}
-        from .experiment import condition_parts
-
         hyper = {"conditions": list(self.conditions), "n_envs": len(self.conditions), "env_kwargs": self.env_kwargs}
         return dict(zip(self.conditions, (kwargs for _, kwargs in condition_parts(hyper)), strict=True))
 
@@ -132,8 +131,6 @@ def resolve_conditions(names) -> tuple[str, ...] | None:
     """``all`` or protocol condition names as a tuple of names (None stays None); an unknown name is refused."""
     if names is None:
         return None
-    from .benchmark import load_protocol
-
     valid = list(load_protocol().conditions)
     names = valid if list(names) == ["all"] else list(names)
     wrong = [n for n in names if n not in valid]

@@ -36,6 +36,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 from inversion_gym.envs.sb3 import make_sb3_concat_env, make_sb3_vec_env
 
 from .bc import ExpertAnchor, behaviour_clone, collect_expert_data
+from .benchmark import condition_parts
 from .checkpoints import ResumableEvalCallback, deferred_signals, load_history
 from .errors import CLIError
 from .files import output_dir, write_bytes_atomic, write_text_atomic
@@ -254,27 +255,6 @@ def setup_hyperparams(args, resume: Path | None, config: dict | None = None) -> 
     hyper.update({"n_timesteps": n_timesteps, "n_envs": n_envs, "env_kwargs": env_kwargs})
     check_hyperparams(hyper)
     return hyper
-
-
-def condition_parts(hyper) -> list[tuple[int, dict]] | None:
-    """With ``conditions``: each benchmark condition's share of the training envs and its env settings (the
-    run's, with the condition's turbulence, sensors and fault, then its ``condition_env_kwargs``), else None."""
-    names = hyper.get("conditions")
-    if not names:
-        return None
-    from .benchmark import load_protocol
-
-    protocol = load_protocol()
-    share = hyper["n_envs"] // len(names)
-    parts = []
-    for name in names:
-        spec = protocol.conditions[name]
-        kwargs = {**hyper["env_kwargs"], **(spec.get("env") or {})}
-        if spec.get("fault"):
-            kwargs["fault"] = spec["fault"]
-        kwargs.update((hyper.get("condition_env_kwargs") or {}).get(name) or {})
-        parts.append((share, kwargs))
-    return parts
 
 
 def create_envs(args, hyper):

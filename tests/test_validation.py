@@ -7,9 +7,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
-from inversion_gym.agents.benchmark import load_protocol
+from inversion_gym.agents.benchmark import condition_parts, load_protocol
 from inversion_gym.agents.errors import CLIError
-from inversion_gym.agents.experiment import condition_parts
 from inversion_gym.agents.hyperparams import HYPERPARAMS, check_hyperparams
 from inversion_gym.agents.validation import base_method_name, learning_curve, summarise_candidate
 
