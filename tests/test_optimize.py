@@ -137,8 +137,10 @@ def test_two_workers_share_a_postgresql_study_and_the_password_is_never_shown(tm
     for path in tmp_path.rglob("*"):
         if path.is_file():
             assert PASSWORD.encode() not in path.read_bytes(), path
-    trials = json.loads((folders[0] / "trials.json").read_text())
-    assert {t["number"] for t in trials} == set(numbers)
+    # each worker's report is the study as it stood when that worker finished: the one that finished last saw
+    # every trial, the other no trial the study does not hold
+    reported = [{t["number"] for t in json.loads((f / "trials.json").read_text())} for f in folders]
+    assert set(numbers) in reported and all(r <= set(numbers) for r in reported), reported
 
 
 @pytest.mark.parametrize(
