@@ -137,20 +137,8 @@ def test_an_iteration_records_the_training_envelope_it_drew_from(tmp_path, monke
     default envelope), so that a run resumed with another envelope stays readable."""
     import json
 
-    class InProcess:  # the flights in this process: the test's module is not importable by a worker
-        def __init__(self, workers):
-            pass
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-
-        map = staticmethod(lambda f, jobs: list(map(f, jobs)))
-
     monkeypatch.setattr(distill, "COMMAND_KWARGS", {**distill.COMMAND_KWARGS, "duration": 0.2})
-    monkeypatch.setattr(distill, "Pool", InProcess)
+    monkeypatch.setattr(distill, "Pool", _InProcess)
     argv = ["--out", str(tmp_path / "out"), "--observe-command", "--iterations", "1"]
     argv += ["--episodes", "1", "--workers", "1", "--validation-episodes", "1", "--epochs", "1"]
     argv += ["--net-arch", "16", "16", "--train-envelope", "lambda_c:[2.5,2.6]"]
