@@ -780,3 +780,53 @@ def selector_bound(results: dict, task: str, with_ceiling: bool = False) -> dict
     agg = aggregate({"x": scores}, {"x": departures}, seed=0)["methods"]["x"]
     pooled = np.concatenate(list(scores.values()))
     return {"cells": cells, "iqm": agg["iqm"], "iqm_ci95": agg["iqm_ci95"], "median": float(np.median(pooled))}
+
+
+def _best_row(cell: dict) -> str:
+    """A cell's best non-learned row as the board picks it: fewest departures, then the lowest mean episode
+    RMS, the first in the record's order on a tie."""
+    rows = {n: m for n, m in cell["methods"].items() if m["kind"] == "non_learned"}
+    return min(rows, key=lambda n: (rows[n]["departures"], rows[n]["mean_episode_rms_error_deg"]))
+
+
+def condition_switch_bound(chosen_on: dict, scored_on: dict, task: str) -> dict:
+    """What the goal's comparator owes to being chosen on the draws it is scored on: a supervisor that knew
+    each draw's condition and flew that cell's best non-learned row as picked on another set of draws
+    (``chosen_on``'s), scored on ``scored_on``'s draws against the best row picked there, as an agent is
+    (``vs_best_non_learned_scores``; the goal's checks of departures and mean per cell). Returns its IQM
+    [95 % CI] over the task's cells (``aggregate``) and per cell the row flown, whether it is the scored
+    set's best, its departures and mean beside that best row's; cells departing more or with a higher
+    mean than the best row show what the goal's per-cell checks ask beyond the draws' noise."""
+    if chosen_on.get("protocol_digest") != scored_on.get("protocol_digest"):
+        raise CLIError(
+            f"condition switch: the two boards fly other protocols "
+            f"({chosen_on.get('protocol_digest')} and {scored_on.get('protocol_digest')})"
+        )
+    if chosen_on.get("seed") == scored_on.get("seed"):
+        raise CLIError(f"condition switch: both boards fly the draws from seed {scored_on.get('seed')}")
+    chosen = {c["condition"]: c for c in chosen_on["cells"] if c["task"] == task}
+    scores, departures, cells = {}, {}, []
+    for c in (c for c in scored_on["cells"] if c["task"] == task):
+        if c["condition"] not in chosen:
+            raise CLIError(f"condition switch: the choosing board has no cell {task}/{c['condition']}")
+        name = _best_row(chosen[c["condition"]])
+        row, best = c["methods"][name], c["methods"][c["best_non_learned"]]
+        scores[c["condition"]] = np.asarray(row["vs_best_non_learned_scores"], dtype=float)
+        departures[c["condition"]] = int(row["departures"])
+        cells.append(
+            {
+                "condition": c["condition"],
+                "row": name,
+                "is_best": name == c["best_non_learned"],
+                "departures": (int(row["departures"]), int(best["departures"])),
+                "mean": (row["mean_episode_rms_error_deg"], best["mean_episode_rms_error_deg"]),
+            }
+        )
+    agg = aggregate({"x": scores}, {"x": departures}, seed=0)["methods"]["x"]
+    return {
+        "cells": cells,
+        "iqm": agg["iqm"],
+        "iqm_ci95": agg["iqm_ci95"],
+        "departing_more": [c["condition"] for c in cells if c["departures"][0] > c["departures"][1]],
+        "higher_mean": [c["condition"] for c in cells if c["mean"][0] > c["mean"][1]],
+    }

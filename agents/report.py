@@ -1459,6 +1459,51 @@ def selector_table(first: dict, second: dict, selector_bound) -> str:
     return "\n".join(lines)
 
 
+def condition_switch_table(first: dict, second: dict, condition_switch_bound) -> str:
+    """``condition_switch_bound`` (``benchmark.condition_switch_bound``) of every task, chosen on each board and
+    scored on the other, beside the task's best agent on the scored board (by its IQM against each cell's
+    best): the cells where each departs more often than the cell's best row, and where its mean is higher."""
+    lines = [
+        "| rows chosen on | scored on | task | IQM vs best non-learned [95 % CI] | cells flying another row | "
+        "cells departing more | cells with a higher mean (largest ratio) | best agent: departing more, "
+        "higher mean |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for chosen, scored in ((second, first), (first, second)):
+        for task, agg in scored["aggregates"]["tasks"].items():
+            b = condition_switch_bound(chosen, scored, task)
+            other = sum(not c["is_best"] for c in b["cells"])
+            ratio = max((c["mean"][0] / c["mean"][1] for c in b["cells"] if c["mean"][1] > 0), default=1.0)
+            more = ", ".join(
+                f"{c['condition']} {c['departures'][0]} ({c['departures'][1]})"
+                for c in b["cells"]
+                if c["condition"] in b["departing_more"]
+            )
+            agents = [n for n in agg["vs_best_non_learned"] if scored["methods"][n]["kind"] == "agent"]
+            agent = min(agents, key=lambda n: agg["vs_best_non_learned"][n]["iqm"]) if agents else None
+            cells = [c for c in scored["cells"] if c["task"] == task]
+            mine = (
+                "-"
+                if agent is None
+                else f"{sum(worse_than_best(c, agent, 'departures') for c in cells)}, "
+                f"{sum(worse_than_best(c, agent, 'mean_episode_rms_error_deg') for c in cells)}"
+            )
+            lines.append(
+                f"| {chosen['seed']:,} | {scored['seed']:,} | {task} | {b['iqm']:.4g} "
+                f"[{b['iqm_ci95'][0]:.4g}, {b['iqm_ci95'][1]:.4g}] | "
+                f"{other} of {len(b['cells'])} | {len(b['departing_more'])}{f': {more}' if more else ''} | "
+                f"{len(b['higher_mean'])} ({ratio:.3g}) | {mine} |"
+            )
+    lines.append("")
+    lines.append(
+        f"{first['episodes']} draws a cell; each cell flown by the best non-learned row of the same cell on the "
+        "other board (fewest departures, then the lowest mean episode RMS) and scored against the scored "
+        "board's best row; departures: the row's (the best row's). Source: `docs/results/benchmark.json`, "
+        "`docs/results/benchmark_2.json`."
+    )
+    return "\n".join(lines)
+
+
 def ceiling_cells_table(results: dict, ceiling_per_cell) -> str:
     """``ceiling_per_cell`` (``benchmark.ceiling_per_cell``) of every task where the ceiling flew a cell."""
     lines = [

@@ -712,6 +712,83 @@ def test_the_switch_among_the_laws_scores_each_draw_by_its_best_row():
     assert B.selector_bound(results, "t", with_ceiling=True) is None  # not on every cell
 
 
+def _board(seed, cells, agent_iqm=None):
+    """A board of hand-written cells (``{condition: (best row, {name: row})}``) on task t."""
+    kinds = {n: m["kind"] for _, rows in cells.values() for n, m in rows.items()}
+    vs_best = {n: {"iqm": agent_iqm} for n, k in kinds.items() if k == "agent"}
+    return {
+        "protocol_digest": "d",
+        "seed": seed,
+        "episodes": 4,
+        "cells": [
+            {"task": "t", "condition": cond, "best_non_learned": best, "methods": rows}
+            for cond, (best, rows) in cells.items()
+        ],
+        "methods": {n: {"kind": k} for n, k in kinds.items()},
+        "aggregates": {"tasks": {"t": {"vs_best_non_learned": vs_best}}},
+    }
+
+
+def test_the_condition_switch_flies_each_cells_best_row_of_the_other_board():
+    """On the choosing board row a is best in still air (the lower mean) and b with the fault (fewer
+    departures); on the scored board b is best in both. The switch flies a in still air, scored as a against
+    b there (written out: 0.5, 2, 1, and 10 for a's departure), and b with the fault (10 where b departs, else
+    1); it departs more and has a higher mean in still air only. The agent departs more with the fault, its
+    mean higher there too. Two boards of one protocol and other draws, or a refusal in one line."""
+    f, t = False, True
+
+    def scored_row(rms, departed, vs_best, kind="non_learned"):
+        return {**_row(rms, departed, kind), "vs_best_non_learned_scores": vs_best}
+
+    chosen = _board(
+        1,
+        {
+            "clean": ("a", {"a": scored_row([1] * 4, [f] * 4, [1] * 4), "b": scored_row([2] * 4, [f] * 4, [2] * 4)}),
+            "fault": (
+                "b",
+                {
+                    "a": scored_row([1] * 4, [t, t, f, f], [10, 10, 0.5, 0.5]),
+                    "b": scored_row([2] * 4, [f] * 4, [1] * 4),
+                },
+            ),
+        },
+    )
+
+    clean = {
+        "a": scored_row([0.5, 2, 1, 3], [f, f, f, t], [0.5, 2, 1, 10]),
+        "b": scored_row([1] * 4, [f] * 4, [1] * 4),
+        "me": scored_row([0.1] * 4, [f] * 4, [0.1] * 4, "agent"),
+    }
+    fault = {
+        "a": scored_row([1] * 4, [t, t, f, f], [10, 10, 0.5, 0.5]),
+        "b": scored_row([2] * 4, [t, f, f, f], [10, 1, 1, 1]),
+        "me": scored_row([5, 5, 5, 0.1], [t, t, t, f], [10, 10, 10, 0.05], "agent"),
+    }
+    scored = _board(2, {"clean": ("b", clean), "fault": ("b", fault)}, agent_iqm=0.5)
+    for cell in scored["cells"] + chosen["cells"]:  # the scores written out are benchmark.score's against the best
+        ref = cell["methods"][cell["best_non_learned"]]
+        for m in cell["methods"].values():
+            by_score = B.score(m["episode_rms_deg"], m["departed"], ref["episode_rms_deg"], ref["departed"])
+            assert by_score == pytest.approx(m["vs_best_non_learned_scores"], rel=1e-12)
+    bound = B.condition_switch_bound(chosen, scored, "t")
+    assert bound["iqm"] == pytest.approx(trim_mean([0.5, 2, 1, 10, 10, 1, 1, 1], 0.25), rel=1e-12)
+    assert [(c["row"], c["is_best"], c["departures"]) for c in bound["cells"]] == [
+        ("a", False, (1, 0)),
+        ("b", True, (1, 1)),
+    ]
+    assert bound["departing_more"] == ["clean"] and bound["higher_mean"] == ["clean"]
+    assert bound["cells"][0]["mean"] == pytest.approx((1.625, 1.0))
+    row = report.condition_switch_table(scored, chosen, B.condition_switch_bound).splitlines()[2]
+    assert row.startswith("| 1 | 2 | t | ") and "| 1 of 2 | 1: clean 1 (0) | 1 (1.62) | 1, 1 |" in row
+    with pytest.raises(B.CLIError, match="both boards fly the draws from seed 2"):
+        B.condition_switch_bound(scored, scored, "t")
+    with pytest.raises(B.CLIError, match=r"other protocols \(e and d\)"):
+        B.condition_switch_bound({**chosen, "protocol_digest": "e"}, scored, "t")
+    chosen["cells"].pop()
+    with pytest.raises(B.CLIError, match="has no cell t/fault"):
+        B.condition_switch_bound(chosen, scored, "t")
+
+
 def test_the_switch_among_the_committed_boards_laws_is_no_worse_than_any_one_of_them():
     """On the committed boards a switch that may fly any non-learned row on each draw scores, by the IQM, no
     higher than the best single non-learned row of the board's own aggregates, on every task."""

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from inversion_gym.agents import ledger, report
-from inversion_gym.agents.benchmark import ceiling_per_cell, filter_gain, selector_bound
+from inversion_gym.agents.benchmark import ceiling_per_cell, condition_switch_bound, filter_gain, selector_bound
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
@@ -140,6 +140,9 @@ RENDER = {
     "bounds-ceiling-cells": lambda: report.ceiling_cells_table(_benchmark(), ceiling_per_cell),
     "bounds-filter": lambda: report.filter_table(_benchmark(), _load(RESULTS / "benchmark_2.json"), filter_gain),
     "bounds-selector": lambda: report.selector_table(_benchmark(), _load(RESULTS / "benchmark_2.json"), selector_bound),
+    "bounds-condition-switch": lambda: report.condition_switch_table(
+        _benchmark(), _load(RESULTS / "benchmark_2.json"), condition_switch_bound
+    ),
     "learning-objective": lambda: report.learning_objective(_load(RESULTS / "learning_objective.json")),
     "planted-bias": lambda: report.planted_bias(_load(RESULTS / "planted_bias.json")),
     "learning-runs-filtered": lambda: report.learning_runs(
