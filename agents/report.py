@@ -1214,6 +1214,62 @@ PLANTED_ALGORITHMS = {
 }
 
 
+def specialists(r: dict, source: str = "docs/results/specialists.json") -> str:
+    """The stuck-aileron specialists: on the record's validation draws of the (phi, alpha, beta) stuck-aileron
+    cells (within authority and the full envelope), each cell's best non-learned row, the shipped agent's base
+    and the agent, the ceiling, and every checkpoint of the residual RL runs and of the DAgger iterations
+    trained on the within-authority cell alone (mean episode RMS deg, departures, the IQM of the per-draw
+    scores against the cell's best row); then the DAgger iterations picked on those draws, flown on the
+    benchmark's test draws and a second set, against the boards' best rows."""
+    v = r["validation"]
+    keys = list(v["cells"])
+
+    def flown(row) -> str:
+        iqm = row.get("iqm_vs_best")
+        return f"{row['mean']:.3g} ({row['departures']}){'' if iqm is None else f', {iqm:.3g}'}"
+
+    lines = [
+        "| method | training | steps | " + " | ".join(f"{k}: mean (departures), IQM vs best" for k in keys) + " |",
+        "|---|---|---|" + "---|" * len(keys),
+    ]
+    for label in v["rows"]:
+        cells = [v["cells"][k]["rows"][label] for k in keys]
+        names = {c.get("name") for c in cells}
+        name = f" `{names.pop()}`" if len(names) == 1 and None not in names else ""
+        shown = [flown(c) + (f" `{c['name']}`" if c.get("name") and not name else "") for c in cells]
+        lines.append(f"| {label}{name} | - | - | " + " | ".join(shown) + " |")
+    for run in v["runs"]:
+        for step in run["steps"]:
+            cells = [v["cells"][k]["runs"][run["id"]][str(step)] for k in keys]
+            lines.append(f"| {run['learner']} | {run['training']} | {step:,} | " + " | ".join(map(flown, cells)) + " |")
+    lines += [
+        "",
+        f"{v['episodes']} draws from seed {v['seed']:,} (the benchmark's validation draws); training on the "
+        "within-authority cell alone. Source: `" + source + "`.",
+        "",
+        "| draws from | cell | best non-learned: mean (departures) | ceiling: mean (departures) | "
+        + " | ".join(f"{s['label']}: mean (departures), IQM vs best [95 % CI]" for s in r["test"]["students"])
+        + " |",
+        "|---|---|---|---|" + "---|" * len(r["test"]["students"]),
+    ]
+    for t in r["test"]["sets"]:
+        for key, c in t["cells"].items():
+            mpc = "-" if c.get("mpc") is None else f"{c['mpc']['mean']:.3g} ({c['mpc']['departures']})"
+            students = [
+                f"{x['mean']:.3g} ({x['departures']}), {x['iqm']:.3g} {ci(x['iqm_ci95'])}" for x in c["students"]
+            ]
+            lines.append(
+                f"| {t['seed']:,} | {key} | `{c['best']['name']}`: {c['best']['mean']:.3g} "
+                f"({c['best']['departures']}) | {mpc} | " + " | ".join(students) + " |"
+            )
+    lines += [
+        "",
+        f"{r['test']['episodes']} draws a cell; the best rows and the ceiling are the boards' "
+        "(`docs/results/benchmark.json`, `docs/results/benchmark_2.json`).",
+    ]
+    return "\n".join(lines)
+
+
 def planted_bias(r: dict, source: str = "docs/results/planted_bias.json") -> str:
     """The planted-bias probe: each run's best and final checkpoint (mean episode RMS of the deterministic
     policy on the record's evaluation draws) and its critic's best multiple of the cancelling residual, beside

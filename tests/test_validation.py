@@ -495,3 +495,80 @@ def test_the_planted_bias_table_shows_each_run():
         "0.0473 | 0.00563 | 0.0217 (60,000) | 0.0217 | 1.4 |"
     )
     assert "| least | -2.98 | 0 |" in text and "10 draws from seed 5,000" in text
+
+
+def _specialists_record() -> dict:
+    return json.loads((Path(__file__).resolve().parents[1] / "docs/results/specialists.json").read_text())
+
+
+def test_the_specialists_records_law_rows_are_the_envs():
+    """The stuck-aileron study's rows of the within-authority cell's best law and of the agent's base, flown
+    again straight on gym.make (the cell's settings, the law's, the fault in the reset options, a zero
+    residual) on the record's validation draws: the recorded mean episode RMS and departures."""
+    from inversion_gym.agents import benchmark as B
+
+    record = _specialists_record()
+    v = record["validation"]
+    cell = B.load_protocol().cells(tasks=["phi_alpha_beta_authority"], conditions=["stuck_aileron"])[0]
+    rows = v["cells"][cell.key]["rows"]
+    for label in ("the cell's best non-learned row", "the agent's base"):
+        row = rows[label]
+        env = gym.make("InversionGym/Maneuver-v0", **{**cell.settings, **B._law_method(row["name"]).env_kwargs})
+        rms, departures = [], 0
+        for seed in range(v["seed"], v["seed"] + v["episodes"]):
+            env.reset(seed=seed, options=cell.options)
+            done = False
+            while not done:
+                _, _, term, trunc, info = env.step(np.zeros(3, np.float32))
+                done = term or trunc
+            rms.append(info["rms_error_deg"])
+            departures += bool(term and info["termination"] != "time_limit")
+        assert np.mean(rms) == pytest.approx(row["mean"], rel=1e-9), label
+        assert departures == row["departures"], label
+
+
+def test_the_specialists_tables_show_each_checkpoint_and_test_set():
+    """A hand-written record of one cell, one run of two checkpoints and one test set renders a row per
+    checkpoint and per test cell, with its mean, departures and IQM."""
+    row = {"name": "law", "mean": 10.0, "departures": 2}
+    record = {
+        "validation": {
+            "seed": 950000,
+            "episodes": 20,
+            "rows": ["the best row"],
+            "runs": [{"id": "r", "learner": "SAC", "training": "here", "steps": [100, 200]}],
+            "cells": {
+                "c": {
+                    "rows": {"the best row": row},
+                    "runs": {
+                        "r": {
+                            "100": {"mean": 12.0, "departures": 3, "iqm_vs_best": 1.5},
+                            "200": {"mean": 5.0, "departures": 0, "iqm_vs_best": 0.25},
+                        }
+                    },
+                }
+            },
+        },
+        "test": {
+            "episodes": 100,
+            "students": [{"label": "student"}],
+            "sets": [
+                {
+                    "seed": 1000000,
+                    "cells": {
+                        "c": {
+                            "best": row,
+                            "mpc": None,
+                            "students": [{"mean": 4.0, "departures": 1, "iqm": 0.5, "iqm_ci95": [0.4, 0.6]}],
+                        }
+                    },
+                }
+            ],
+        },
+    }
+    from inversion_gym.agents.report import specialists
+
+    lines = specialists(record).splitlines()
+    assert "| the best row `law` | - | - | 10 (2) |" in lines
+    assert "| SAC | here | 100 | 12 (3), 1.5 |" in lines and "| SAC | here | 200 | 5 (0), 0.25 |" in lines
+    assert "| 1,000,000 | c | `law`: 10 (2) | - | 4 (1), 0.5 [0.4, 0.6] |" in lines
