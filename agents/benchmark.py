@@ -617,10 +617,7 @@ def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:
         # rows flying a cell alike (a filtered row in still air) the first is the best
         methods = {e.name: rows[cell.key][e.name] for e in entries if e.name in rows[cell.key]}
         ref = methods[reference]
-        learned_free = {n: m for n, m in methods.items() if m["kind"] == "non_learned"}
-        best = min(
-            learned_free, key=lambda n: (learned_free[n]["departures"], learned_free[n]["mean_episode_rms_error_deg"])
-        )
+        best = _best_row(methods)
         best_row = methods[best]
         record = {
             "task": cell.task,
@@ -782,10 +779,10 @@ def selector_bound(results: dict, task: str, with_ceiling: bool = False) -> dict
     return {"cells": cells, "iqm": agg["iqm"], "iqm_ci95": agg["iqm_ci95"], "median": float(np.median(pooled))}
 
 
-def _best_row(cell: dict) -> str:
-    """A cell's best non-learned row as the board picks it: fewest departures, then the lowest mean episode
-    RMS, the first in the record's order on a tie."""
-    rows = {n: m for n, m in cell["methods"].items() if m["kind"] == "non_learned"}
+def _best_row(methods: dict) -> str:
+    """A cell's best non-learned row as the board picks it among its ``methods``: fewest departures, then the
+    lowest mean episode RMS, the first in their order on a tie."""
+    rows = {n: m for n, m in methods.items() if m["kind"] == "non_learned"}
     return min(rows, key=lambda n: (rows[n]["departures"], rows[n]["mean_episode_rms_error_deg"]))
 
 
@@ -809,7 +806,7 @@ def condition_switch_bound(chosen_on: dict, scored_on: dict, task: str) -> dict:
     for c in (c for c in scored_on["cells"] if c["task"] == task):
         if c["condition"] not in chosen:
             raise CLIError(f"condition switch: the choosing board has no cell {task}/{c['condition']}")
-        name = _best_row(chosen[c["condition"]])
+        name = _best_row(chosen[c["condition"]]["methods"])
         row, best = c["methods"][name], c["methods"][c["best_non_learned"]]
         scores[c["condition"]] = np.asarray(row["vs_best_non_learned_scores"], dtype=float)
         departures[c["condition"]] = int(row["departures"])
