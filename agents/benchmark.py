@@ -725,16 +725,22 @@ def filter_gain(results: dict, task: str) -> dict:
     return {"cells": lines, "iqm": agg["iqm"], "iqm_ci95": agg["iqm_ci95"]}
 
 
+def best_agent(results: dict, task: str) -> str | None:
+    """The task's best agent on a board: the lowest IQM against each cell's best non-learned row (None
+    where no agent flies the task)."""
+    agg = results["aggregates"]["tasks"][task]["vs_best_non_learned"]
+    agents = [n for n in agg if results["methods"][n]["kind"] == "agent"]
+    return min(agents, key=lambda n: agg[n]["iqm"]) if agents else None
+
+
 def ceiling_per_cell(results: dict, task: str) -> list[dict]:
     """Cell by cell of ``task``, where the ceiling flew: the cell's best non-learned row, the ceiling and the
     task's best agent (by its IQM against each cell's best), each cell's IQM [95 % CI] of the ceiling's and of
     that agent's per-draw scores against the best row (the board's ``vs_best_non_learned_scores``, through
     ``aggregate``), with the means and departures; a ceiling above 0.8 there says the cell is out of the MPC's
     reach as well."""
-    agg = results["aggregates"]["tasks"][task]["vs_best_non_learned"]
     ceilings = [n for n, m in results["methods"].items() if m["kind"] == "ceiling"]
-    agents = [n for n in agg if results["methods"][n]["kind"] == "agent"]
-    agent = min(agents, key=lambda n: agg[n]["iqm"]) if agents else None
+    agent = best_agent(results, task)
     lines = []
     for c in (c for c in results["cells"] if c["task"] == task):
         ceiling = next((n for n in ceilings if n in c["methods"]), None)

@@ -1515,10 +1515,10 @@ def selector_table(first: dict, second: dict, selector_bound) -> str:
     return "\n".join(lines)
 
 
-def condition_switch_table(first: dict, second: dict, condition_switch_bound) -> str:
+def condition_switch_table(first: dict, second: dict, condition_switch_bound, best_agent) -> str:
     """``condition_switch_bound`` (``benchmark.condition_switch_bound``) of every task, chosen on each board and
-    scored on the other, beside the task's best agent on the scored board (by its IQM against each cell's
-    best): the cells where each departs more often than the cell's best row, and where its mean is higher."""
+    scored on the other, beside the task's best agent on the scored board (``benchmark.best_agent``): the
+    cells where each departs more often than the cell's best row, and where its mean is higher."""
     lines = [
         "| rows chosen on | scored on | task | IQM vs best non-learned [95 % CI] | cells flying another row | "
         "cells departing more | cells with a higher mean (largest ratio) | best agent: departing more, "
@@ -1526,7 +1526,7 @@ def condition_switch_table(first: dict, second: dict, condition_switch_bound) ->
         "|---|---|---|---|---|---|---|---|",
     ]
     for chosen, scored in ((second, first), (first, second)):
-        for task, agg in scored["aggregates"]["tasks"].items():
+        for task in scored["aggregates"]["tasks"]:
             b = condition_switch_bound(chosen, scored, task)
             other = sum(not c["is_best"] for c in b["cells"])
             ratio = max((c["mean"][0] / c["mean"][1] for c in b["cells"] if c["mean"][1] > 0), default=1.0)
@@ -1535,8 +1535,7 @@ def condition_switch_table(first: dict, second: dict, condition_switch_bound) ->
                 for c in b["cells"]
                 if c["condition"] in b["departing_more"]
             )
-            agents = [n for n in agg["vs_best_non_learned"] if scored["methods"][n]["kind"] == "agent"]
-            agent = min(agents, key=lambda n: agg["vs_best_non_learned"][n]["iqm"]) if agents else None
+            agent = best_agent(scored, task)
             cells = [c for c in scored["cells"] if c["task"] == task]
             mine = (
                 "-"

@@ -778,7 +778,7 @@ def test_the_condition_switch_flies_each_cells_best_row_of_the_other_board():
     ]
     assert bound["departing_more"] == ["clean"] and bound["higher_mean"] == ["clean"]
     assert bound["cells"][0]["mean"] == pytest.approx((1.625, 1.0))
-    row = report.condition_switch_table(scored, chosen, B.condition_switch_bound).splitlines()[2]
+    row = report.condition_switch_table(scored, chosen, B.condition_switch_bound, B.best_agent).splitlines()[2]
     assert row.startswith("| 1 | 2 | t | ") and "| 1 of 2 | 1: clean 1 (0) | 1 (1.62) | 1, 1 |" in row
     with pytest.raises(B.CLIError, match="both boards fly the draws from seed 2"):
         B.condition_switch_bound(scored, scored, "t")

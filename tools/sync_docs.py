@@ -16,7 +16,13 @@ import sys
 from pathlib import Path
 
 from inversion_gym.agents import ledger, report
-from inversion_gym.agents.benchmark import ceiling_per_cell, condition_switch_bound, filter_gain, selector_bound
+from inversion_gym.agents.benchmark import (
+    best_agent,
+    ceiling_per_cell,
+    condition_switch_bound,
+    filter_gain,
+    selector_bound,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
@@ -141,7 +147,7 @@ RENDER = {
     "bounds-filter": lambda: report.filter_table(_benchmark(), _load(RESULTS / "benchmark_2.json"), filter_gain),
     "bounds-selector": lambda: report.selector_table(_benchmark(), _load(RESULTS / "benchmark_2.json"), selector_bound),
     "bounds-condition-switch": lambda: report.condition_switch_table(
-        _benchmark(), _load(RESULTS / "benchmark_2.json"), condition_switch_bound
+        _benchmark(), _load(RESULTS / "benchmark_2.json"), condition_switch_bound, best_agent
     ),
     "learning-objective": lambda: report.learning_objective(_load(RESULTS / "learning_objective.json")),
     "planted-bias": lambda: report.planted_bias(_load(RESULTS / "planted_bias.json")),
