@@ -1270,6 +1270,92 @@ def specialists(r: dict, source: str = "docs/results/specialists.json") -> str:
     return "\n".join(lines)
 
 
+def gated(r: dict, source: str = "docs/results/gated.json") -> str:
+    """The gated composite on the (phi, alpha, beta) tasks: its specialist's DAgger iterations on the
+    validation draws of the stuck-surface cells of both envelopes (mean episode RMS deg, departures, and the
+    IQM of the per-draw scores against each cell's best row over those cells); then the pick on the
+    benchmark's test draws and a second set, cell by cell against the best non-learned row and the shipped
+    agent, with each task's IQM [95 % CI] against the cells' best, the cells where it departs more and those
+    where its mean is higher; then the nominal scenario under the stuck surfaces."""
+    v = r["validation"]
+    tasks = list(v["tasks"])
+    stuck = list(next(iter(v["tasks"].values()))["best"])
+    labels = r["specialist"]["labels"]
+    head = [f"{t}: {c}" for t in tasks for c in stuck]
+    lines = [
+        "| iteration | labels | "
+        + " | ".join(f"{h}: mean (departures)" for h in head)
+        + " | "
+        + " | ".join(f"{t}: IQM vs best" for t in tasks)
+        + " |",
+        "|---|---|" + "---|" * (len(head) + len(tasks)),
+    ]
+    best = [v["tasks"][t]["best"][c] for t in tasks for c in stuck]
+    lines.append(
+        "| the cells' best rows | - | "
+        + " | ".join(f"{b['mean']:.3g} ({b['departures']}) `{b['name']}`" for b in best)
+        + " |"
+        + " - |" * len(tasks)
+    )
+    for k in v["tasks"][tasks[0]]["iterations"]:
+        rows = [v["tasks"][t]["iterations"][k] for t in tasks]
+        flown = [f"{row['cells'][c]['mean']:.3g} ({row['cells'][c]['departures']})" for row in rows for c in stuck]
+        pick = " (the pick)" if int(k) == r["specialist"]["pick"] else ""
+        lines.append(
+            f"| {k}{pick} | {labels[int(k)]:,} | "
+            + " | ".join(flown)
+            + " | "
+            + " | ".join(f"{row['iqm']:.3g}" for row in rows)
+            + " |"
+        )
+    lines += [
+        "",
+        f"{v['episodes']} draws a cell from seed {v['seed']:,} (the benchmark's validation draws); labels: the "
+        "labelled agent steps so far. Source: `" + source + "`.",
+        "",
+        "| draws from | task | cell | best non-learned: mean (departures) | shipped agent | gated composite: "
+        "mean (departures), IQM vs best | flights gated |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for seed, sets in r["test"].items():
+        for task, t in sets.items():
+            for key, c in t["cells"].items():
+                lines.append(
+                    f"| {int(seed):,} | {task} | {key} | `{c['best']}`: {c['best_mean']:.3g} ({c['best_departures']}) "
+                    f"| {c['agent_mean']:.3g} ({c['agent_departures']}) | {c['gated_mean']:.3g} "
+                    f"({c['gated_departures']}), {c['gated_iqm']:.3g} | {c['latched']} |"
+                )
+    lines += [
+        "",
+        "| draws from | task | shipped agent: IQM vs best [95 % CI] | gated composite | cells where the "
+        "composite departs more | cells with a higher mean |",
+        "|---|---|---|---|---|---|",
+    ]
+    for seed, sets in r["test"].items():
+        for task, t in sets.items():
+            lines.append(
+                f"| {int(seed):,} | {task} | {t['agent_iqm']:.3g} {ci(t['agent_iqm_ci95'])} | {t['iqm']:.3g} "
+                f"{ci(t['iqm_ci95'])} | {', '.join(t['departing_more']) or 'none'} | "
+                f"{', '.join(t['higher_mean']) or 'none'} |"
+            )
+    lines += [
+        "",
+        "| draws from | condition | nominal scenario: the agent's base | shipped agent | gated composite |",
+        "|---|---|---|---|---|",
+    ]
+    for key, n in r["nominal"].items():
+        seed, condition = key.split("/")
+        lines.append(f"| {int(seed):,} | {condition} | {n['base']:.3g} | {n['agent']:.3g} | {n['gated']:.3g} |")
+    lines += [
+        "",
+        "100 draws a cell; the best rows and the shipped agent are the boards' (`docs/results/benchmark.json`, "
+        "`docs/results/benchmark_2.json`); flights gated: those where the detector switched to the specialist; "
+        "the nominal scenario: RMS deg pooled over the boards' nominal flights (the nominal aircraft on the "
+        "first draws' turbulence and noise) under the condition.",
+    ]
+    return "\n".join(lines)
+
+
 def planted_bias(r: dict, source: str = "docs/results/planted_bias.json") -> str:
     """The planted-bias probe: each run's best and final checkpoint (mean episode RMS of the deterministic
     policy on the record's evaluation draws) and its critic's best multiple of the cancelling residual, beside

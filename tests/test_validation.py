@@ -572,3 +572,116 @@ def test_the_specialists_tables_show_each_checkpoint_and_test_set():
     assert "| the best row `law` | - | - | 10 (2) |" in lines
     assert "| SAC | here | 100 | 12 (3), 1.5 |" in lines and "| SAC | here | 200 | 5 (0), 0.25 |" in lines
     assert "| 1,000,000 | c | `law`: 10 (2) | - | 4 (1), 0.5 [0.4, 0.6] |" in lines
+
+
+def _gated_record() -> dict:
+    return json.loads((Path(__file__).resolve().parents[1] / "docs/results/gated.json").read_text())
+
+
+def _board(name: str = "benchmark") -> dict:
+    return json.loads((Path(__file__).resolve().parents[1] / f"docs/results/{name}.json").read_text())
+
+
+def test_the_gated_composites_env_is_the_agents_until_the_switch():
+    """The gated composite's recorded env, flown straight on gym.make: with a zero action it flies the shipped
+    agent's base row of the board draw for draw (a stuck aileron within authority, and turbulence with the
+    typical sensors on the full envelope: the board's per-draw episode RMS and departures), and the shipped
+    agent's action times its residual scale over the env's is the agent itself (the board's per-draw RMS)."""
+    from inversion_gym.agents import benchmark as B
+    from inversion_gym.agents.loading import load_agent
+
+    record, board = _gated_record(), _board()
+    env_id, kwargs = record["env"]["env_id"], record["env"]["env_kwargs"]
+    cells = {(c["task"], c["condition"]): c for c in board["cells"]}
+    model, meta = load_agent(
+        Path(inversion_gym.__file__).resolve().parents[1] / f"agents/pretrained/{record['agent']}.zip"
+    )
+    ratio = np.asarray(meta["env_kwargs"]["residual_scale_deg"]) / np.asarray(kwargs["residual_scale_deg"])
+    flights = [("phi_alpha_beta_authority", "stuck_aileron", None), ("phi_alpha_beta", "real", None)]
+    flights.append(("phi_alpha_beta", "real", model))
+    for task, condition, policy in flights:
+        cell = B.load_protocol().cells(tasks=[task], conditions=[condition])[0]
+        row = cells[(task, condition)]["methods"][record["agent"] if policy else base_method_name(meta["env_kwargs"])]
+        env = gym.make(env_id, **{**cell.settings, **kwargs})
+        for i in range(3):
+            obs, _ = env.reset(seed=board["seed"] + i, options=cell.options)
+            done = False
+            while not done:
+                action = np.zeros(3) if policy is None else policy.predict(obs, deterministic=True)[0] * ratio
+                obs, _, term, trunc, info = env.step(action.astype(np.float32))
+                done = term or trunc
+            assert info["rms_error_deg"] == pytest.approx(row["episode_rms_deg"][i], rel=1e-6), (task, condition, i)
+            assert (info["termination"] != "time_limit") == row["departed"][i]
+
+
+def test_the_gated_composites_record_keeps_the_agent_where_it_never_switched():
+    """In every test cell where the detector never switched, the composite flies the shipped agent: its mean
+    and departures are the board's agent's (to the float32 rounding of the rescaled action); with a stuck
+    surface it switched on nearly every draw (it cannot see a surface stuck at its limit)."""
+    record = _gated_record()
+    for seed, sets in record["test"].items():
+        for task, t in sets.items():
+            for condition, c in t["cells"].items():
+                if condition.startswith("stuck"):
+                    assert c["latched"] >= 95, (seed, task, condition)
+                    continue
+                assert c["latched"] == 0, (seed, task, condition)
+                assert c["gated_departures"] == c["agent_departures"], (seed, task, condition)
+                assert c["gated_mean"] == pytest.approx(c["agent_mean"], rel=0.01), (seed, task, condition)
+
+
+def test_the_gated_composites_tables_show_each_iteration_cell_and_task():
+    """A hand-written record of one task, one stuck cell, two iterations and one test set renders the best row,
+    a row per iteration with its labels so far and the pick marked, a row per test cell, the task's IQMs and
+    the nominal scenario."""
+    from inversion_gym.agents.report import gated
+
+    best = {"name": "law", "mean": 10.0, "departures": 2}
+    record = {
+        "specialist": {"labels": [100, 200], "pick": 1},
+        "validation": {
+            "seed": 950000,
+            "episodes": 20,
+            "tasks": {
+                "t": {
+                    "best": {"stuck_aileron": best},
+                    "iterations": {
+                        "0": {"iqm": 1.5, "cells": {"stuck_aileron": {"mean": 12.0, "departures": 3}}},
+                        "1": {"iqm": 0.25, "cells": {"stuck_aileron": {"mean": 4.0, "departures": 0}}},
+                    },
+                }
+            },
+        },
+        "test": {
+            "1000000": {
+                "t": {
+                    "iqm": 0.9,
+                    "iqm_ci95": [0.8, 0.95],
+                    "agent_iqm": 1.0,
+                    "agent_iqm_ci95": [0.99, 1.01],
+                    "departing_more": [],
+                    "higher_mean": ["clean"],
+                    "cells": {
+                        "stuck_aileron": {
+                            "best": "law",
+                            "best_mean": 10.0,
+                            "best_departures": 2,
+                            "agent_mean": 11.0,
+                            "agent_departures": 3,
+                            "gated_mean": 5.0,
+                            "gated_departures": 1,
+                            "gated_iqm": 0.5,
+                            "latched": 99,
+                        }
+                    },
+                }
+            }
+        },
+        "nominal": {"1000000/stuck_aileron": {"base": 5.0, "agent": 5.5, "gated": 3.0}},
+    }
+    lines = gated(record).splitlines()
+    assert "| the cells' best rows | - | 10 (2) `law` | - |" in lines
+    assert "| 0 | 100 | 12 (3) | 1.5 |" in lines and "| 1 (the pick) | 200 | 4 (0) | 0.25 |" in lines
+    assert "| 1,000,000 | t | stuck_aileron | `law`: 10 (2) | 11 (3) | 5 (1), 0.5 | 99 |" in lines
+    assert "| 1,000,000 | t | 1 [0.99, 1.01] | 0.9 [0.8, 0.95] | none | clean |" in lines
+    assert "| 1,000,000 | stuck_aileron | 5 | 5.5 | 3 |" in lines

@@ -152,6 +152,7 @@ RENDER = {
     "learning-objective": lambda: report.learning_objective(_load(RESULTS / "learning_objective.json")),
     "planted-bias": lambda: report.planted_bias(_load(RESULTS / "planted_bias.json")),
     "specialists": lambda: report.specialists(_load(RESULTS / "specialists.json")),
+    "gated": lambda: report.gated(_load(RESULTS / "gated.json")),
     "learning-runs-filtered": lambda: report.learning_runs(
         _load(RESULTS / "learning_runs_filtered.json"), "docs/results/learning_runs_filtered.json"
     ),
