@@ -17,13 +17,15 @@ flies training draw k under condition k modulo their number (its turbulence, sen
 recipe's ``conditions``: ``benchmark.condition_parts``), the teacher still labelling from the true state, and
 validates the student on ``validation_episodes`` draws of each. ``train_envelope`` draws the new training
 maneuvers from a part of the envelope; the student's zip and its validation keep the env's default.
-``resume`` continues an earlier run's folder (its last student flies, its labels are kept); with ``refit`` a
-fresh student is first fitted on the resumed labels (``REFIT_SCHEDULE``), for example to change its
-architecture.
+``env_from`` (a saved agent's zip) puts the student on that agent's env instead (``base_env_kwargs``): its
+base law and everything around it, the residual reaching every surface, so that the agent and the student
+share one env and one action's meaning up to the residual scale. ``resume`` continues an earlier run's
+folder (its last student flies, its labels are kept); with ``refit`` a fresh student is first fitted on the
+resumed labels (``REFIT_SCHEDULE``), for example to change its architecture.
 
     python -m inversion_gym.agents.dagger --out logs/dagger [--iterations 5] [--episodes 64] [--workers 2]
         [--observe-command] [--teacher-share P] [--law-skip] [--resume DIR [--refit]]
-        [--train-envelope KEY:[LO,HI] ...] [--conditions all | NAME ...]
+        [--train-envelope KEY:[LO,HI] ...] [--conditions all | NAME ...] [--env-from AGENT.zip]
 """
 
 from __future__ import annotations
@@ -52,13 +54,14 @@ from .residual import ALGOS, zero_init_actor
 from .seeds import VALIDATION_SEED
 from .skip import LawSkipSACPolicy
 from .yaml12 import parse_kv
-from .zips import META_KEY
+from .zips import META_KEY, zip_data
 
 __all__ = [
     "ENV_ID",
     "ENV_KWARGS",
     "COMMAND_KWARGS",
     "DAggerConfig",
+    "base_env_kwargs",
     "resolve_conditions",
     "validate_conditions",
     "teacher_episode",
@@ -113,9 +116,12 @@ class DAggerConfig:
     train_envelope: dict | None = None
     refit: bool = False
     conditions: tuple[str, ...] | None = None
+    env_from: str | None = None
 
     @property
     def env_kwargs(self) -> dict:
+        if self.env_from is not None:
+            return base_env_kwargs(self.env_from, self.observe_command)
         return COMMAND_KWARGS if self.observe_command else ENV_KWARGS
 
     def condition_kwargs(self) -> dict[str, dict]:
@@ -125,6 +131,38 @@ class DAggerConfig:
             return {"clean": self.env_kwargs}
         hyper = {"conditions": list(self.conditions), "n_envs": len(self.conditions), "env_kwargs": self.env_kwargs}
         return dict(zip(self.conditions, (kwargs for _, kwargs in condition_parts(hyper)), strict=True))
+
+
+def base_env_kwargs(path, observe_command: bool = False) -> dict:
+    """The student's env on the base of the saved agent ``path`` (``env_from``): the agent's recorded env
+    settings (its law, compensation, incremental correction, filter and residual gate), with the residual
+    reaching every surface from any clipped law command (``ENV_KWARGS``' scale, ``clip_inversion``), the
+    teacher's weights on the tracked outputs equal (``reward_error_scale_deg`` 1, the default: the MPC weighs
+    the outputs by the reward's scales) and no residual penalty; the command observed with ``observe_command``
+    or where the agent observes it. The agent's action times its residual scale over this one is the agent's
+    own residual in this env. Read from the zip's JSON record, nothing unpickled; an agent that is not a
+    residual on a (phi, alpha, beta) law is refused in one line."""
+    meta = zip_data(path).get(META_KEY)
+    kwargs = dict(meta.get("env_kwargs") or {}) if isinstance(meta, dict) else {}
+    if not kwargs:
+        raise CLIError(f"env from {path}: the zip records no env settings (not saved by this package's train.py)")
+    task = kwargs.pop("task", "phi_alpha_beta")
+    if task != "phi_alpha_beta" or kwargs.get("sequence") is not None:
+        raise CLIError(
+            f"env from {path}: it flies {kwargs.get('sequence') and 'sequences' or task}; the ceiling "
+            "teaches the (phi, alpha, beta) task"
+        )
+    if kwargs.get("action_mode", "residual") != "residual":
+        raise CLIError(f"env from {path}: it flies in {kwargs['action_mode']} mode; the student is a residual on a law")
+    kwargs.update(
+        residual_scale_deg=ENV_KWARGS["residual_scale_deg"],
+        clip_inversion=True,
+        reward_error_scale_deg=1.0,
+        residual_penalty=0.0,
+    )
+    if observe_command:
+        kwargs["observe_command"] = True
+    return kwargs
 
 
 def resolve_conditions(names) -> tuple[str, ...] | None:
@@ -293,9 +331,9 @@ def run(config: DAggerConfig, out: str | Path, resume: str | Path | None = None)
             EnvConfig(task="phi_alpha_beta", envelope=config.train_envelope)
         except ValueError as exc:
             raise CLIError(f"train envelope: {exc}") from None
+    env_kwargs = config.env_kwargs  # a zip that gives no student's env fails here, before any flight
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    env_kwargs = config.env_kwargs
     flown_kwargs = list(config.condition_kwargs().values())
     model = new_student(config.seed, config.net_arch, env_kwargs, config.law_skip)
     xs, ys, history, student, first = [], [], [], None, 0
@@ -384,6 +422,7 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--conditions", nargs="+", default=None, metavar="NAME", help="fly the protocol's conditions (all, or names)"
     )
+    parser.add_argument("--env-from", default=None, metavar="AGENT.zip", help="the student on this agent's base")
     args = parser.parse_args(argv)
     try:
         envelope = parse_kv(args.train_envelope, "--train-envelope") if args.train_envelope else None
@@ -402,6 +441,7 @@ def main(argv=None) -> int:
             train_envelope=envelope,
             refit=args.refit,
             conditions=resolve_conditions(args.conditions),
+            env_from=args.env_from,
         )
         run(config, args.out, args.resume)
     except CLIError as exc:

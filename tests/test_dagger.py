@@ -265,3 +265,50 @@ def test_conditions_all_and_a_wrong_name(capsys):
     assert distill.main(["--out", "unused", "--conditions", "clean", "stuck_flap"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "stuck_flap" in err[0] and "conditions" in err[0], err
+
+
+SHIPPED = "sac_filtered_compensated_incremental_reconfigure_phi_alpha_beta.zip"
+
+
+def _pretrained(name: str):
+    from pathlib import Path
+
+    return Path(distill.__file__).resolve().parent / "pretrained" / name
+
+
+def test_env_from_puts_the_student_on_the_agents_base_with_the_residual_widened():
+    """``env_from``: the student's env is the agent's recorded env (as its loaded model records it), the task
+    dropped, with the residual at twice the position limits, the law's command clipped, the teacher's weights
+    equal and no residual penalty; the gated composite's recorded env is exactly this one."""
+    import json
+    from pathlib import Path
+
+    from inversion_gym.agents.loading import load_agent
+
+    path = _pretrained(SHIPPED)
+    recorded = dict(load_agent(path)[1]["env_kwargs"])
+    del recorded["task"]
+    recorded.update(residual_scale_deg=[43.0, 60.0, 50.0], clip_inversion=True, reward_error_scale_deg=1.0)
+    recorded.update(residual_penalty=0.0, observe_command=True)
+    config = distill.DAggerConfig(env_from=str(path), observe_command=True)
+    assert config.env_kwargs == recorded
+    gated = json.loads((Path(__file__).resolve().parents[1] / "docs/results/gated.json").read_text())
+    assert gated["env"]["env_kwargs"] == recorded and gated["env"]["env_id"] == distill.ENV_ID
+    assert ManeuverEnv(**config.env_kwargs).config.residual_scale_deg == (43.0, 60.0, 50.0)
+
+
+@pytest.mark.parametrize(
+    "name, culprit",
+    [
+        ("sac_direct_phi_alpha_beta.zip", "direct"),
+        ("sac_compensated_incremental_reconfigure_p_alpha_beta.zip", "p_alpha_beta"),
+    ],
+)
+def test_env_from_refuses_an_agent_the_ceiling_cannot_teach(tmp_path, capsys, name, culprit):
+    """An agent in direct mode or of another task gives no student's env: one line naming the zip and why,
+    before any flight or folder."""
+    out = tmp_path / "out"
+    assert distill.main(["--out", str(out), "--env-from", str(_pretrained(name))]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and name in err[0] and culprit in err[0], err
+    assert not out.exists()
