@@ -147,11 +147,9 @@ def base_env_kwargs(path, observe_command: bool = False) -> dict:
     if not kwargs:
         raise CLIError(f"env from {path}: the zip records no env settings (not saved by this package's train.py)")
     task = kwargs.pop("task", "phi_alpha_beta")
-    if task != "phi_alpha_beta" or kwargs.get("sequence") is not None:
-        raise CLIError(
-            f"env from {path}: it flies {kwargs.get('sequence') and 'sequences' or task}; the ceiling "
-            "teaches the (phi, alpha, beta) task"
-        )
+    flown = "sequences" if kwargs.get("sequence") is not None else task
+    if flown != "phi_alpha_beta":
+        raise CLIError(f"env from {path}: it flies {flown}; the ceiling teaches the (phi, alpha, beta) task")
     if kwargs.get("action_mode", "residual") != "residual":
         raise CLIError(f"env from {path}: it flies in {kwargs['action_mode']} mode; the student is a residual on a law")
     kwargs.update(

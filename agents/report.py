@@ -1276,7 +1276,9 @@ def gated(r: dict, source: str = "docs/results/gated.json") -> str:
     IQM of the per-draw scores against each cell's best row over those cells); then the pick on the
     benchmark's test draws and a second set, cell by cell against the best non-learned row and the shipped
     agent, with each task's IQM [95 % CI] against the cells' best, the cells where it departs more and those
-    where its mean is higher; then the nominal scenario under the stuck surfaces."""
+    where its mean is higher; then the nominal scenario under the stuck surfaces; and, where the record has a
+    second training seed, its pick's IQMs beside the first's and both seeds' draws pooled (rliable's IQM of a
+    cell's 200 scores)."""
     v = r["validation"]
     tasks = list(v["tasks"])
     stuck = list(next(iter(v["tasks"].values()))["best"])
@@ -1346,12 +1348,34 @@ def gated(r: dict, source: str = "docs/results/gated.json") -> str:
     for key, n in r["nominal"].items():
         seed, condition = key.split("/")
         lines.append(f"| {int(seed):,} | {condition} | {n['base']:.3g} | {n['agent']:.3g} | {n['gated']:.3g} |")
+    if "seeds" in r:
+        lines += [
+            "",
+            "| draws from | task | seed 0: IQM vs best | seed 1 (iteration "
+            f"{r['seeds']['pick_seed_1']}): IQM [95 % CI] | both seeds: IQM [95 % CI] | seed 1: stuck_aileron, "
+            "stuck_rudder mean (departures) | seed 1: cells departing more |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for seed, sets in r["seeds"]["test"].items():
+            for task, t in sets.items():
+                stuck = ", ".join(f"{c['mean']:.3g} ({c['departures']})" for c in t["cells_seed_1"].values())
+                lines.append(
+                    f"| {int(seed):,} | {task} | {r['test'][seed][task]['iqm']:.3g} | {t['iqm_seed_1']:.3g} "
+                    f"{ci(t['iqm_ci95_seed_1'])} | {t['iqm_pooled']:.3g} {ci(t['iqm_ci95_pooled'])} | {stuck} | "
+                    f"{', '.join(t['departing_more_seed_1']) or 'none'} |"
+                )
     lines += [
         "",
         "100 draws a cell; the best rows and the shipped agent are the boards' (`docs/results/benchmark.json`, "
         "`docs/results/benchmark_2.json`); flights gated: those where the detector switched to the specialist; "
         "the nominal scenario: RMS deg pooled over the boards' nominal flights (the nominal aircraft on the "
-        "first draws' turbulence and noise) under the condition.",
+        "first draws' turbulence and noise) under the condition."
+        + (
+            " Seed 1: the student's initial weights, on the same training draws, picked by the same rule (the "
+            "lowest mean over the envelopes of the validation IQM over the stuck cells)."
+            if "seeds" in r
+            else ""
+        ),
     ]
     return "\n".join(lines)
 

@@ -632,8 +632,8 @@ def test_the_gated_composites_record_keeps_the_agent_where_it_never_switched():
 
 def test_the_gated_composites_tables_show_each_iteration_cell_and_task():
     """A hand-written record of one task, one stuck cell, two iterations and one test set renders the best row,
-    a row per iteration with its labels so far and the pick marked, a row per test cell, the task's IQMs and
-    the nominal scenario."""
+    a row per iteration with its labels so far and the pick marked, a row per test cell, the task's IQMs, the
+    nominal scenario and the second seed's IQMs."""
     from inversion_gym.agents.report import gated
 
     best = {"name": "law", "mean": 10.0, "departures": 2}
@@ -678,6 +678,21 @@ def test_the_gated_composites_tables_show_each_iteration_cell_and_task():
             }
         },
         "nominal": {"1000000/stuck_aileron": {"base": 5.0, "agent": 5.5, "gated": 3.0}},
+        "seeds": {
+            "pick_seed_1": 4,
+            "test": {
+                "1000000": {
+                    "t": {
+                        "iqm_seed_1": 0.7,
+                        "iqm_ci95_seed_1": [0.6, 0.75],
+                        "iqm_pooled": 0.8,
+                        "iqm_ci95_pooled": [0.7, 0.85],
+                        "departing_more_seed_1": ["stuck_rudder"],
+                        "cells_seed_1": {"stuck_aileron": {"mean": 6.0, "departures": 1}},
+                    }
+                }
+            },
+        },
     }
     lines = gated(record).splitlines()
     assert "| the cells' best rows | - | 10 (2) `law` | - |" in lines
@@ -685,3 +700,4 @@ def test_the_gated_composites_tables_show_each_iteration_cell_and_task():
     assert "| 1,000,000 | t | stuck_aileron | `law`: 10 (2) | 11 (3) | 5 (1), 0.5 | 99 |" in lines
     assert "| 1,000,000 | t | 1 [0.99, 1.01] | 0.9 [0.8, 0.95] | none | clean |" in lines
     assert "| 1,000,000 | stuck_aileron | 5 | 5.5 | 3 |" in lines
+    assert "| 1,000,000 | t | 0.9 | 0.7 [0.6, 0.75] | 0.8 [0.7, 0.85] | 6 (1) | stuck_rudder |" in lines
