@@ -497,8 +497,9 @@ def test_the_planted_bias_table_shows_each_run():
     assert "| least | -2.98 | 0 |" in text and "10 draws from seed 5,000" in text
 
 
-def _specialists_record() -> dict:
-    return json.loads((Path(__file__).resolve().parents[1] / "docs/results/specialists.json").read_text())
+def _results(name: str) -> dict:
+    """The committed results file ``docs/results/<name>.json``."""
+    return json.loads((Path(__file__).resolve().parents[1] / f"docs/results/{name}.json").read_text())
 
 
 def test_the_specialists_records_law_rows_are_the_envs():
@@ -507,7 +508,7 @@ def test_the_specialists_records_law_rows_are_the_envs():
     residual) on the record's validation draws: the recorded mean episode RMS and departures."""
     from inversion_gym.agents import benchmark as B
 
-    record = _specialists_record()
+    record = _results("specialists")
     v = record["validation"]
     cell = B.load_protocol().cells(tasks=["phi_alpha_beta_authority"], conditions=["stuck_aileron"])[0]
     rows = v["cells"][cell.key]["rows"]
@@ -574,14 +575,6 @@ def test_the_specialists_tables_show_each_checkpoint_and_test_set():
     assert "| 1,000,000 | c | `law`: 10 (2) | - | 4 (1), 0.5 [0.4, 0.6] |" in lines
 
 
-def _gated_record() -> dict:
-    return json.loads((Path(__file__).resolve().parents[1] / "docs/results/gated.json").read_text())
-
-
-def _board(name: str = "benchmark") -> dict:
-    return json.loads((Path(__file__).resolve().parents[1] / f"docs/results/{name}.json").read_text())
-
-
 def test_the_gated_composites_env_is_the_agents_until_the_switch():
     """The gated composite's recorded env, flown straight on gym.make: with a zero action it flies the shipped
     agent's base row of the board draw for draw (a stuck aileron within authority, and turbulence with the
@@ -590,7 +583,7 @@ def test_the_gated_composites_env_is_the_agents_until_the_switch():
     from inversion_gym.agents import benchmark as B
     from inversion_gym.agents.loading import load_agent
 
-    record, board = _gated_record(), _board()
+    record, board = _results("gated"), _results("benchmark")
     env_id, kwargs = record["env"]["env_id"], record["env"]["env_kwargs"]
     cells = {(c["task"], c["condition"]): c for c in board["cells"]}
     model, meta = load_agent(
@@ -618,7 +611,7 @@ def test_the_gated_composites_record_keeps_the_agent_where_it_never_switched():
     """In every test cell where the detector never switched, the composite flies the shipped agent: its mean
     and departures are the board's agent's (to the float32 rounding of the rescaled action); with a stuck
     surface it switched on nearly every draw (it cannot see a surface stuck at its limit)."""
-    record = _gated_record()
+    record = _results("gated")
     for seed, sets in record["test"].items():
         for task, t in sets.items():
             for condition, c in t["cells"].items():
