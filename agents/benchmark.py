@@ -82,6 +82,7 @@ __all__ = [
     "filter_gain",
     "nominal_flights",
     "ceiling_rows_from",
+    "agent_rows_from",
     "ceiling_per_cell",
 ]
 
@@ -474,6 +475,8 @@ def run_benchmark(
     conditions: list[str] | None = None,
     ceiling_from: dict | None = None,
     ceiling_source: str = "the record",
+    agents_from: dict | None = None,
+    agents_source: str = "the record",
 ) -> dict:
     """Fly the protocol: every cell of ``tasks`` (all by default) with the non-learned rows (the protocol's,
     and ``baselines``; in ``workers`` processes, or in this one with ``workers`` 1), the ceiling where the
@@ -483,8 +486,10 @@ def run_benchmark(
     ``reps`` is the bootstrap's replications; ``conditions`` narrows the cells (development; the record says
     which were flown); ``ceiling_from``, an earlier results record (named ``ceiling_source`` in errors), gives
     the ceiling's rows by cell instead of flying them (``ceiling_rows_from``; a cell it lacks comes from the
-    cache where it holds one, else is left out). Returns the results record (``evaluate.py
-    benchmark --json``)."""
+    cache where it holds one, else is left out); ``agents_from``, an earlier record of the same draws and
+    code (``agents_source``), gives its agents not among ``agents`` with their rows (``agent_rows_from``), so
+    that a board takes one more agent without flying the others again. Agents are listed by name. Returns
+    the results record (``evaluate.py benchmark --json``)."""
     tasks = list(protocol.tasks) if tasks is None else list(tasks)
     episodes = int(protocol.draws["episodes"]) if episodes is None else int(episodes)
     seed = int(protocol.draws["test_seed"]) if seed is None else int(seed)
@@ -499,10 +504,20 @@ def run_benchmark(
     extra = [n for n in names if n not in protocol.non_learned]
     for n in extra:
         entries.append(Entry(n, None, tuple(tasks), "non_learned", f"python evaluate.py benchmark --baseline {n}"))
+    taken = {}
+    if agents_from is not None:
+        flown = {name for name, *_ in agents}
+        taken = agent_rows_from(agents_from, protocol, seed, episodes, rev, flown, agents_source)
+    agent_entries = []
     for name, method, agent_tasks, command in agents:
         base = base_method_name(method.env_kwargs)
         base = base if base in names else None
-        entries.append(Entry(name, method, tuple(t for t in tasks if t in agent_tasks), "agent", command, base))
+        agent_entries.append(Entry(name, method, tuple(t for t in tasks if t in agent_tasks), "agent", command, base))
+    for name, (info, _) in taken.items():
+        base = info.get("base") if info.get("base") in names else None
+        own = tuple(t for t in tasks if t in info["tasks"])
+        agent_entries.append(Entry(name, None, own, "agent", info["command"], base))
+    entries += sorted(agent_entries, key=lambda e: e.name)
     if ceiling:
         ceiling_tasks = tuple(t for t in tasks if t in protocol.ceiling["tasks"])
         entries.append(Entry(protocol.ceiling["name"], None, ceiling_tasks, "ceiling"))
@@ -542,7 +557,12 @@ def run_benchmark(
                 record(name, key, row, "non_learned")
     for e in entries:
         for cell in (c for c in cells if c.task in e.tasks):
-            if e.kind == "agent":
+            if e.kind == "agent" and e.method is None:
+                if cell.key in taken[e.name][1]:
+                    record(e.name, cell.key, taken[e.name][1][cell.key], e.kind)
+                else:
+                    done[0] += 1  # not in the record given: left out
+            elif e.kind == "agent":
                 row = run_cell(e.method, cell, seeds, protocol.scored_task(cell.task), nominal_draws)
                 record(e.name, cell.key, row, e.kind)
             elif e.kind == "ceiling" and ceiling_rows is not None:
@@ -586,19 +606,55 @@ def ceiling_rows_from(board: dict, protocol: Protocol, seed: int, episodes: int,
         )
     if board.get("ceiling_revision", ceiling_revision(protocol)) != ceiling_revision(protocol):
         raise CLIError(f"--ceiling-from {source}: its ceiling was flown with other MPC settings")
+    out = {
+        key: {k: v for k, v in record["methods"][name].items() if k not in _DERIVED}
+        for key, record in _record_cells(board, protocol, source, "--ceiling-from").items()
+        if name in record.get("methods", {})
+    }
+    if not out:
+        raise CLIError(f"--ceiling-from {source}: it holds no {name} row")
+    return out
+
+
+def _record_cells(board: dict, protocol: Protocol, source: str, flag: str) -> dict[str, dict]:
+    """An earlier record's cells by key, each checked against the protocol's (settings and fault)."""
     cells = {c.key: c for c in protocol.cells()}
     out = {}
     for record in board.get("cells", []):
-        row = record.get("methods", {}).get(name)
-        if row is None:
-            continue
         key = f"{record['task']}/{record['condition']}"
         cell = cells.get(key)
         if cell is None or record.get("settings") != cell.settings or record.get("fault") != cell.fault:
-            raise CLIError(f"--ceiling-from {source}: cell {key} differs from protocol {protocol.version}'s")
-        out[key] = {k: v for k, v in row.items() if k not in _DERIVED}
-    if not out:
-        raise CLIError(f"--ceiling-from {source}: it holds no {name} row")
+            raise CLIError(f"{flag} {source}: cell {key} differs from protocol {protocol.version}'s")
+        out[key] = record
+    return out
+
+
+def agent_rows_from(
+    board: dict, protocol: Protocol, seed: int, episodes: int, rev: str, flown: set, source: str = "the record"
+) -> dict[str, tuple[dict, dict]]:
+    """The agents of an earlier results record ``board`` that are not in ``flown``: by name, (its method
+    record, its rows by cell key). Refuses a record of other draws, another protocol or other code (``rev``,
+    ``code_revision``: the rows would not be this code's), or a cell whose settings or fault differ."""
+    if (board.get("seed"), board.get("episodes")) != (seed, episodes):
+        raise CLIError(
+            f"--agents-from {source}: its draws are {board.get('episodes')} from seed {board.get('seed')}, "
+            f"not {episodes} from {seed}"
+        )
+    if board.get("protocol_digest") != protocol.digest:
+        raise CLIError(f"--agents-from {source}: it was flown under another protocol than {protocol.version}")
+    if board.get("code_revision") != rev:
+        raise CLIError(f"--agents-from {source}: its rows were flown with other code ({board.get('code_revision')})")
+    cells = _record_cells(board, protocol, source, "--agents-from")
+    out = {}
+    for name, info in board.get("methods", {}).items():
+        if info.get("kind") != "agent" or name in flown:
+            continue
+        rows = {
+            key: {k: v for k, v in record["methods"][name].items() if k not in _DERIVED}
+            for key, record in cells.items()
+            if name in record.get("methods", {})
+        }
+        out[name] = (info, rows)
     return out
 
 

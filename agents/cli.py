@@ -19,6 +19,7 @@ from .benchmark import CACHE, LATEST_PROTOCOL
 from .errors import CLIError
 from .seeds import SUITE_MIN_SEED, TEST_SEED, TRAIN_SEED_LIMIT
 from .suite import NON_LEARNED
+from .zips import GATED_ALGO
 
 __all__ = [
     "TRAIN_USAGE",
@@ -84,7 +85,12 @@ def build_train_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="train.py", description=TRAIN_USAGE, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--algo", default="sac", help="sac, td3 or ppo (default sac)")
+    p.add_argument(
+        "--algo",
+        default="sac",
+        help="sac, td3 or ppo (default sac); gated: a saved agent with a DAgger specialist for stuck surfaces "
+        "(agents.gated; its recipe names the agent)",
+    )
     p.add_argument("--env", default="InversionGym/Maneuver-v0", help="registered env id")
     p.add_argument("--env-kwargs", nargs="+", metavar="K:V", help="env arguments, values read as YAML")
     p.add_argument("--seed", type=int, default=None, help=f"training seed, 0 <= seed < {TRAIN_SEED_LIMIT} (default: 0)")
@@ -310,6 +316,12 @@ def build_evaluate_parser() -> argparse.ArgumentParser:
         help="take the offset-free MPC's rows from an earlier --json record of the same draws (about 5 core-hours "
         "to fly), the cells it lacks from the cache",
     )
+    bench.add_argument(
+        "--agents-from",
+        metavar="JSON",
+        help="keep the agents of an earlier --json record of the same draws and code (those not given with "
+        "--agent), with their rows: a board takes one more agent without flying the others again",
+    )
     bench.add_argument("--workers", type=int, default=2, help="processes for the non-learned rows and the MPC")
     bench.add_argument(
         "--cache", default=str(CACHE), help=f"folder of the cached non-learned and ceiling rows (default: {CACHE})"
@@ -352,6 +364,12 @@ def train_main(argv=None) -> int:
     """``train.py``: train (or, with ``-optimize``, search hyperparameters) and return the exit code."""
     args = build_train_parser().parse_args(argv)
     try:
+        if args.algo == GATED_ALGO:  # a composite: DAgger and selection, no RL (agents.gated)
+            if args.optimize_hyperparameters:
+                raise CLIError("--algo gated has no hyperparameter search; its recipe's keys are agents.gated's")
+            from .gated import train
+
+            return train(args)
         from .experiment import ExperimentManager  # Stable-Baselines3 and torch: the train extra
 
         manager = ExperimentManager(args)

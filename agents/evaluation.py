@@ -517,16 +517,16 @@ def run_enjoy(args) -> int:
     return 0
 
 
-def _read_board(path: str) -> dict:
-    """An earlier ``evaluate.py benchmark --json`` record, or a one-line error naming the file."""
+def _read_board(path: str, flag: str = "--ceiling-from") -> dict:
+    """An earlier ``evaluate.py benchmark --json`` record, or a one-line error naming the flag and the file."""
     try:
         board = json.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise CLIError(f"--ceiling-from {path}: no such file") from None
+        raise CLIError(f"{flag} {path}: no such file") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CLIError(f"--ceiling-from {path}: not a benchmark record ({exc})") from None
+        raise CLIError(f"{flag} {path}: not a benchmark record ({exc})") from None
     if not isinstance(board, dict) or "cells" not in board:
-        raise CLIError(f"--ceiling-from {path}: not a benchmark record (no cells)")
+        raise CLIError(f"{flag} {path}: not a benchmark record (no cells)")
     return board
 
 
@@ -559,6 +559,7 @@ def run_benchmark(args) -> int:
         if args.no_ceiling:
             raise CLIError("--ceiling-from and --no-ceiling exclude each other")
         ceiling_from = _read_board(args.ceiling_from)
+    agents_from = None if args.agents_from is None else _read_board(args.agents_from, "--agents-from")
     agents = []
     for path, (name, model, meta) in zip(args.agent or [], load_agents(args.agent, args.name), strict=True):
         own = agent_tasks(protocol, meta)
@@ -593,9 +594,13 @@ def run_benchmark(args) -> int:
         conditions=conditions,
         ceiling_from=ceiling_from,
         ceiling_source=args.ceiling_from,
+        agents_from=agents_from,
+        agents_source=args.agents_from,
     )
     if ceiling_from is not None:
         results["ceiling_from"] = str(args.ceiling_from)
+    if agents_from is not None:
+        results["agents_from"] = str(args.agents_from)
     if bar is not None:
         bar.close()
     tables = [leaderboard_overall(results)] + [f"**{t}**\n\n" + leaderboard_task(results, t) for t in tasks]

@@ -14,7 +14,7 @@ import numpy as np
 from .errors import CLIError
 from .expert import EXPERTS, IncrementalExpert, InversionExpert
 from .residual import ALGOS
-from .zips import META_KEY, check_agent_zip
+from .zips import LOADS_AS, META_KEY, check_agent_zip
 
 __all__ = ["load_agent", "load", "make_hint", "AgentExpert", "is_saved_agent", "make_expert"]
 
@@ -27,7 +27,7 @@ def load_agent(path: str | Path, env=None, training: bool = False, **kwargs):
     if not training:
         kwargs["custom_objects"] = {"buffer_size": 1, **(kwargs.get("custom_objects") or {})}
     try:
-        model = ALGOS[algo].load(str(path), env=env, device="cpu", **kwargs)
+        model = ALGOS[LOADS_AS[algo]].load(str(path), env=env, device="cpu", **kwargs)
     except Exception as exc:  # a damaged archive member, a pickle that does not load, ...
         raise CLIError(f"cannot load model {path}: {type(exc).__name__}: {exc}") from None
     meta = getattr(model, META_KEY, None) or {"algo": algo, "env_id": None, "env_kwargs": {}}

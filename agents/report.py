@@ -363,6 +363,8 @@ def jump_figure_file(out_dir: Path) -> None:
 # ---- the docs' tables (tools/sync_docs.py renders them from the results files) ----------------------------
 #: The shipped agents' labels (the laws' are ``saturation.LAW_NAMES``).
 AGENT_LABELS = {
+    "gated_sac_filtered_compensated_incremental_reconfigure_phi_alpha_beta": "the attitude-filtered (phi, alpha, "
+    "beta) agent until a surface is seen stuck, then a DAgger student of the offset-free MPC (shipped)",
     "sac_compensated_incremental_reconfigure_phi_alpha_beta": "SAC residual on the lag-compensated held "
     "incremental correction and reconfiguration law, phi_alpha_beta (retired)",
     "sac_compensated_incremental_reconfigure_p_alpha_beta": "SAC residual on the lag-compensated held "

@@ -12,12 +12,27 @@ from inversion_gym.envs.config import OBS_WIDTHS
 
 from .errors import CLIError
 
-__all__ = ["ALGO_CLASSES", "ALGO_NAMES", "META_KEY", "zip_data", "algo_of", "env_id_of", "check_agent_zip"]
+__all__ = [
+    "ALGO_CLASSES",
+    "ALGO_NAMES",
+    "GATED_ALGO",
+    "LOADS_AS",
+    "META_KEY",
+    "zip_data",
+    "algo_of",
+    "env_id_of",
+    "check_agent_zip",
+]
 
 #: The algorithms, by their CLI names: the Stable-Baselines3 class of each (``residual.ALGOS`` imports them;
 #: importing SB3 pulls in torch, so this module names them only).
 ALGO_CLASSES = {"sac": "SAC", "td3": "TD3", "ppo": "PPO"}
 ALGO_NAMES = tuple(ALGO_CLASSES)
+#: The gated composite (``agents.gated``: a SAC model whose policy holds two actors), made by
+#: ``train.py --algo gated``; its zips load as SAC.
+GATED_ALGO = "gated"
+#: The algorithm each saved zip's record may name, and the one it loads as.
+LOADS_AS = {**{name: name for name in ALGO_NAMES}, GATED_ALGO: "sac"}
 
 #: Attribute saved with each model: {"algo", "env_id", "env_kwargs"}.
 META_KEY = "inversion_gym_meta"
@@ -54,7 +69,7 @@ def algo_of(path: str | Path) -> str:
     """The algorithm a saved SB3 zip was trained with, read from its ``data`` record (no unpickling)."""
     data = zip_data(path)
     meta = data.get(META_KEY)
-    if isinstance(meta, dict) and meta.get("algo") in ALGO_NAMES:
+    if isinstance(meta, dict) and meta.get("algo") in LOADS_AS:
         return meta["algo"]
     policy = data.get("policy_class")
     module = str(policy.get("__module__", "")) if isinstance(policy, dict) else ""

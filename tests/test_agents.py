@@ -669,17 +669,20 @@ def test_the_fullroll_agent_beats_the_paper_law_in_turbulence_with_sensor_noise(
 @pytest.mark.parametrize("path", PRETRAINED, ids=lambda p: p.stem)
 def test_every_shipped_zip_flies_with_plain_sb3_on_gym_make_of_its_id(path):
     """Stable-Baselines3's own load and ``gym.make`` of the recorded id alone fly the agent as the project's
-    loader does (the id's settings are the training env's: the plain task id's with the recorded kwargs)."""
+    loader does (the id's settings are the training env's: the plain task id's with the recorded kwargs). The
+    gated composite records the plain task id and its settings: ``gym.make`` of that id with them."""
     from stable_baselines3 import SAC
 
     env_id = json.loads(zipfile.ZipFile(path).read("data"))["inversion_gym_meta"]["env_id"]
     model = SAC.load(path, device="cpu")
-    env = gym.make(env_id)
     agent, reference = inversion_gym.agents.load(path)
     meta = load_agent(path)[1]
+    extra = {k: v for k, v in meta["env_kwargs"].items() if k != "task"} if meta["algo"] == "gated" else {}
+    assert (env_id == "InversionGym/PhiAlphaBeta-v0") == bool(extra)
+    env = gym.make(env_id, **extra)
     task_id = {"phi_alpha_beta": "InversionGym/PhiAlphaBeta-v0", "phi_theta_beta": "InversionGym/PhiThetaBeta-v0"}
     task_id["p_alpha_beta"] = "InversionGym/PAlphaBeta-v0"
-    spec = gym.spec(env_id).kwargs
+    spec = {**gym.spec(env_id).kwargs, **extra}
     plain = task_id[spec["task"]] if "task" in spec else "InversionGym/Sequence-v0"
     assert spec == {**gym.spec(plain).kwargs, **meta["env_kwargs"]}
     obs, _ = env.reset(seed=1_000_000)

@@ -249,6 +249,7 @@ def test_the_cached_ceiling_mode_flies_no_mpc_and_records_the_cells_it_has(tmp_p
         (["--agent", "missing.zip"], "model file not found"),
         (["--ceiling-from", "missing.json"], "--ceiling-from missing.json"),
         (["--ceiling-from", "missing.json", "--no-ceiling"], "--ceiling-from"),
+        (["--agents-from", "missing.json"], "--agents-from missing.json"),
         (["--conditions", "clean", "windy"], "--conditions: unknown condition(s) ['windy']"),
     ],
 )
@@ -798,3 +799,63 @@ def test_the_switch_among_the_committed_boards_laws_is_no_worse_than_any_one_of_
             rows = agg["vs_best_non_learned"]
             single = min(v["iqm"] for n, v in rows.items() if results["methods"][n]["kind"] == "non_learned")
             assert B.selector_bound(results, task)["iqm"] <= single + 1e-12, (name, task)
+
+
+def _two_agent_board():
+    """A board of two zero-residual "agents" on two laws (two draws of two cells, no ceiling)."""
+    from inversion_gym.agents.suite import Method, zero_action
+
+    protocol = B.load_protocol()
+    agents = [
+        (name, Method(name, zero_action, {"saturation": law}), ("phi_alpha_beta",), f"fly {name}")
+        for name, law in (("agent_b", "anti_windup"), ("agent_a", "anti_windup+governor"))
+    ]
+    kwargs = dict(tasks=["phi_alpha_beta"], conditions=["clean", "real"], episodes=2, workers=1, reps=50)
+    return protocol, agents, kwargs, B.run_benchmark(protocol, agents, ceiling=False, cache=None, **kwargs)
+
+
+def test_an_earlier_boards_agents_keep_their_rows_without_flying(monkeypatch):
+    """``agents_from``: a run that flies one agent again takes the other from the board, unflown, with the
+    rows and scores the board recorded; agents are listed by name."""
+    protocol, agents, kwargs, board = _two_agent_board()
+    assert list(board["methods"])[-2:] == ["agent_a", "agent_b"]
+    flown = []
+    evaluate_method = B.evaluate_method  # run_cell's own source is part of the code revision: watch what it calls
+
+    def watched(method, *args, **kw):
+        flown.append(method.name)
+        return evaluate_method(method, *args, **kw)
+
+    monkeypatch.setattr(B, "evaluate_method", watched)
+    again = B.run_benchmark(protocol, agents[:1], ceiling=False, cache=None, agents_from=board, **kwargs)
+    assert set(flown) - set(protocol.non_learned) == {"agent_b"}
+    assert list(again["methods"])[-2:] == ["agent_a", "agent_b"]
+    assert again["methods"]["agent_a"]["command"] == "fly agent_a"
+    for was, now in zip(board["cells"], again["cells"], strict=True):
+        for name in ("agent_a", "agent_b"):
+            assert now["methods"][name]["episode_rms_deg"] == was["methods"][name]["episode_rms_deg"]
+            assert (
+                now["methods"][name]["vs_best_non_learned_scores"] == was["methods"][name]["vs_best_non_learned_scores"]
+            )
+    task = again["aggregates"]["tasks"]["phi_alpha_beta"]["vs_best_non_learned"]
+    assert (
+        task["agent_a"]["iqm"]
+        == board["aggregates"]["tasks"]["phi_alpha_beta"]["vs_best_non_learned"]["agent_a"]["iqm"]
+    )
+
+
+def test_an_earlier_boards_agents_of_other_draws_code_or_protocol_are_refused():
+    protocol, _, kwargs, board = _two_agent_board()
+    rev = B.code_revision()
+    with pytest.raises(B.CLIError, match="its draws are 2 from seed 1000000, not 2 from 2000000"):
+        B.agent_rows_from(board, protocol, 2_000_000, 2, rev, set())
+    with pytest.raises(B.CLIError, match="flown with other code"):
+        B.agent_rows_from(board, protocol, board["seed"], 2, "another", set())
+    changed = {**board, "protocol_digest": "another"}
+    with pytest.raises(B.CLIError, match="another protocol"):
+        B.agent_rows_from(changed, protocol, board["seed"], 2, rev, set())
+    changed = json.loads(json.dumps(board))
+    changed["cells"][0]["settings"]["spread"] = 0.2
+    with pytest.raises(B.CLIError, match="cell phi_alpha_beta/clean differs"):
+        B.agent_rows_from(changed, protocol, board["seed"], 2, rev, set())
+    assert set(B.agent_rows_from(board, protocol, board["seed"], 2, rev, {"agent_a"})) == {"agent_b"}

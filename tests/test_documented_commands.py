@@ -141,6 +141,10 @@ SMALLEST = {
 SMALL_HYPERPARAMS = ["buffer_size:2000", "learning_starts:16", "batch_size:16", "gradient_steps:1"]
 SMALL_PRETRAIN = "pretrain:{expert: incremental, samples: 64, epochs: 1, anchor_steps: 1}"
 SMALL_SELECT = "select:{episodes: 1, every: 0}"
+#: The gated composite's recipe at its smallest (agents.gated: one DAgger iteration of one draw, one
+#: validation draw a stuck cell of one envelope).
+SMALL_GATED = ["iterations:1", "episodes:1", "validation_episodes:1", "selection_episodes:1", "workers:1"]
+SMALL_GATED += ["epochs:1", "net_arch:[16,16]", "selection_tasks:[phi_alpha_beta]"]
 CONDITIONS = 9  # the benchmark's conditions, a recipe's ``conditions: all``
 ALIASES = {"-n": ("--n-timesteps", "--timesteps"), "--hyperparams": ("-params",)}
 
@@ -187,6 +191,8 @@ def smallest(command: str, sandbox: Path) -> tuple[str, list[str]]:
         args = _set(args, flag, value)
     if key == "benchmark" and "--tasks" not in args:  # an agent's own task (the ceiling: test_benchmark)
         args += ["--tasks", "p_alpha_beta"]
+    if name == "train.py" and "gated" in args[args.index("--algo") + 1 :][:1]:
+        return name, _extend(args, "--hyperparams", SMALL_GATED)
     if name == "train.py":
         conf = args[args.index("--conf-file") + 1] if "--conf-file" in args else None
         recipe = (ROOT / conf).read_text() if conf else ""
