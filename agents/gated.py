@@ -34,6 +34,7 @@ import torch as th
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 
+from inversion_gym.envs.config import EnvConfig
 from inversion_gym.envs.layout import OBS
 
 from .benchmark import load_protocol, run_cell
@@ -44,7 +45,7 @@ from .experiment import env_folder_name, next_run_dir
 from .files import write_bytes_atomic, write_text_atomic
 from .loading import load_agent
 from .residual import ALGOS
-from .seeds import VALIDATION_SEED
+from .seeds import TRAIN_SEED_LIMIT, VALIDATION_SEED
 from .suite import agent_method
 from .yaml12 import load_yml, parse_kv
 from .zips import GATED_ALGO, META_KEY
@@ -198,9 +199,8 @@ def compose(base_path, specialist_path, monitor: SurfaceMonitor, base_name: str 
     expected = base_env_kwargs(base_path, observe_command=bool(env_kwargs.get("observe_command")))
     if {k: v for k, v in env_kwargs.items() if k != "task"} != {k: v for k, v in expected.items() if k != "task"}:
         raise CLIError(f"the specialist {specialist_path} was not trained on the base of {base_path}")
-    ratio = np.asarray(base_meta["env_kwargs"]["residual_scale_deg"], float) / np.asarray(
-        env_kwargs["residual_scale_deg"], float
-    )
+    base_scale = base_meta["env_kwargs"].get("residual_scale_deg", EnvConfig().residual_scale_deg)
+    ratio = np.asarray(base_scale, float) / np.asarray(env_kwargs["residual_scale_deg"], float)
     policy_kwargs = {
         "net_arch": {"pi": _net_arch(base), "qf": list(base.policy.critic_kwargs["net_arch"])},
         "specialist_net_arch": _net_arch(specialist),
@@ -259,6 +259,10 @@ RECIPE_DEFAULTS = {
 }
 
 
+#: The recipe's keys that count something (iterations, draws, epochs, processes).
+_COUNTS = ("iterations", "episodes", "validation_episodes", "epochs", "workers", "selection_episodes")
+
+
 def recipe(args) -> dict:
     """The recipe of a ``train.py --algo gated`` run: the conf file's entry for ``--env``, ``--hyperparams``
     over it; a one-line error for a missing entry, an unknown key or a base agent that is not a file."""
@@ -285,6 +289,10 @@ def recipe(args) -> dict:
         except FileNotFoundError as exc:
             raise CLIError(f"base_agent {base!r}: not a file, and {exc}") from None
     hyper["base_agent"] = str(path)
+    for key in _COUNTS:
+        value = hyper[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise CLIError(f"{args.conf_file}: {key} must be a positive whole number, got {value!r}")
     try:
         hyper["monitor"] = SurfaceMonitor(
             **{**hyper["monitor"], "surfaces": tuple(hyper["monitor"].get("surfaces", ("aileron", "rudder")))}
@@ -294,14 +302,9 @@ def recipe(args) -> dict:
     return hyper
 
 
-def train(args) -> int:
-    """``train.py --algo gated``: the specialist by DAgger on the base agent's env (``dagger.run``), the
-    composite of each iteration's student (``composite_<k>.zip``), each flown on the validation draws of
-    the recipe's selection cells (``select``), the lowest kept as ``selected_model.zip`` (``selection.json``)
-    and the last as ``{env}.zip``, in ``{log-folder}/gated/{env}_{N}/``."""
-    seed = 0 if args.seed is None else args.seed
-    hyper = recipe(args)
-    config = DAggerConfig(
+def _dagger_config(hyper: dict, seed: int) -> DAggerConfig:
+    """The specialist's DAgger run of a gated recipe (``hyper``) and training seed."""
+    return DAggerConfig(
         iterations=int(hyper["iterations"]),
         episodes=int(hyper["episodes"]),
         workers=int(hyper["workers"]),
@@ -314,8 +317,26 @@ def train(args) -> int:
         conditions=resolve_conditions(hyper["conditions"]),
         env_from=hyper["base_agent"],
     )
+
+
+def train(args) -> int:
+    """``train.py --algo gated``: the specialist by DAgger on the base agent's env (``dagger.run``), the
+    composite of each iteration's student (``composite_<k>.zip``), each flown on the validation draws of
+    the recipe's selection cells (``select``), the lowest kept as ``selected_model.zip`` (``selection.json``)
+    and the last as ``{env}.zip``, in ``{log-folder}/gated/{env}_{N}/``."""
+    seed = 0 if args.seed is None else args.seed
+    if not 0 <= seed < TRAIN_SEED_LIMIT:
+        raise CLIError(f"--seed must lie in [0, {TRAIN_SEED_LIMIT}) to stay apart from evaluation seeds")
+    hyper = recipe(args)
+    try:
+        config = _dagger_config(hyper, seed)
+    except (TypeError, ValueError) as exc:
+        raise CLIError(f"{args.conf_file}: {exc}") from None
     env_kwargs = config.env_kwargs  # a base agent that gives no specialist's env fails here, before any folder
     protocol = load_protocol()
+    wrong = [t for t in hyper["selection_tasks"] if t not in protocol.tasks]
+    if wrong:
+        raise CLIError(f"selection_tasks: unknown task(s) {wrong}; the protocol's are {list(protocol.tasks)}")
     cells = protocol.cells(list(hyper["selection_tasks"]), list(config.conditions or ("clean",)))
     if not cells:
         raise CLIError(f"the selection tasks {hyper['selection_tasks']} hold none of the conditions")

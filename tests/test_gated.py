@@ -191,6 +191,11 @@ def test_the_short_recipe_is_the_full_one_with_fewer_draws():
         (["--hyperparams", "monitor:{agent_steps: 0}"], "monitor: monitor agent_steps"),
         (["--env", "InversionGym/PAlphaBeta-v0"], "has no entry for InversionGym/PAlphaBeta-v0"),
         (["-optimize"], "no hyperparameter search"),
+        (["--seed", "-1"], "--seed must lie in"),
+        (["--hyperparams", "iterations:0"], "iterations must be a positive whole number"),
+        (["--hyperparams", "net_arch:[wide]"], "invalid literal"),
+        (["--hyperparams", "conditions:[windy]"], "windy"),
+        (["--hyperparams", "selection_tasks:[roll]"], "roll"),
     ],
 )
 def test_bad_gated_runs_are_one_line_and_make_no_folder(extra, culprit, tmp_path):
