@@ -43,7 +43,7 @@ AGENT_LAYERS = [
     {"suite"},
     {"checkpoints", "bc", "mpc", "seeds_study", "video", "report", "ledger"},
     {"optimize", "dagger", "selection", "ensemble", "benchmark", "hyperparams"},
-    {"evaluation", "experiment", "validation"},
+    {"evaluation", "experiment", "validation", "gated"},
     {"cli"},
 ]
 
