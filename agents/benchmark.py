@@ -599,21 +599,32 @@ def ceiling_rows_from(board: dict, protocol: Protocol, seed: int, episodes: int,
     core-hours, and its rows depend on the cell, the draws and its settings alone. Refuses a record of other
     draws, another ceiling, another MPC revision, or a cell whose settings or fault differ from the protocol's."""
     name = protocol.ceiling["name"]
-    if (board.get("seed"), board.get("episodes")) != (seed, episodes):
-        raise CLIError(
-            f"--ceiling-from {source}: its draws are {board.get('episodes')} from seed {board.get('seed')}, "
-            f"not {episodes} from {seed}"
-        )
+    _check_draws(board, seed, episodes, source, "--ceiling-from")
     if board.get("ceiling_revision", ceiling_revision(protocol)) != ceiling_revision(protocol):
         raise CLIError(f"--ceiling-from {source}: its ceiling was flown with other MPC settings")
-    out = {
-        key: {k: v for k, v in record["methods"][name].items() if k not in _DERIVED}
-        for key, record in _record_cells(board, protocol, source, "--ceiling-from").items()
-        if name in record.get("methods", {})
-    }
+    out = _rows_of(_record_cells(board, protocol, source, "--ceiling-from"), name)
     if not out:
         raise CLIError(f"--ceiling-from {source}: it holds no {name} row")
     return out
+
+
+def _check_draws(board: dict, seed: int, episodes: int, source: str, flag: str) -> None:
+    """A one-line error unless the earlier record ``board`` flew ``episodes`` draws a cell from ``seed``."""
+    if (board.get("seed"), board.get("episodes")) != (seed, episodes):
+        raise CLIError(
+            f"{flag} {source}: its draws are {board.get('episodes')} from seed {board.get('seed')}, "
+            f"not {episodes} from {seed}"
+        )
+
+
+def _rows_of(cells: dict[str, dict], name: str) -> dict[str, dict]:
+    """The rows of method ``name`` in a record's ``cells`` (``_record_cells``) by key, without what the board
+    added to them (``_DERIVED``)."""
+    return {
+        key: {k: v for k, v in record["methods"][name].items() if k not in _DERIVED}
+        for key, record in cells.items()
+        if name in record.get("methods", {})
+    }
 
 
 def _record_cells(board: dict, protocol: Protocol, source: str, flag: str) -> dict[str, dict]:
@@ -635,27 +646,17 @@ def agent_rows_from(
     """The agents of an earlier results record ``board`` that are not in ``flown``: by name, (its method
     record, its rows by cell key). Refuses a record of other draws, another protocol or other code (``rev``,
     ``code_revision``: the rows would not be this code's), or a cell whose settings or fault differ."""
-    if (board.get("seed"), board.get("episodes")) != (seed, episodes):
-        raise CLIError(
-            f"--agents-from {source}: its draws are {board.get('episodes')} from seed {board.get('seed')}, "
-            f"not {episodes} from {seed}"
-        )
+    _check_draws(board, seed, episodes, source, "--agents-from")
     if board.get("protocol_digest") != protocol.digest:
         raise CLIError(f"--agents-from {source}: it was flown under another protocol than {protocol.version}")
     if board.get("code_revision") != rev:
         raise CLIError(f"--agents-from {source}: its rows were flown with other code ({board.get('code_revision')})")
     cells = _record_cells(board, protocol, source, "--agents-from")
-    out = {}
-    for name, info in board.get("methods", {}).items():
-        if info.get("kind") != "agent" or name in flown:
-            continue
-        rows = {
-            key: {k: v for k, v in record["methods"][name].items() if k not in _DERIVED}
-            for key, record in cells.items()
-            if name in record.get("methods", {})
-        }
-        out[name] = (info, rows)
-    return out
+    return {
+        name: (info, _rows_of(cells, name))
+        for name, info in board.get("methods", {}).items()
+        if info.get("kind") == "agent" and name not in flown
+    }
 
 
 def _results(protocol, entries, cells, rows, episodes, seed, rev, reps) -> dict:

@@ -70,6 +70,7 @@ class SurfaceMonitor:
     at_limit: float = 0.999
 
     def __post_init__(self):
+        object.__setattr__(self, "surfaces", tuple(self.surfaces))  # a recipe's or a zip's list
         unknown = [s for s in self.surfaces if s not in SURFACE_INDEX]
         if unknown or not self.surfaces:
             raise ValueError(f"monitor surfaces must be among {list(SURFACE_INDEX)}, got {list(self.surfaces)}")
@@ -83,6 +84,10 @@ class SurfaceMonitor:
     @property
     def indices(self) -> list[int]:
         return [SURFACE_INDEX[s] for s in self.surfaces]
+
+    def as_dict(self) -> dict:
+        """The settings as JSON values (the policy's constructor record, a run's config)."""
+        return {**dataclasses.asdict(self), "surfaces": list(self.surfaces)}
 
 
 class _MonitorState:
@@ -134,7 +139,7 @@ class GatedActor(nn.Module):
         if len(ratio) != 3 or not all(0.0 < r <= 1.0 for r in ratio):
             raise ValueError(f"ratio must be three numbers in (0, 1] (one per surface), got {ratio!r}")
         self.register_buffer("_ratio", th.tensor(ratio, dtype=th.float32), persistent=False)
-        self.monitor = SurfaceMonitor(**{**monitor, "surfaces": tuple(monitor.get("surfaces", ("aileron", "rudder")))})
+        self.monitor = SurfaceMonitor(**monitor)
         self._state = None
 
     def forward(self, obs, deterministic: bool = True) -> th.Tensor:
@@ -205,7 +210,7 @@ def compose(base_path, specialist_path, monitor: SurfaceMonitor, base_name: str 
         "net_arch": {"pi": _net_arch(base), "qf": list(base.policy.critic_kwargs["net_arch"])},
         "specialist_net_arch": _net_arch(specialist),
         "ratio": ratio.tolist(),
-        "monitor": {**dataclasses.asdict(monitor), "surfaces": list(monitor.surfaces)},
+        "monitor": monitor.as_dict(),
     }
     env = gym.make(meta.get("env_id"), **env_kwargs)
     model = ALGOS["sac"](GatedSACPolicy, env, policy_kwargs=policy_kwargs, buffer_size=1, device="cpu")
@@ -294,9 +299,7 @@ def recipe(args) -> dict:
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise CLIError(f"{args.conf_file}: {key} must be a positive whole number, got {value!r}")
     try:
-        hyper["monitor"] = SurfaceMonitor(
-            **{**hyper["monitor"], "surfaces": tuple(hyper["monitor"].get("surfaces", ("aileron", "rudder")))}
-        )
+        hyper["monitor"] = SurfaceMonitor(**hyper["monitor"])
     except (TypeError, ValueError) as exc:
         raise CLIError(f"{args.conf_file}: monitor: {exc}") from None
     return hyper
@@ -342,7 +345,7 @@ def train(args) -> int:
         raise CLIError(f"the selection tasks {hyper['selection_tasks']} hold none of the conditions")
     run_dir = next_run_dir(Path(args.log_folder), GATED_ALGO, args.env)
     start = time.perf_counter()
-    recorded = {k: (dataclasses.asdict(v) if k == "monitor" else v) for k, v in hyper.items()}
+    recorded = {**hyper, "monitor": hyper["monitor"].as_dict()}
     write_text_atomic(
         run_dir / "config.json",
         json.dumps(
